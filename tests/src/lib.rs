@@ -1,0 +1,75 @@
+//! Helpers shared by the workspace-level tests: where the committed fixtures live, and their
+//! formats (written by `assets/gymnasium/generate_fixtures.py`).
+
+use serde::Deserialize;
+use serde::de::DeserializeOwned;
+use std::path::PathBuf;
+
+/// `assets/` at the workspace root.
+pub fn assets_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../assets")
+}
+
+/// Reads and parses one fixture of `assets/gymnasium/fixtures/`.
+pub fn load_fixture<T: DeserializeOwned>(name: &str) -> T {
+    let path = assets_dir().join("gymnasium/fixtures").join(name);
+    let text = std::fs::read_to_string(&path)
+        .unwrap_or_else(|e| panic!("cannot read fixture {}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("fixture {}: {e}", path.display()))
+}
+
+/// How an episode starts.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub enum Start {
+    State { state: Vec<f64> },
+    Seed { seed: Option<u64> },
+}
+
+/// One recorded episode of a single environment.
+#[derive(Debug, Clone, Deserialize)]
+pub struct Episode {
+    pub start: Start,
+    pub reset_obs: Vec<f64>,
+    pub reset_state: Vec<f64>,
+    pub actions: Vec<i64>,
+    pub obs: Vec<Vec<f64>>,
+    pub rewards: Vec<f64>,
+    pub terminated: Vec<bool>,
+    pub truncated: Vec<bool>,
+}
+
+/// Episodes on one environment instance, in order.
+#[derive(Debug, Clone, Deserialize)]
+pub struct Run {
+    pub time_limit: bool,
+    pub episodes: Vec<Episode>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+pub struct EnvFixture {
+    pub env_id: String,
+    pub runs: Vec<Run>,
+}
+
+/// A `SyncVectorEnv` trajectory with same-step autoreset.
+#[derive(Debug, Clone, Deserialize)]
+pub struct VectorFixture {
+    pub env_id: String,
+    pub num_envs: usize,
+    pub seed: u64,
+    pub reset_obs: Vec<Vec<f64>>,
+    pub actions: Vec<Vec<i64>>,
+    pub obs: Vec<Vec<Vec<f64>>>,
+    pub rewards: Vec<Vec<f64>>,
+    pub terminated: Vec<Vec<bool>>,
+    pub truncated: Vec<Vec<bool>>,
+    pub final_obs: Vec<Vec<Option<Vec<f64>>>>,
+}
+
+/// Exact comparison of float vectors, bit for bit (NaN-aware), with a readable failure.
+pub fn assert_bits_eq(what: &str, got: &[f64], want: &[f64]) {
+    let same = got.len() == want.len()
+        && got.iter().zip(want).all(|(a, b)| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()));
+    assert!(same, "{what}: got {got:?}, want {want:?}");
+}

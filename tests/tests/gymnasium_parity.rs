@@ -1,0 +1,104 @@
+//! Bit-for-bit parity of the classic-control tasks with Gymnasium 1.4.0: every recorded
+//! observation, reward, `terminated` and `truncated` of the committed fixtures.
+
+use pbrl_envs::{Action, Env, MakeOptions, SyncVectorEnv, make_with};
+use pbrl_tests::{EnvFixture, Start, VectorFixture, assert_bits_eq, load_fixture};
+
+fn replay(fixture_name: &str) -> usize {
+    let fx: EnvFixture = load_fixture(fixture_name);
+    let mut steps = 0;
+    for (r, run) in fx.runs.iter().enumerate() {
+        let opts = MakeOptions {
+            max_episode_steps: if run.time_limit { None } else { Some(None) },
+        };
+        let mut env = make_with(&fx.env_id, opts).unwrap();
+        for (e, ep) in run.episodes.iter().enumerate() {
+            let ctx = format!("{} run {r} episode {e}", fx.env_id);
+            let obs = match &ep.start {
+                Start::Seed { seed } => env.reset(*seed).0,
+                Start::State { state } => {
+                    env.reset(Some(0));
+                    env.reset_to_state(state)
+                }
+            };
+            assert_bits_eq(&format!("{ctx} reset obs"), &obs, &ep.reset_obs);
+            assert_bits_eq(&format!("{ctx} reset state"), &env.state(), &ep.reset_state);
+            for (t, &a) in ep.actions.iter().enumerate() {
+                let s = env.step(&Action::Discrete(a));
+                let at = format!("{ctx} step {t}");
+                assert_bits_eq(&format!("{at} obs"), &s.obs, &ep.obs[t]);
+                assert_eq!(s.reward.to_bits(), ep.rewards[t].to_bits(), "{at} reward");
+                assert_eq!(s.terminated, ep.terminated[t], "{at} terminated");
+                assert_eq!(s.truncated, ep.truncated[t], "{at} truncated");
+                steps += 1;
+            }
+        }
+    }
+    steps
+}
+
+/// Counts what the fixture covers, so that a thinned fixture cannot pass silently.
+fn coverage(fixture_name: &str) -> (usize, usize, usize) {
+    let fx: EnvFixture = load_fixture(fixture_name);
+    let eps = fx.runs.iter().flat_map(|r| &r.episodes);
+    let (mut term, mut trunc, mut n) = (0, 0, 0);
+    for ep in eps {
+        n += 1;
+        term += usize::from(ep.terminated.iter().any(|&t| t));
+        trunc += usize::from(ep.truncated.iter().any(|&t| t));
+    }
+    (n, term, trunc)
+}
+
+#[test]
+fn cartpole_matches_gymnasium() {
+    let steps = replay("cartpole.json");
+    let (n, term, trunc) = coverage("cartpole.json");
+    assert!(steps > 5_000 && n >= 30 && term >= 10 && trunc >= 3, "{steps} {n} {term} {trunc}");
+}
+
+#[test]
+fn acrobot_matches_gymnasium() {
+    let steps = replay("acrobot.json");
+    let (n, term, trunc) = coverage("acrobot.json");
+    assert!(steps > 5_000 && n >= 30 && term >= 10 && trunc >= 3, "{steps} {n} {term} {trunc}");
+}
+
+fn replay_vector(fixture_name: &str) {
+    let fx: VectorFixture = load_fixture(fixture_name);
+    let envs = (0..fx.num_envs)
+        .map(|_| pbrl_envs::make(&fx.env_id).unwrap())
+        .collect();
+    let mut venv = SyncVectorEnv::new(envs);
+    let (obs, _) = venv.reset(Some(fx.seed));
+    for i in 0..fx.num_envs {
+        assert_bits_eq(&format!("reset obs {i}"), &obs[i], &fx.reset_obs[i]);
+    }
+    let mut resets = 0;
+    for (t, actions) in fx.actions.iter().enumerate() {
+        let acts: Vec<Action> = actions.iter().map(|&a| Action::Discrete(a)).collect();
+        let s = venv.step(&acts);
+        for i in 0..fx.num_envs {
+            let at = format!("{} step {t} env {i}", fx.env_id);
+            assert_bits_eq(&format!("{at} obs"), &s.obs[i], &fx.obs[t][i]);
+            assert_eq!(s.rewards[i].to_bits(), fx.rewards[t][i].to_bits(), "{at} reward");
+            assert_eq!(s.terminated[i], fx.terminated[t][i], "{at} terminated");
+            assert_eq!(s.truncated[i], fx.truncated[t][i], "{at} truncated");
+            match (&s.final_obs[i], &fx.final_obs[t][i]) {
+                (Some(g), Some(w)) => {
+                    assert_bits_eq(&format!("{at} final obs"), g, w);
+                    resets += 1;
+                }
+                (None, None) => {}
+                (g, w) => panic!("{at} final obs: got {g:?}, want {w:?}"),
+            }
+        }
+    }
+    assert!(resets >= 3, "{fixture_name}: only {resets} autoresets exercised");
+}
+
+#[test]
+fn sync_vector_env_matches_gymnasium_same_step_autoreset() {
+    replay_vector("vector_cartpole.json");
+    replay_vector("vector_acrobot.json");
+}
