@@ -70,6 +70,9 @@ pub struct VectorFixture {
 /// Exact comparison of float vectors, bit for bit (NaN-aware), with a readable failure.
 pub fn assert_bits_eq(what: &str, got: &[f64], want: &[f64]) {
     let same = got.len() == want.len()
-        && got.iter().zip(want).all(|(a, b)| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()));
+        && got
+            .iter()
+            .zip(want)
+            .all(|(a, b)| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()));
     assert!(same, "{what}: got {got:?}, want {want:?}");
 }

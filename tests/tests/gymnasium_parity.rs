@@ -54,14 +54,20 @@ fn coverage(fixture_name: &str) -> (usize, usize, usize) {
 fn cartpole_matches_gymnasium() {
     let steps = replay("cartpole.json");
     let (n, term, trunc) = coverage("cartpole.json");
-    assert!(steps > 5_000 && n >= 30 && term >= 10 && trunc >= 3, "{steps} {n} {term} {trunc}");
+    assert!(
+        steps > 5_000 && n >= 30 && term >= 10 && trunc >= 3,
+        "{steps} {n} {term} {trunc}"
+    );
 }
 
 #[test]
 fn acrobot_matches_gymnasium() {
     let steps = replay("acrobot.json");
     let (n, term, trunc) = coverage("acrobot.json");
-    assert!(steps > 5_000 && n >= 30 && term >= 10 && trunc >= 3, "{steps} {n} {term} {trunc}");
+    assert!(
+        steps > 5_000 && n >= 30 && term >= 10 && trunc >= 3,
+        "{steps} {n} {term} {trunc}"
+    );
 }
 
 fn replay_vector(fixture_name: &str) {
@@ -71,8 +77,9 @@ fn replay_vector(fixture_name: &str) {
         .collect();
     let mut venv = SyncVectorEnv::new(envs);
     let (obs, _) = venv.reset(Some(fx.seed));
-    for i in 0..fx.num_envs {
-        assert_bits_eq(&format!("reset obs {i}"), &obs[i], &fx.reset_obs[i]);
+    assert_eq!(obs.len(), fx.num_envs);
+    for (i, (got, want)) in obs.iter().zip(&fx.reset_obs).enumerate() {
+        assert_bits_eq(&format!("reset obs {i}"), got, want);
     }
     let mut resets = 0;
     for (t, actions) in fx.actions.iter().enumerate() {
@@ -81,7 +88,11 @@ fn replay_vector(fixture_name: &str) {
         for i in 0..fx.num_envs {
             let at = format!("{} step {t} env {i}", fx.env_id);
             assert_bits_eq(&format!("{at} obs"), &s.obs[i], &fx.obs[t][i]);
-            assert_eq!(s.rewards[i].to_bits(), fx.rewards[t][i].to_bits(), "{at} reward");
+            assert_eq!(
+                s.rewards[i].to_bits(),
+                fx.rewards[t][i].to_bits(),
+                "{at} reward"
+            );
             assert_eq!(s.terminated[i], fx.terminated[t][i], "{at} terminated");
             assert_eq!(s.truncated[i], fx.truncated[t][i], "{at} truncated");
             match (&s.final_obs[i], &fx.final_obs[t][i]) {
@@ -94,7 +105,10 @@ fn replay_vector(fixture_name: &str) {
             }
         }
     }
-    assert!(resets >= 3, "{fixture_name}: only {resets} autoresets exercised");
+    assert!(
+        resets >= 3,
+        "{fixture_name}: only {resets} autoresets exercised"
+    );
 }
 
 #[test]

@@ -26,7 +26,9 @@ fn seed_sequence_pcg64_and_uniform_match_numpy() {
         let seed: u128 = c.seed.parse().unwrap();
         let want: Vec<u64> = c.seed_sequence.iter().map(|s| s.parse().unwrap()).collect();
         assert_eq!(seed_sequence_u64(seed, 4), want, "SeedSequence({seed})");
-        let Ok(seed) = u64::try_from(seed) else { continue };
+        let Ok(seed) = u64::try_from(seed) else {
+            continue;
+        };
         let mut rng = NpRandom::from_seed(seed);
         let raw: Vec<u64> = (0..c.raw.len()).map(|_| rng.next_u64()).collect();
         let want: Vec<u64> = c.raw.iter().map(|s| s.parse().unwrap()).collect();
@@ -35,6 +37,10 @@ fn seed_sequence_pcg64_and_uniform_match_numpy() {
         let d: Vec<f64> = (0..c.doubles.len()).map(|_| rng.next_f64()).collect();
         assert_bits_eq(&format!("random() seed {seed}"), &d, &c.doubles);
         let u = rng.uniform_n(-0.05, 0.05, 4);
-        assert_bits_eq(&format!("uniform seed {seed}"), &u, &c.uniform_after_doubles);
+        assert_bits_eq(
+            &format!("uniform seed {seed}"),
+            &u,
+            &c.uniform_after_doubles,
+        );
     }
 }

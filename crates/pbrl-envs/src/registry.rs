@@ -13,6 +13,8 @@ pub struct EnvSpec {
     pub max_episode_steps: Option<usize>,
     /// Gymnasium's `reward_threshold` (the return at which the task counts as solved).
     pub reward_threshold: Option<f64>,
+    /// The components of the internal state that `Env::reset_to_state` takes, in order.
+    pub state_doc: &'static str,
     entry_point: fn() -> Box<dyn Env>,
 }
 
@@ -27,12 +29,14 @@ const SPECS: &[EnvSpec] = &[
         id: "CartPole-v1",
         max_episode_steps: Some(500),
         reward_threshold: Some(475.0),
+        state_doc: "x, x_dot, theta, theta_dot",
         entry_point: || Box::new(CartPole::new()),
     },
     EnvSpec {
         id: "Acrobot-v1",
         max_episode_steps: Some(500),
         reward_threshold: Some(-100.0),
+        state_doc: "theta1, theta2, dtheta1, dtheta2",
         entry_point: || Box::new(Acrobot::new()),
     },
 ];
@@ -43,10 +47,13 @@ pub fn specs() -> &'static [EnvSpec] {
 }
 
 pub fn spec(id: &str) -> Result<&'static EnvSpec, MakeError> {
-    SPECS.iter().find(|s| s.id == id).ok_or_else(|| MakeError::UnknownId {
-        id: id.to_string(),
-        known: SPECS.iter().map(|s| s.id).collect::<Vec<_>>().join(", "),
-    })
+    SPECS
+        .iter()
+        .find(|s| s.id == id)
+        .ok_or_else(|| MakeError::UnknownId {
+            id: id.to_string(),
+            known: SPECS.iter().map(|s| s.id).collect::<Vec<_>>().join(", "),
+        })
 }
 
 /// Options of `make`, as `gymnasium.make(id, max_episode_steps=...)`.

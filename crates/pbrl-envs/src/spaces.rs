@@ -158,12 +158,31 @@ impl fmt::Display for Space {
             Space::Discrete(d) if d.start == 0 => write!(f, "Discrete({})", d.n),
             Space::Discrete(d) => write!(f, "Discrete({}, start={})", d.n, d.start),
             Space::Box(b) => {
-                let same = |v: &[f64]| v.iter().all(|&x| x == v[0]);
-                if b.dim() > 0 && same(&b.low) && same(&b.high) {
-                    write!(f, "Box({}, {}, ({},), {})", b.low[0], b.high[0], b.dim(), b.dtype)
-                } else {
-                    write!(f, "Box({:?}, {:?}, ({},), {})", b.low, b.high, b.dim(), b.dtype)
+                // Gymnasium's repr: scalars for uniform bounds, else NumPy-style vectors, with
+                // values printed at the space's precision.
+                let num = |x: f64| match b.dtype {
+                    DType::Float32 => (x as f32).to_string(),
+                    DType::Float64 => x.to_string(),
+                };
+                let bounds = |v: &[f64]| {
+                    if v.iter().all(|&x| x == v[0]) {
+                        num(v[0])
+                    } else {
+                        let s: Vec<String> = v.iter().map(|&x| num(x)).collect();
+                        format!("[{}]", s.join(" "))
+                    }
+                };
+                if b.dim() == 0 {
+                    return write!(f, "Box((0,), {})", b.dtype);
                 }
+                write!(
+                    f,
+                    "Box({}, {}, ({},), {})",
+                    bounds(&b.low),
+                    bounds(&b.high),
+                    b.dim(),
+                    b.dtype
+                )
             }
         }
     }

@@ -31,10 +31,14 @@ pub struct SyncVectorEnv<E = Box<dyn Env>> {
 impl<E: Env> SyncVectorEnv<E> {
     /// Panics on an empty list or on environments with different spaces.
     pub fn new(envs: Vec<E>) -> Self {
-        assert!(!envs.is_empty(), "a vector environment needs at least one environment");
+        assert!(
+            !envs.is_empty(),
+            "a vector environment needs at least one environment"
+        );
         let (o, a) = (envs[0].observation_space(), envs[0].action_space());
         assert!(
-            envs.iter().all(|e| e.observation_space() == o && e.action_space() == a),
+            envs.iter()
+                .all(|e| e.observation_space() == o && e.action_space() == a),
             "all environments of a vector environment must share their spaces"
         );
         SyncVectorEnv { envs }
@@ -119,7 +123,11 @@ impl<E: Env> EpisodeBatch<E> {
     /// Resets environment i with `seeds[i]` (one seed per environment).
     pub fn new(mut envs: Vec<E>, seeds: &[Option<u64>]) -> Self {
         assert_eq!(envs.len(), seeds.len(), "one seed per environment");
-        let obs = envs.iter_mut().zip(seeds).map(|(e, s)| e.reset(*s).0).collect();
+        let obs = envs
+            .iter_mut()
+            .zip(seeds)
+            .map(|(e, s)| e.reset(*s).0)
+            .collect();
         let n = envs.len();
         EpisodeBatch {
             envs,

@@ -55,7 +55,8 @@ fn dsdt(s: [f64; 4], a: f64) -> [f64; 4] {
         LINK_MOI,
     );
     let [theta1, theta2, dtheta1, dtheta2] = s;
-    let d1 = m1 * (lc1 * lc1) + m2 * (l1 * l1 + lc2 * lc2 + 2.0 * l1 * lc2 * theta2.cos()) + i1 + i2;
+    let d1 =
+        m1 * (lc1 * lc1) + m2 * (l1 * l1 + lc2 * lc2 + 2.0 * l1 * lc2 * theta2.cos()) + i1 + i2;
     let d2 = m2 * (lc2 * lc2 + l1 * lc2 * theta2.cos()) + i2;
     let phi2 = m2 * lc2 * G * (theta1 + theta2 - PI / 2.0).cos();
     let phi1 = -m2 * l1 * lc2 * py_sq(dtheta2) * theta2.sin()
@@ -177,7 +178,11 @@ impl Env for Acrobot {
         self.state.to_vec()
     }
     fn reset_to_state(&mut self, state: &[f64]) -> Vec<f64> {
-        assert_eq!(state.len(), 4, "Acrobot-v1 state is (theta1, theta2, dtheta1, dtheta2)");
+        assert_eq!(
+            state.len(),
+            4,
+            "Acrobot-v1 state is (theta1, theta2, dtheta1, dtheta2)"
+        );
         self.state = [state[0], state[1], state[2], state[3]];
         self.obs()
     }

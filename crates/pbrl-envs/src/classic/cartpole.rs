@@ -101,6 +101,9 @@ impl Env for CartPole {
         let theta_dot = theta_dot + TAU * thetaacc;
         self.state = [x, x_dot, theta, theta_dot];
 
+        // Gymnasium's comparisons, kept as written: a NaN state does not terminate, while
+        // `!(-t..=t).contains(&x)` would.
+        #[allow(clippy::manual_range_contains)]
         let terminated = x < -X_THRESHOLD
             || x > X_THRESHOLD
             || theta < -THETA_THRESHOLD_RADIANS
@@ -131,7 +134,11 @@ impl Env for CartPole {
         self.state.to_vec()
     }
     fn reset_to_state(&mut self, state: &[f64]) -> Vec<f64> {
-        assert_eq!(state.len(), 4, "CartPole-v1 state is (x, x_dot, theta, theta_dot)");
+        assert_eq!(
+            state.len(),
+            4,
+            "CartPole-v1 state is (x, x_dot, theta, theta_dot)"
+        );
         self.state = [state[0], state[1], state[2], state[3]];
         self.steps_beyond_terminated = None;
         self.obs()

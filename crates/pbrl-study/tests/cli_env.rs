@@ -1,0 +1,256 @@
+//! `pbrl env list` and `pbrl env rollout` as a user runs them.
+
+use pbrl_tests::{EnvFixture, Start, assert_bits_eq, load_fixture};
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn pbrl(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_pbrl"))
+        .args(args)
+        .output()
+        .expect("run pbrl")
+}
+
+fn temp_file(name: &str, text: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("pbrl-cli-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// Parses the JSON lines of a rollout, with Python's spelling of non-finite floats.
+fn lines(out: &Output) -> Vec<serde_json::Value> {
+    String::from_utf8(out.stdout.clone())
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{l}: {e}")))
+        .collect()
+}
+
+fn floats(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+#[test]
+fn list_shows_every_id_with_spaces_and_limits() {
+    let out = pbrl(&["env", "list"]);
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    for needle in [
+        "CartPole-v1",
+        "Acrobot-v1",
+        "Discrete(2)",
+        "Discrete(3)",
+        "500",
+        "float32",
+    ] {
+        assert!(text.contains(needle), "{needle} missing from:\n{text}");
+    }
+}
+
+/// Every explicit-state episode of the fixtures, replayed through the command: the printed
+/// floats must parse back to Gymnasium's exact values, and the output must stop at the end.
+#[test]
+fn rollout_from_state_reproduces_gymnasium_exactly() {
+    let mut checked = 0;
+    for name in ["cartpole.json", "acrobot.json"] {
+        let fx: EnvFixture = load_fixture(name);
+        for run in fx.runs.iter().filter(|r| r.time_limit) {
+            for ep in &run.episodes {
+                let Start::State { state } = &ep.start else {
+                    continue;
+                };
+                let state: Vec<String> = state.iter().map(|x| format!("{x:?}")).collect();
+                let actions: Vec<String> = ep.actions.iter().map(|a| a.to_string()).collect();
+                // Two extra actions after the end: the command must stop at the episode's end.
+                let file = temp_file("actions.txt", &format!("{}\n1\n1\n", actions.join("\n")));
+                let out = pbrl(&[
+                    "env",
+                    "rollout",
+                    "--env",
+                    &fx.env_id,
+                    "--state",
+                    &state.join(","),
+                    "--actions",
+                    file.to_str().unwrap(),
+                ]);
+                assert!(
+                    out.status.success(),
+                    "{}",
+                    String::from_utf8_lossy(&out.stderr)
+                );
+                let rows = lines(&out);
+                assert_eq!(
+                    rows.len(),
+                    ep.actions.len() + 1,
+                    "one line per step after the reset"
+                );
+                assert_bits_eq("reset obs", &floats(&rows[0]["obs"]), &ep.reset_obs);
+                for (t, row) in rows[1..].iter().enumerate() {
+                    assert_bits_eq(&format!("step {t}"), &floats(&row["obs"]), &ep.obs[t]);
+                    assert_eq!(row["reward"].as_f64().unwrap(), ep.rewards[t]);
+                    assert_eq!(row["terminated"].as_bool().unwrap(), ep.terminated[t]);
+                    assert_eq!(row["truncated"].as_bool().unwrap(), ep.truncated[t]);
+                }
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked >= 20, "only {checked} episodes replayed");
+}
+
+#[test]
+fn rollout_from_seed_stops_at_end_of_file() {
+    let file = temp_file("three.txt", "0\n1\n\n0\n");
+    let out = pbrl(&[
+        "env",
+        "rollout",
+        "--env",
+        "CartPole-v1",
+        "--seed",
+        "5",
+        "--actions",
+        file.to_str().unwrap(),
+    ]);
+    assert!(out.status.success());
+    assert_eq!(lines(&out).len(), 4);
+}
+
+#[test]
+fn no_time_limit_runs_past_500_steps() {
+    // An Acrobot hanging at rest with zero torque (action 1) never terminates: the time limit
+    // truncates it at step 500, and without the limit the file's 600 steps all run.
+    let file = temp_file("long.txt", &vec!["1"; 600].join("\n"));
+    let f = file.to_str().unwrap();
+    let with = lines(&pbrl(&[
+        "env",
+        "rollout",
+        "--env",
+        "Acrobot-v1",
+        "--state",
+        "0,0,0,0",
+        "--actions",
+        f,
+    ]));
+    assert_eq!(with.len(), 501);
+    assert_eq!(with[500]["truncated"], true);
+    let without = lines(&pbrl(&[
+        "env",
+        "rollout",
+        "--env",
+        "Acrobot-v1",
+        "--state",
+        "0,0,0,0",
+        "--actions",
+        f,
+        "--no-time-limit",
+    ]));
+    assert_eq!(without.len(), 601);
+    assert!(without.iter().skip(1).all(|r| r["truncated"] == false));
+}
+
+/// Bad input: one line on stderr naming the problem, a non-zero exit, no panic.
+#[test]
+fn bad_input_gives_one_line_errors() {
+    let good = temp_file("good.txt", "1\n0\n");
+    let g = good.to_str().unwrap();
+    let outside = temp_file("outside.txt", "1\n2\n");
+    let malformed = temp_file("malformed.txt", "1\nleft\n");
+    let cont = temp_file("cont.txt", "0.5,0.5\n");
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (
+            vec!["--env", "Pong-v9", "--seed", "1", "--actions", g],
+            "unknown environment id \"Pong-v9\"",
+        ),
+        (
+            vec!["--env", "CartPole-v1", "--state", "1,2,3", "--actions", g],
+            "--state has 3 values",
+        ),
+        (
+            vec!["--env", "CartPole-v1", "--state", "1,x,3,4", "--actions", g],
+            "\"x\" is not a number",
+        ),
+        (
+            vec![
+                "--env",
+                "Acrobot-v1",
+                "--seed",
+                "1",
+                "--actions",
+                outside.to_str().unwrap(),
+            ],
+            "",
+        ),
+        (
+            vec![
+                "--env",
+                "CartPole-v1",
+                "--seed",
+                "1",
+                "--actions",
+                outside.to_str().unwrap(),
+            ],
+            "outside.txt:2: action 2 is outside the action space Discrete(2)",
+        ),
+        (
+            vec![
+                "--env",
+                "CartPole-v1",
+                "--seed",
+                "1",
+                "--actions",
+                malformed.to_str().unwrap(),
+            ],
+            "malformed.txt:2: \"left\" is not an integer action",
+        ),
+        (
+            vec![
+                "--env",
+                "CartPole-v1",
+                "--seed",
+                "1",
+                "--actions",
+                cont.to_str().unwrap(),
+            ],
+            "cont.txt:1:",
+        ),
+        (
+            vec![
+                "--env",
+                "CartPole-v1",
+                "--seed",
+                "1",
+                "--actions",
+                "/nonexistent/a.txt",
+            ],
+            "cannot read actions file /nonexistent/a.txt",
+        ),
+    ];
+    for (args, want) in cases {
+        let mut full = vec!["env", "rollout"];
+        full.extend(&args);
+        let out = pbrl(&full);
+        let err = String::from_utf8_lossy(&out.stderr);
+        if want.is_empty() {
+            // Acrobot has 3 actions: action 2 is valid.
+            assert!(out.status.success(), "{args:?}: {err}");
+            continue;
+        }
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+        assert_eq!(
+            err.trim_end().lines().count(),
+            1,
+            "{args:?}: not one line: {err}"
+        );
+        assert!(
+            err.contains(want),
+            "{args:?}: {err:?} does not contain {want:?}"
+        );
+    }
+}

@@ -1,0 +1,121 @@
+//! `cargo xtask …`: the project's own commands, in Rust rather than shell (rust-analyzer's
+//! convention). Each subcommand prints the cargo commands it runs.
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+use std::path::{Path, PathBuf};
+use std::process::{Command, ExitCode};
+
+#[derive(Parser, Debug)]
+#[command(name = "cargo xtask", about = "pbrl's developer and user commands")]
+struct Cli {
+    #[command(subcommand)]
+    command: Task,
+}
+
+#[derive(Subcommand, Debug)]
+enum Task {
+    /// Formatting check, clippy with warnings denied, and the whole test suite (what CI runs).
+    Test,
+    /// Benchmarks: `envs` (environment steps per second).
+    Bench {
+        /// Which benchmark.
+        #[arg(value_parser = ["envs"])]
+        what: String,
+    },
+    /// Regenerate the Gymnasium parity fixtures under assets/gymnasium/fixtures from the pinned
+    /// Python packages of assets/gymnasium/requirements.txt (needs python3 with venv and pip).
+    Fixtures,
+    /// The whole paper study (not built yet: see the README).
+    Reproduce,
+}
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("xtask sits in the workspace")
+        .to_path_buf()
+}
+
+/// Runs a command in the workspace root, echoing it; fails with its exit status.
+fn run(cmd: &mut Command) -> Result<()> {
+    let shown = format!(
+        "{} {}",
+        cmd.get_program().to_string_lossy(),
+        cmd.get_args()
+            .map(|a| a.to_string_lossy())
+            .collect::<Vec<_>>()
+            .join(" ")
+    );
+    eprintln!("xtask: $ {shown}");
+    let status = cmd
+        .current_dir(root())
+        .status()
+        .with_context(|| format!("cannot start `{shown}`"))?;
+    if !status.success() {
+        bail!("`{shown}` failed ({status})");
+    }
+    Ok(())
+}
+
+fn cargo() -> Command {
+    Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
+}
+
+fn test() -> Result<()> {
+    run(cargo().args(["fmt", "--all", "--", "--check"]))?;
+    run(cargo().args([
+        "clippy",
+        "--workspace",
+        "--all-targets",
+        "--",
+        "-D",
+        "warnings",
+    ]))?;
+    run(cargo().args(["test", "--workspace"]))?;
+    Ok(())
+}
+
+fn bench(what: &str) -> Result<()> {
+    match what {
+        "envs" => run(cargo().args(["bench", "-p", "pbrl-envs", "--bench", "envs"])),
+        other => bail!("unknown benchmark {other:?}"),
+    }
+}
+
+fn fixtures() -> Result<()> {
+    let venv = root().join("target/fixtures-venv");
+    let python = venv.join("bin/python");
+    if !python.exists() {
+        run(Command::new("python3").args(["-m", "venv"]).arg(&venv))
+            .context("creating a virtual environment needs python3 with the venv module")?;
+    }
+    run(Command::new(&python).args([
+        "-m",
+        "pip",
+        "install",
+        "--quiet",
+        "-r",
+        "assets/gymnasium/requirements.txt",
+    ]))?;
+    run(Command::new(&python).arg("assets/gymnasium/generate_fixtures.py"))
+}
+
+fn main() -> ExitCode {
+    let result = match Cli::parse().command {
+        Task::Test => test(),
+        Task::Bench { what } => bench(&what),
+        Task::Fixtures => fixtures(),
+        Task::Reproduce => Err(anyhow::anyhow!(
+            "`cargo xtask reproduce` is not built yet: the environments exist, the learners and \
+             the study do not (see the README's status section)"
+        )),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("xtask: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
