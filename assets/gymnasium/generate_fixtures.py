@@ -19,14 +19,15 @@ from pathlib import Path
 
 import numpy as np
 
-EXPECTED = {"gymnasium": "1.4.0", "numpy": "2.4.6"}
+EXPECTED = {"gymnasium": "1.4.0", "numpy": "2.4.6", "mujoco": "3.17.0"}
 OUT = Path(__file__).resolve().parent / "fixtures"
 
 
 def check_versions():
     import gymnasium
+    import mujoco
 
-    found = {"gymnasium": gymnasium.__version__, "numpy": np.__version__}
+    found = {"gymnasium": gymnasium.__version__, "numpy": np.__version__, "mujoco": mujoco.__version__}
     if found != EXPECTED:
         sys.exit(f"generate_fixtures.py: expected {EXPECTED}, found {found}; install requirements.txt")
     # NumPy computes float64 sin/cos with SVML on AVX-512 machines, which differs from the C
@@ -66,6 +67,122 @@ def acrobot_heuristic(obs):
     return 2 if obs[5] > 0 else 0
 
 
+def random_action(space, rng):
+    """A uniform action; for a Box, one in ten lies outside the bounds (the simulator clamps)."""
+    if hasattr(space, "n"):
+        return int(rng.integers(space.n))
+    wide = 1.6 if rng.random() < 0.1 else 1.0
+    return rng.uniform(space.low * wide, space.high * wide).astype(np.float32)
+
+
+def pendulum_heuristic(obs):
+    # A PD balance controller on the pole angle and the cart position: long episodes.
+    return np.array([np.clip(20 * obs[1] + 3 * obs[3] + 0.5 * obs[0] + 1.0 * obs[2], -3, 3)],
+                    dtype=np.float32)
+
+
+def cheetah_heuristic(obs):
+    return np.clip(np.sin(np.arange(6) + 10 * obs[0]), -1, 1).astype(np.float32)
+
+
+def mujoco_fixture(env_id, policy, noise_levels, n_per_level, state_scale, cut):
+    """Seeded resets (then resets continuing the generator), and explicit qpos ⊕ qvel starts."""
+    import gymnasium as gym
+
+    rng = np.random.default_rng(3170)
+    runs = []
+    for noise in noise_levels:
+        for _ in range(n_per_level):
+            env = gym.make(env_id)
+            seed = int(rng.integers(0, 65535))
+            episodes = [record_episode(env, {"seed": seed}, policy, rng, noise, cut)]
+            episodes.append(record_episode(env, {"seed": None}, policy, rng, noise, cut))
+            runs.append({"time_limit": True, "episodes": episodes})
+    nq, nv = env.unwrapped.model.nq, env.unwrapped.model.nv
+    for _ in range(3):
+        env = gym.make(env_id)
+        state = floats(np.concatenate([env.unwrapped.init_qpos, env.unwrapped.init_qvel])
+                       + rng.normal(0, state_scale, nq + nv))
+        runs.append({"time_limit": True,
+                     "episodes": [record_mujoco_state_episode(env, state, policy, rng, 0.5, cut)]})
+    return {"env_id": env_id, "runs": runs}
+
+
+def set_start(env, state):
+    """Makes the next `reset()` start from `state` (qpos ⊕ qvel) instead of the task's noise."""
+    u = env.unwrapped
+    nq = u.model.nq
+    qpos, qvel = np.array(state[:nq]), np.array(state[nq:])
+
+    def reset_model():
+        u.set_state(qpos, qvel)
+        return u._get_obs()
+
+    u.reset_model = reset_model
+
+
+def record_mujoco_state_episode(env, state, policy, rng, noise, max_steps):
+    set_start(env, state)
+    ep = record_episode(env, {"seed": 0}, policy, rng, noise, max_steps)
+    ep["start"] = {"state": state}
+    return ep
+
+
+def wrapper_fixture(env_id, stack, steps, state_scale, seed):
+    """One long action sequence through a Gymnasium wrapper stack; every reset (after an episode
+    ends) starts from the next of `starts`, so that the Rust side can start from the same states."""
+    import gymnasium as gym
+
+    rng = np.random.default_rng(seed)
+    env = gym.make(env_id)
+    u = env.unwrapped
+    nq, nv = u.model.nq, u.model.nv
+    base = np.concatenate([u.init_qpos, u.init_qvel])
+    starts = [floats(base + rng.uniform(-state_scale, state_scale, nq + nv)) for _ in range(steps + 1)]
+    for name, arg in stack:
+        if name == "clip_action":
+            env = gym.wrappers.ClipAction(env)
+        elif name == "normalize_observation":
+            env = gym.wrappers.NormalizeObservation(env)
+        elif name == "clip_observation":
+            env = gym.wrappers.TransformObservation(env, lambda o, a=arg: np.clip(o, a[0], a[1]),
+                                                    env.observation_space)
+        elif name == "normalize_reward":
+            env = gym.wrappers.NormalizeReward(env, gamma=arg)
+        elif name == "clip_reward":
+            env = gym.wrappers.ClipReward(env, arg[0], arg[1])
+        else:
+            raise ValueError(name)
+    k = 0
+    set_start(env, starts[k])
+    obs, _ = env.reset(seed=0)
+    out = {"env_id": env_id, "stack": [[n, a] for n, a in stack], "starts": starts,
+           "reset_obs": [floats(obs)], "actions": [], "obs": [], "rewards": [], "terminated": [],
+           "truncated": []}
+    for _ in range(steps):
+        a = random_action(u.action_space, rng)
+        obs, r, term, trunc, _ = env.step(a)
+        out["actions"].append(floats(a))
+        out["obs"].append(floats(obs))
+        out["rewards"].append(float(r))
+        out["terminated"].append(bool(term))
+        out["truncated"].append(bool(trunc))
+        if term or trunc:
+            k += 1
+            set_start(env, starts[k])
+            obs, _ = env.reset()
+            out["reset_obs"].append(floats(obs))
+    out["starts"] = starts[: k + 1]
+    return out
+
+
+def internal_state(env):
+    u = env.unwrapped
+    if hasattr(u, "data"):  # MuJoCo: qpos ⊕ qvel
+        return floats(np.concatenate([u.data.qpos, u.data.qvel]))
+    return floats(u.state)
+
+
 def record_episode(env, start, policy, rng, noise, max_steps, continue_after_end=0):
     """Runs one episode; `start` is {"seed": s}, {"seed": None} or {"state": [...]}."""
     import gymnasium as gym
@@ -77,13 +194,16 @@ def record_episode(env, start, policy, rng, noise, max_steps, continue_after_end
             env.unwrapped.state, dtype=np.float32)
     else:
         obs, _ = env.reset(seed=start["seed"])
-    ep = {"start": start, "reset_obs": floats(obs), "reset_state": floats(env.unwrapped.state),
+    ep = {"start": start, "reset_obs": floats(obs), "reset_state": internal_state(env),
           "actions": [], "obs": [], "rewards": [], "terminated": [], "truncated": []}
     extra = None
     for _ in range(max_steps):
-        a = int(rng.integers(env.action_space.n)) if rng.random() < noise else policy(obs)
+        if rng.random() < noise:
+            a = random_action(env.action_space, rng)
+        else:
+            a = policy(obs)
         obs, r, term, trunc, _ = env.step(a)
-        ep["actions"].append(a)
+        ep["actions"].append(a if isinstance(a, int) else floats(a))
         ep["obs"].append(floats(obs))
         ep["rewards"].append(float(r))
         ep["terminated"].append(bool(term))
@@ -177,6 +297,19 @@ def main():
                                           [-v for v in a], a), versions)
     write("vector_cartpole.json", vector_fixture("CartPole-v1", 3, 400, 7), versions)
     write("vector_acrobot.json", vector_fixture("Acrobot-v1", 2, 1100, 11), versions)
+    write("inverted_pendulum.json",
+          mujoco_fixture("InvertedPendulum-v4", pendulum_heuristic, [1.0, 0.05], 3, 0.05, 10_000),
+          versions)
+    write("half_cheetah.json",
+          mujoco_fixture("HalfCheetah-v4", cheetah_heuristic, [1.0], 1, 0.3, 1000), versions)
+    paper = [["clip_action", None], ["normalize_observation", None],
+             ["clip_observation", [-10.0, 10.0]], ["clip_reward", [-10.0, 10.0]]]
+    cleanrl = [["clip_action", None], ["normalize_observation", None],
+               ["clip_observation", [-10.0, 10.0]], ["normalize_reward", 0.99],
+               ["clip_reward", [-10.0, 10.0]]]
+    write("wrappers_half_cheetah.json", wrapper_fixture("HalfCheetah-v4", cleanrl, 2500, 0.1, 5), versions)
+    write("wrappers_inverted_pendulum.json",
+          wrapper_fixture("InvertedPendulum-v4", paper, 2500, 0.05, 6), versions)
 
 
 if __name__ == "__main__":

@@ -26,13 +26,35 @@ pub enum Start {
     Seed { seed: Option<u64> },
 }
 
+/// An action as recorded: an integer, or a float32 vector (as float64 values).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub enum FixtureAction {
+    Discrete(i64),
+    Continuous(Vec<f64>),
+}
+
+impl FixtureAction {
+    /// The command-line spelling of `pbrl env rollout --actions`.
+    pub fn to_line(&self) -> String {
+        match self {
+            FixtureAction::Discrete(a) => a.to_string(),
+            FixtureAction::Continuous(v) => v
+                .iter()
+                .map(|x| format!("{x:?}"))
+                .collect::<Vec<_>>()
+                .join(","),
+        }
+    }
+}
+
 /// One recorded episode of a single environment.
 #[derive(Debug, Clone, Deserialize)]
 pub struct Episode {
     pub start: Start,
     pub reset_obs: Vec<f64>,
     pub reset_state: Vec<f64>,
-    pub actions: Vec<i64>,
+    pub actions: Vec<FixtureAction>,
     pub obs: Vec<Vec<f64>>,
     pub rewards: Vec<f64>,
     pub terminated: Vec<bool>,
@@ -65,6 +87,22 @@ pub struct VectorFixture {
     pub terminated: Vec<Vec<bool>>,
     pub truncated: Vec<Vec<bool>>,
     pub final_obs: Vec<Vec<Option<Vec<f64>>>>,
+}
+
+/// A long action sequence through a Gymnasium wrapper stack; after each episode's end the next
+/// episode starts from the next of `starts` (qpos ⊕ qvel).
+#[derive(Debug, Clone, Deserialize)]
+pub struct WrapperFixture {
+    pub env_id: String,
+    /// `[name, argument]` pairs, innermost first.
+    pub stack: Vec<(String, serde_json::Value)>,
+    pub starts: Vec<Vec<f64>>,
+    pub reset_obs: Vec<Vec<f64>>,
+    pub actions: Vec<Vec<f64>>,
+    pub obs: Vec<Vec<f64>>,
+    pub rewards: Vec<f64>,
+    pub terminated: Vec<bool>,
+    pub truncated: Vec<bool>,
 }
 
 /// Exact comparison of float vectors, bit for bit (NaN-aware), with a readable failure.

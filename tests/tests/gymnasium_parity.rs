@@ -2,7 +2,21 @@
 //! observation, reward, `terminated` and `truncated` of the committed fixtures.
 
 use pbrl_envs::{Action, Env, MakeOptions, SyncVectorEnv, make_with};
-use pbrl_tests::{EnvFixture, Start, VectorFixture, assert_bits_eq, load_fixture};
+use pbrl_tests::{EnvFixture, FixtureAction, Start, VectorFixture, assert_bits_eq, load_fixture};
+
+fn action(a: &FixtureAction) -> Action {
+    match a {
+        FixtureAction::Discrete(i) => Action::Discrete(*i),
+        FixtureAction::Continuous(v) => Action::Continuous(v.clone()),
+    }
+}
+
+/// HalfCheetah's reset draws its velocity noise from NumPy's ziggurat normal, which is not
+/// reproduced (see `NpRandom::standard_normal`): its seeded episodes are checked on the position
+/// part of the reset, then replayed from Gymnasium's recorded start state.
+fn reset_stream_is_exact(id: &str) -> bool {
+    id != "HalfCheetah-v4"
+}
 
 fn replay(fixture_name: &str) -> usize {
     let fx: EnvFixture = load_fixture(fixture_name);
@@ -10,12 +24,25 @@ fn replay(fixture_name: &str) -> usize {
     for (r, run) in fx.runs.iter().enumerate() {
         let opts = MakeOptions {
             max_episode_steps: if run.time_limit { None } else { Some(None) },
+            ..Default::default()
         };
         let mut env = make_with(&fx.env_id, opts).unwrap();
         for (e, ep) in run.episodes.iter().enumerate() {
             let ctx = format!("{} run {r} episode {e}", fx.env_id);
             let obs = match &ep.start {
-                Start::Seed { seed } => env.reset(*seed).0,
+                Start::Seed { seed } if reset_stream_is_exact(&fx.env_id) => env.reset(*seed).0,
+                Start::Seed { seed } => {
+                    if e == 0 {
+                        env.reset(*seed);
+                        let nq = env.state_dim() / 2;
+                        assert_bits_eq(
+                            &format!("{ctx} reset qpos"),
+                            &env.state()[..nq],
+                            &ep.reset_state[..nq],
+                        );
+                    }
+                    env.reset_to_state(&ep.reset_state)
+                }
                 Start::State { state } => {
                     env.reset(Some(0));
                     env.reset_to_state(state)
@@ -23,8 +50,8 @@ fn replay(fixture_name: &str) -> usize {
             };
             assert_bits_eq(&format!("{ctx} reset obs"), &obs, &ep.reset_obs);
             assert_bits_eq(&format!("{ctx} reset state"), &env.state(), &ep.reset_state);
-            for (t, &a) in ep.actions.iter().enumerate() {
-                let s = env.step(&Action::Discrete(a));
+            for (t, a) in ep.actions.iter().enumerate() {
+                let s = env.step(&action(a));
                 let at = format!("{ctx} step {t}");
                 assert_bits_eq(&format!("{at} obs"), &s.obs, &ep.obs[t]);
                 assert_eq!(s.reward.to_bits(), ep.rewards[t].to_bits(), "{at} reward");
@@ -67,6 +94,26 @@ fn acrobot_matches_gymnasium() {
     assert!(
         steps > 5_000 && n >= 30 && term >= 10 && trunc >= 3,
         "{steps} {n} {term} {trunc}"
+    );
+}
+
+#[test]
+fn inverted_pendulum_matches_gymnasium() {
+    let steps = replay("inverted_pendulum.json");
+    let (n, term, trunc) = coverage("inverted_pendulum.json");
+    assert!(
+        steps > 3_000 && n >= 12 && term >= 6 && trunc >= 2,
+        "{steps} {n} {term} {trunc}"
+    );
+}
+
+#[test]
+fn half_cheetah_matches_gymnasium() {
+    let steps = replay("half_cheetah.json");
+    let (n, _, trunc) = coverage("half_cheetah.json");
+    assert!(
+        steps >= 4_000 && n >= 5 && trunc >= 2,
+        "{steps} {n} {trunc}"
     );
 }
 

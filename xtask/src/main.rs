@@ -1,6 +1,8 @@
 //! `cargo xtask …`: the project's own commands, in Rust rather than shell (rust-analyzer's
 //! convention). Each subcommand prints the cargo commands it runs.
 
+mod deps;
+
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use std::path::{Path, PathBuf};
@@ -16,7 +18,11 @@ struct Cli {
 #[derive(Subcommand, Debug)]
 enum Task {
     /// Formatting check, clippy with warnings denied, and the whole test suite (what CI runs).
+    /// Fetches MuJoCo first when it is not there yet.
     Test,
+    /// Fetch MuJoCo 3.17.0 and Gymnasium's model files into .deps/ (pinned by SHA-256), so that
+    /// plain `cargo build`, `cargo test` and `cargo run` work in this checkout.
+    Setup,
     /// Benchmarks: `envs` (environment steps per second).
     Bench {
         /// Which benchmark.
@@ -63,6 +69,7 @@ fn cargo() -> Command {
 }
 
 fn test() -> Result<()> {
+    deps::setup(&root())?;
     run(cargo().args(["fmt", "--all", "--", "--check"]))?;
     run(cargo().args([
         "clippy",
@@ -77,6 +84,7 @@ fn test() -> Result<()> {
 }
 
 fn bench(what: &str) -> Result<()> {
+    deps::setup(&root())?;
     match what {
         "envs" => run(cargo().args(["bench", "-p", "pbrl-envs", "--bench", "envs"])),
         other => bail!("unknown benchmark {other:?}"),
@@ -104,6 +112,7 @@ fn fixtures() -> Result<()> {
 fn main() -> ExitCode {
     let result = match Cli::parse().command {
         Task::Test => test(),
+        Task::Setup => deps::setup(&root()),
         Task::Bench { what } => bench(&what),
         Task::Fixtures => fixtures(),
         Task::Reproduce => Err(anyhow::anyhow!(

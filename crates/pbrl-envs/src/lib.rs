@@ -3,19 +3,23 @@
 //! - [`Env`]: Gymnasium's `reset(seed) -> (obs, info)` / `step(action) -> Step` contract.
 //! - [`spaces`]: `Box` and `Discrete` spaces with seeded sampling.
 //! - [`classic`]: `CartPole-v1` and `Acrobot-v1`, bit-identical to Gymnasium 1.4.0.
+//! - [`mujoco`]: `InvertedPendulum-v4` and `HalfCheetah-v4` on MuJoCo 3.17.0.
 //! - [`registry`]: `make("CartPole-v1")` with the registered time limit.
 //! - [`vector`]: Gymnasium 0.29 `SyncVectorEnv` (same-step autoreset) and a one-episode batch.
+//! - [`wrappers`]: Gymnasium's ClipAction, NormalizeObservation, NormalizeReward, clipping.
 //! - [`np_random`]: NumPy's seeded generator, which Gymnasium's resets draw from.
 //!
 //! This crate knows nothing of Burn or of learning.
 
 pub mod classic;
 pub mod env;
+pub mod mujoco;
 pub mod np_random;
 pub mod registry;
 pub mod spaces;
 pub mod time_limit;
 pub mod vector;
+pub mod wrappers;
 
 pub use env::{Env, Info, Step};
 pub use registry::{EnvSpec, MakeError, MakeOptions, make, make_with};

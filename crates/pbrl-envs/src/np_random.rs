@@ -128,6 +128,22 @@ impl NpRandom {
         low + range * self.next_f64()
     }
 
+    /// A standard normal draw from this stream (Marsaglia's polar method).
+    ///
+    /// NumPy's `standard_normal` uses a 256-level ziggurat whose tables are not reproduced here,
+    /// so this has NumPy's distribution but not its stream: only HalfCheetah's reset velocity
+    /// noise uses it, and the parity tests start HalfCheetah from Gymnasium's recorded states.
+    pub fn standard_normal(&mut self) -> f64 {
+        loop {
+            let u = 2.0 * self.next_f64() - 1.0;
+            let v = 2.0 * self.next_f64() - 1.0;
+            let s = u * u + v * v;
+            if s > 0.0 && s < 1.0 {
+                return u * (-2.0 * s.ln() / s).sqrt();
+            }
+        }
+    }
+
     /// `Generator.uniform(low, high, size=n)`.
     pub fn uniform_n(&mut self, low: f64, high: f64, n: usize) -> Vec<f64> {
         (0..n).map(|_| self.uniform(low, high)).collect()

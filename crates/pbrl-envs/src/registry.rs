@@ -2,7 +2,9 @@
 
 use crate::classic::{Acrobot, CartPole};
 use crate::env::Env;
+use crate::mujoco::{MujocoEnv, MujocoError, MujocoTask};
 use crate::time_limit::TimeLimit;
+use std::path::PathBuf;
 use thiserror::Error;
 
 /// What `make` needs to know about one registered id.
@@ -15,13 +17,27 @@ pub struct EnvSpec {
     pub reward_threshold: Option<f64>,
     /// The components of the internal state that `Env::reset_to_state` takes, in order.
     pub state_doc: &'static str,
-    entry_point: fn() -> Box<dyn Env>,
+    entry_point: EntryPoint,
+}
+
+#[derive(Debug, Clone, Copy)]
+enum EntryPoint {
+    CartPole,
+    Acrobot,
+    Mujoco(MujocoTask),
 }
 
 #[derive(Debug, Error)]
 pub enum MakeError {
     #[error("unknown environment id {id:?}; registered ids: {known}")]
     UnknownId { id: String, known: String },
+    #[error("{id}: {error}")]
+    Mujoco {
+        id: &'static str,
+        error: MujocoError,
+    },
+    #[error("{id} has no model file to replace (model_path is for the MuJoCo tasks)")]
+    NoModelFile { id: &'static str },
 }
 
 const SPECS: &[EnvSpec] = &[
@@ -30,14 +46,28 @@ const SPECS: &[EnvSpec] = &[
         max_episode_steps: Some(500),
         reward_threshold: Some(475.0),
         state_doc: "x, x_dot, theta, theta_dot",
-        entry_point: || Box::new(CartPole::new()),
+        entry_point: EntryPoint::CartPole,
     },
     EnvSpec {
         id: "Acrobot-v1",
         max_episode_steps: Some(500),
         reward_threshold: Some(-100.0),
         state_doc: "theta1, theta2, dtheta1, dtheta2",
-        entry_point: || Box::new(Acrobot::new()),
+        entry_point: EntryPoint::Acrobot,
+    },
+    EnvSpec {
+        id: "InvertedPendulum-v4",
+        max_episode_steps: Some(1000),
+        reward_threshold: Some(950.0),
+        state_doc: "qpos (2) ⊕ qvel (2)",
+        entry_point: EntryPoint::Mujoco(MujocoTask::InvertedPendulum),
+    },
+    EnvSpec {
+        id: "HalfCheetah-v4",
+        max_episode_steps: Some(1000),
+        reward_threshold: Some(4800.0),
+        state_doc: "qpos (9) ⊕ qvel (9)",
+        entry_point: EntryPoint::Mujoco(MujocoTask::HalfCheetah),
     },
 ];
 
@@ -56,11 +86,13 @@ pub fn spec(id: &str) -> Result<&'static EnvSpec, MakeError> {
         })
 }
 
-/// Options of `make`, as `gymnasium.make(id, max_episode_steps=...)`.
-#[derive(Debug, Clone, Copy, Default)]
+/// Options of `make`, as `gymnasium.make(id, max_episode_steps=..., xml_file=...)`.
+#[derive(Debug, Clone, Default)]
 pub struct MakeOptions {
     /// `None`: the registered limit; `Some(None)`: no time limit; `Some(Some(n))`: `n` steps.
     pub max_episode_steps: Option<Option<usize>>,
+    /// A MuJoCo task's model file instead of Gymnasium's.
+    pub model_path: Option<PathBuf>,
 }
 
 /// `gymnasium.make(id)`: the environment wrapped in its registered `TimeLimit`.
@@ -70,7 +102,20 @@ pub fn make(id: &str) -> Result<Box<dyn Env>, MakeError> {
 
 pub fn make_with(id: &str, options: MakeOptions) -> Result<Box<dyn Env>, MakeError> {
     let spec = spec(id)?;
-    let env = (spec.entry_point)();
+    let env: Box<dyn Env> = match (spec.entry_point, &options.model_path) {
+        (EntryPoint::CartPole, None) => Box::new(CartPole::new()),
+        (EntryPoint::Acrobot, None) => Box::new(Acrobot::new()),
+        (EntryPoint::CartPole | EntryPoint::Acrobot, Some(_)) => {
+            return Err(MakeError::NoModelFile { id: spec.id });
+        }
+        (EntryPoint::Mujoco(task), path) => {
+            let env = match path {
+                Some(p) => MujocoEnv::from_model_file(task, p),
+                None => MujocoEnv::new(task),
+            };
+            Box::new(env.map_err(|error| MakeError::Mujoco { id: spec.id, error })?)
+        }
+    };
     let limit = options.max_episode_steps.unwrap_or(spec.max_episode_steps);
     Ok(match limit {
         Some(n) => Box::new(TimeLimit::new(env, n)),

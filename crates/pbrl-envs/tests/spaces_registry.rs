@@ -78,6 +78,7 @@ fn time_limit_truncates_exactly_at_the_registered_step() {
         "Acrobot-v1",
         MakeOptions {
             max_episode_steps: Some(Some(3)),
+            ..Default::default()
         },
     )
     .unwrap();
@@ -90,6 +91,7 @@ fn time_limit_truncates_exactly_at_the_registered_step() {
         "Acrobot-v1",
         MakeOptions {
             max_episode_steps: Some(None),
+            ..Default::default()
         },
     )
     .unwrap();
@@ -105,6 +107,7 @@ fn truncation_and_termination_on_the_same_step_are_both_reported() {
         "CartPole-v1",
         MakeOptions {
             max_episode_steps: Some(Some(1)),
+            ..Default::default()
         },
     )
     .unwrap();

@@ -79,6 +79,15 @@ pub fn parse_action(line: &str, space: &Space) -> Result<Action> {
                 .collect::<Result<_>>()?,
         ),
     };
+    if let (Action::Continuous(a), Space::Box(b)) = (&action, space)
+        && a.len() != b.dim()
+    {
+        bail!(
+            "action has {} values, the action space {space} takes {}",
+            a.len(),
+            b.dim()
+        );
+    }
     if !space.contains(&action) {
         bail!("action {action} is outside the action space {space}");
     }
@@ -110,6 +119,7 @@ pub fn rollout(
     let spec = registry::spec(id)?;
     let options = MakeOptions {
         max_episode_steps: if time_limit { None } else { Some(None) },
+        ..Default::default()
     };
     let mut env = registry::make_with(id, options)?;
     let actions = read_actions(actions_file, env.action_space())?;

@@ -58,17 +58,41 @@ fn list_shows_every_id_with_spaces_and_limits() {
 #[test]
 fn rollout_from_state_reproduces_gymnasium_exactly() {
     let mut checked = 0;
-    for name in ["cartpole.json", "acrobot.json"] {
+    let mut mujoco_steps = 0;
+    for name in [
+        "cartpole.json",
+        "acrobot.json",
+        "inverted_pendulum.json",
+        "half_cheetah.json",
+    ] {
         let fx: EnvFixture = load_fixture(name);
+        let space = pbrl_envs::make(&fx.env_id).unwrap().action_space().clone();
         for run in fx.runs.iter().filter(|r| r.time_limit) {
             for ep in &run.episodes {
                 let Start::State { state } = &ep.start else {
                     continue;
                 };
                 let state: Vec<String> = state.iter().map(|x| format!("{x:?}")).collect();
-                let actions: Vec<String> = ep.actions.iter().map(|a| a.to_string()).collect();
-                // Two extra actions after the end: the command must stop at the episode's end.
-                let file = temp_file("actions.txt", &format!("{}\n1\n1\n", actions.join("\n")));
+                // The command refuses actions outside the space (the raw fixtures have some,
+                // which MuJoCo clamps): replay each episode up to its first such action.
+                let actions: Vec<String> = ep
+                    .actions
+                    .iter()
+                    .map(|a| a.to_line())
+                    .take_while(|l| pbrl_study::env_cmd::parse_action(l, &space).is_ok())
+                    .collect();
+                // After a complete episode, two extra valid actions: the command must stop at
+                // the episode's end.
+                let extra = match space {
+                    pbrl_envs::Space::Discrete(_) => "1".to_string(),
+                    _ => vec!["0"; space.flat_dim()].join(","),
+                };
+                let tail = if actions.len() == ep.actions.len() {
+                    format!("\n{extra}\n{extra}\n")
+                } else {
+                    "\n".to_string()
+                };
+                let file = temp_file("actions.txt", &format!("{}{tail}", actions.join("\n")));
                 let out = pbrl(&[
                     "env",
                     "rollout",
@@ -87,9 +111,12 @@ fn rollout_from_state_reproduces_gymnasium_exactly() {
                 let rows = lines(&out);
                 assert_eq!(
                     rows.len(),
-                    ep.actions.len() + 1,
+                    actions.len() + 1,
                     "one line per step after the reset"
                 );
+                if matches!(space, pbrl_envs::Space::Box(_)) {
+                    mujoco_steps += actions.len();
+                }
                 assert_bits_eq("reset obs", &floats(&rows[0]["obs"]), &ep.reset_obs);
                 for (t, row) in rows[1..].iter().enumerate() {
                     assert_bits_eq(&format!("step {t}"), &floats(&row["obs"]), &ep.obs[t]);
@@ -101,7 +128,55 @@ fn rollout_from_state_reproduces_gymnasium_exactly() {
             }
         }
     }
-    assert!(checked >= 20, "only {checked} episodes replayed");
+    assert!(checked >= 25, "only {checked} episodes replayed");
+    assert!(
+        mujoco_steps >= 20,
+        "only {mujoco_steps} MuJoCo steps replayed"
+    );
+}
+
+/// Loading HalfCheetah's model makes MuJoCo warn (a deprecated attribute): the warning must go
+/// to our log, not to a MUJOCO_LOG.TXT in the user's working directory.
+#[test]
+fn mujoco_warnings_do_not_write_a_log_file() {
+    let dir = std::env::temp_dir().join(format!("pbrl-cwd-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_pbrl"))
+        .args(["env", "list"])
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    assert!(
+        !dir.join("MUJOCO_LOG.TXT").exists(),
+        "MuJoCo wrote MUJOCO_LOG.TXT"
+    );
+}
+
+#[test]
+fn missing_model_directory_is_a_clear_error() {
+    let file = temp_file("hc.txt", "0,0,0,0,0,0\n");
+    let out = Command::new(env!("CARGO_BIN_EXE_pbrl"))
+        .args([
+            "env",
+            "rollout",
+            "--env",
+            "HalfCheetah-v4",
+            "--seed",
+            "1",
+            "--actions",
+            file.to_str().unwrap(),
+        ])
+        .env("PBRL_MUJOCO_ASSETS", "/nonexistent-assets")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("/nonexistent-assets/half_cheetah.xml does not exist"),
+        "{err}"
+    );
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
 }
 
 #[test]

@@ -1,0 +1,392 @@
+//! Gymnasium's MuJoCo v4 tasks on the real MuJoCo 3.17.0 engine (through `mujoco-rs`), following
+//! `gymnasium/envs/mujoco/mujoco_env.py` step for step:
+//!
+//! - step: `ctrl[:] = action`; `mj_step` × frame_skip; `mj_rnePostConstraint`; observation from
+//!   qpos/qvel;
+//! - reset: `mj_resetData`; qpos/qvel = initial + task noise; `mj_forward`.
+//!
+//! The model files are Gymnasium's own (fetched from its wheel by `cargo xtask setup`, found
+//! through `PBRL_MUJOCO_ASSETS`), or a user's file given to `make_with`.
+
+use crate::env::{Env, Info, Step};
+use crate::np_random::{NpRandom, entropy_seed};
+use crate::spaces::{Action, BoxSpace, DType, Space};
+use mujoco_rs::prelude::{MjData, MjModel};
+use std::path::{Path, PathBuf};
+use std::sync::Once;
+use thiserror::Error;
+
+#[derive(Debug, Error)]
+pub enum MujocoError {
+    #[error(
+        "no model directory: set PBRL_MUJOCO_ASSETS to a directory holding Gymnasium's {file}, \
+         or run `cargo xtask setup`"
+    )]
+    NoAssets { file: &'static str },
+    #[error(
+        "model file {path} does not exist (run `cargo xtask setup`, or fix PBRL_MUJOCO_ASSETS)"
+    )]
+    MissingModel { path: PathBuf },
+    #[error("cannot load MuJoCo model {path}: {message}")]
+    Load { path: PathBuf, message: String },
+    #[error(
+        "the loaded MuJoCo library is version {found}, pbrl needs {expected} (mujoco-rs 7.0.0)"
+    )]
+    Version { found: String, expected: String },
+    #[error("model {path} does not fit {id}: {problem}")]
+    Shape {
+        path: PathBuf,
+        id: &'static str,
+        problem: String,
+    },
+}
+
+/// The two tasks of the paper, with their Gymnasium v4 constants.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MujocoTask {
+    /// `InvertedPendulum-v4`: frame skip 2, +1 per step, terminates when the state is not
+    /// finite or |pole angle| > 0.2; reset noise uniform ±0.01 on qpos and qvel.
+    InvertedPendulum,
+    /// `HalfCheetah-v4`: frame skip 5, reward forward velocity − 0.1·Σa², never terminates;
+    /// reset noise uniform ±0.1 on qpos, 0.1·N(0, 1) on qvel; observation drops the root x.
+    HalfCheetah,
+}
+
+impl MujocoTask {
+    pub fn id(self) -> &'static str {
+        match self {
+            MujocoTask::InvertedPendulum => "InvertedPendulum-v4",
+            MujocoTask::HalfCheetah => "HalfCheetah-v4",
+        }
+    }
+
+    /// Gymnasium's model file name.
+    pub fn model_file(self) -> &'static str {
+        match self {
+            MujocoTask::InvertedPendulum => "inverted_pendulum.xml",
+            MujocoTask::HalfCheetah => "half_cheetah.xml",
+        }
+    }
+
+    fn frame_skip(self) -> usize {
+        match self {
+            MujocoTask::InvertedPendulum => 2,
+            MujocoTask::HalfCheetah => 5,
+        }
+    }
+
+    fn expected_dims(self) -> (usize, usize, usize) {
+        match self {
+            MujocoTask::InvertedPendulum => (2, 2, 1),
+            MujocoTask::HalfCheetah => (9, 9, 6),
+        }
+    }
+}
+
+/// The directory holding Gymnasium's model files: `PBRL_MUJOCO_ASSETS` at run time, else the
+/// one the build was configured with (`.cargo/config.toml`, filled by `cargo xtask setup`).
+pub fn assets_dir() -> Option<PathBuf> {
+    std::env::var_os("PBRL_MUJOCO_ASSETS")
+        .map(PathBuf::from)
+        .or_else(|| option_env!("PBRL_MUJOCO_ASSETS").map(PathBuf::from))
+}
+
+/// The default model file of `task`.
+pub fn default_model_path(task: MujocoTask) -> Result<PathBuf, MujocoError> {
+    let dir = assets_dir().ok_or(MujocoError::NoAssets {
+        file: task.model_file(),
+    })?;
+    Ok(dir.join(task.model_file()))
+}
+
+static LOGGING: Once = Once::new();
+
+/// Routes MuJoCo's warnings to the `log` crate (instead of a `MUJOCO_LOG.TXT` in the working
+/// directory) and checks the library version, once per process, before the first model load.
+fn init_mujoco() -> Result<(), MujocoError> {
+    LOGGING.call_once(|| {
+        // SAFETY: `Once` runs this before any model of this process is created, and every
+        // MuJoCo object here is created after `init_mujoco` returns.
+        #[allow(unsafe_code)]
+        unsafe {
+            mujoco_rs::prelude::install_logging_hook()
+        };
+    });
+    // SAFETY: `mj_version` is a pure query of the loaded library.
+    #[allow(unsafe_code)]
+    let found = unsafe { mujoco_rs::mujoco_c::mj_version() } as u32;
+    let expected = mujoco_rs::mujoco_c::mjVERSION_HEADER;
+    if found != expected {
+        let v = |n: u32| format!("{}.{}.{}", n / 1000, (n / 10) % 100, n % 10);
+        return Err(MujocoError::Version {
+            found: v(found),
+            expected: v(expected),
+        });
+    }
+    Ok(())
+}
+
+/// One MuJoCo task with Gymnasium's `MujocoEnv` semantics.
+pub struct MujocoEnv {
+    task: MujocoTask,
+    data: MjData<Box<MjModel>>,
+    frame_skip: usize,
+    /// `model.opt.timestep * frame_skip`.
+    dt: f64,
+    init_qpos: Vec<f64>,
+    init_qvel: Vec<f64>,
+    nq: usize,
+    nv: usize,
+    nu: usize,
+    rng: Option<NpRandom>,
+    observation_space: Space,
+    action_space: Space,
+}
+
+impl std::fmt::Debug for MujocoEnv {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("MujocoEnv")
+            .field("task", &self.task)
+            .field("qpos", &self.data.qpos())
+            .field("qvel", &self.data.qvel())
+            .finish_non_exhaustive()
+    }
+}
+
+impl MujocoEnv {
+    /// Loads `task` from Gymnasium's model file.
+    pub fn new(task: MujocoTask) -> Result<Self, MujocoError> {
+        Self::from_model_file(task, &default_model_path(task)?)
+    }
+
+    /// Loads `task` from a model file of the user's (it must have the task's joints and actuators).
+    pub fn from_model_file(task: MujocoTask, path: &Path) -> Result<Self, MujocoError> {
+        init_mujoco()?;
+        if !path.exists() {
+            return Err(MujocoError::MissingModel {
+                path: path.to_path_buf(),
+            });
+        }
+        let model = MjModel::from_xml(path).map_err(|e| MujocoError::Load {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        let (nq, nv, nu) = (
+            model.ffi().nq as usize,
+            model.ffi().nv as usize,
+            model.ffi().nu as usize,
+        );
+        if (nq, nv, nu) != task.expected_dims() {
+            return Err(MujocoError::Shape {
+                path: path.to_path_buf(),
+                id: task.id(),
+                problem: format!(
+                    "(nq, nv, nu) = {:?}, expected {:?}",
+                    (nq, nv, nu),
+                    task.expected_dims()
+                ),
+            });
+        }
+        let timestep = model.ffi().opt.timestep;
+        let ctrlrange: Vec<[f64; 2]> = model.actuator_ctrlrange().to_vec();
+        let data = MjData::new(Box::new(model));
+        let init_qpos = data.qpos().to_vec();
+        let init_qvel = data.qvel().to_vec();
+        let frame_skip = task.frame_skip();
+        let obs_dim = match task {
+            MujocoTask::InvertedPendulum => nq + nv,
+            MujocoTask::HalfCheetah => nq - 1 + nv,
+        };
+        let inf = f64::INFINITY;
+        Ok(MujocoEnv {
+            task,
+            data,
+            frame_skip,
+            dt: timestep * frame_skip as f64,
+            init_qpos,
+            init_qvel,
+            nq,
+            nv,
+            nu,
+            rng: None,
+            observation_space: Space::Box(BoxSpace::uniform(-inf, inf, obs_dim, DType::Float64)),
+            // `_set_action_space`: the actuators' ctrlrange, as float32.
+            action_space: Space::Box(BoxSpace::new(
+                ctrlrange.iter().map(|r| r[0]).collect(),
+                ctrlrange.iter().map(|r| r[1]).collect(),
+                DType::Float32,
+            )),
+        })
+    }
+
+    pub fn task(&self) -> MujocoTask {
+        self.task
+    }
+
+    /// `model.opt.timestep * frame_skip`: simulated seconds per environment step.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    pub fn frame_skip(&self) -> usize {
+        self.frame_skip
+    }
+
+    /// Exactly the simulator calls of one environment step (`ctrl[:] = ctrl`, `mj_step` ×
+    /// frame_skip, `mj_rnePostConstraint`) and nothing else: the reference for measuring the
+    /// environment's own overhead.
+    pub fn simulate(&mut self, ctrl: &[f64]) {
+        self.do_simulation(ctrl);
+    }
+
+    /// One `mj_step` with the current controls.
+    pub fn raw_mj_step(&mut self) {
+        self.data.step();
+    }
+
+    fn obs(&self) -> Vec<f64> {
+        let skip = match self.task {
+            MujocoTask::InvertedPendulum => 0,
+            MujocoTask::HalfCheetah => 1,
+        };
+        let mut obs = Vec::with_capacity(self.nq - skip + self.nv);
+        obs.extend_from_slice(&self.data.qpos()[skip..]);
+        obs.extend_from_slice(self.data.qvel());
+        obs
+    }
+
+    /// `set_state(qpos, qvel)`: writes the state, then `mj_forward`.
+    fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) {
+        self.data.qpos_mut().copy_from_slice(qpos);
+        self.data.qvel_mut().copy_from_slice(qvel);
+        self.data.forward();
+    }
+
+    /// `do_simulation(ctrl, frame_skip)` then `mj_rnePostConstraint`.
+    fn do_simulation(&mut self, ctrl: &[f64]) {
+        self.data.ctrl_mut().copy_from_slice(ctrl);
+        for _ in 0..self.frame_skip {
+            self.data.step();
+        }
+        self.data.rne_post_constraint();
+    }
+}
+
+impl Env for MujocoEnv {
+    fn id(&self) -> &str {
+        self.task.id()
+    }
+    fn observation_space(&self) -> &Space {
+        &self.observation_space
+    }
+    fn action_space(&self) -> &Space {
+        &self.action_space
+    }
+
+    fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info) {
+        let mut rng = match (seed, self.rng.take()) {
+            (Some(s), _) => NpRandom::from_seed(s),
+            (None, Some(r)) => r,
+            (None, None) => NpRandom::from_seed(entropy_seed()),
+        };
+        self.data.reset();
+        let (qpos, qvel): (Vec<f64>, Vec<f64>) = match self.task {
+            MujocoTask::InvertedPendulum => {
+                let dq = rng.uniform_n(-0.01, 0.01, self.nq);
+                let dv = rng.uniform_n(-0.01, 0.01, self.nv);
+                (
+                    self.init_qpos.iter().zip(&dq).map(|(a, b)| a + b).collect(),
+                    self.init_qvel.iter().zip(&dv).map(|(a, b)| a + b).collect(),
+                )
+            }
+            MujocoTask::HalfCheetah => {
+                let scale = 0.1;
+                let dq = rng.uniform_n(-scale, scale, self.nq);
+                let dv: Vec<f64> = (0..self.nv).map(|_| rng.standard_normal()).collect();
+                (
+                    self.init_qpos.iter().zip(&dq).map(|(a, b)| a + b).collect(),
+                    self.init_qvel
+                        .iter()
+                        .zip(&dv)
+                        .map(|(a, b)| a + scale * b)
+                        .collect(),
+                )
+            }
+        };
+        self.rng = Some(rng);
+        self.set_state(&qpos, &qvel);
+        (self.obs(), Info::new())
+    }
+
+    fn step(&mut self, action: &Action) -> Step {
+        let a = match action {
+            Action::Continuous(a) if a.len() == self.nu => a,
+            other => panic!(
+                "{}: action {other} does not have the action space's shape ({},)",
+                self.task.id(),
+                self.nu
+            ),
+        };
+        match self.task {
+            MujocoTask::InvertedPendulum => {
+                self.do_simulation(a);
+                let obs = self.obs();
+                let terminated = !obs.iter().all(|x| x.is_finite()) || obs[1].abs() > 0.2;
+                Step {
+                    obs,
+                    reward: 1.0,
+                    terminated,
+                    truncated: false,
+                    info: Info::new(),
+                }
+            }
+            MujocoTask::HalfCheetah => {
+                let x_before = self.data.qpos()[0];
+                self.do_simulation(a);
+                let x_after = self.data.qpos()[0];
+                let x_velocity = (x_after - x_before) / self.dt;
+                // `0.1 * np.sum(np.square(action))` on a float32 action is float32 arithmetic
+                // (NumPy 2's promotion rules), summed left to right (NumPy, for n < 8).
+                let squares = a.iter().map(|&x| {
+                    let x = x as f32;
+                    x * x
+                });
+                let ctrl_cost = f64::from(0.1f32 * squares.fold(0.0f32, |s, x| s + x));
+                let forward_reward = 1.0 * x_velocity;
+                let mut info = Info::new();
+                info.insert("x_position", x_after);
+                info.insert("x_velocity", x_velocity);
+                info.insert("reward_run", forward_reward);
+                info.insert("reward_ctrl", -ctrl_cost);
+                Step {
+                    obs: self.obs(),
+                    reward: forward_reward - ctrl_cost,
+                    terminated: false,
+                    truncated: false,
+                    info,
+                }
+            }
+        }
+    }
+
+    fn state_dim(&self) -> usize {
+        self.nq + self.nv
+    }
+    fn state(&self) -> Vec<f64> {
+        let mut s = self.data.qpos().to_vec();
+        s.extend_from_slice(self.data.qvel());
+        s
+    }
+    fn reset_to_state(&mut self, state: &[f64]) -> Vec<f64> {
+        assert_eq!(
+            state.len(),
+            self.nq + self.nv,
+            "{} state is qpos ⊕ qvel",
+            self.task.id()
+        );
+        self.data.reset();
+        let (qpos, qvel) = state.split_at(self.nq);
+        self.set_state(qpos, qvel);
+        self.obs()
+    }
+}

@@ -1,0 +1,348 @@
+//! Gymnasium's wrappers used by the paper's MuJoCo runs (and CleanRL's continuous PPO), with
+//! Gymnasium 1.4.0's numerics: `ClipAction`, `NormalizeObservation`, observation clipping,
+//! `NormalizeReward`, reward clipping. The parity tests replay Gymnasium's own wrapper stack.
+//!
+//! A wrapper's `reset_to_state` behaves as its `reset` does (normalisers see the first
+//! observation), so an episode started from an explicit state is wrapped like any other.
+
+use crate::env::{Env, Info, Step};
+use crate::spaces::{Action, BoxSpace, DType, Space};
+
+/// `gymnasium.wrappers.utils.RunningMeanStd` fed one sample at a time (Chan et al.'s parallel
+/// update with a batch of one), in Gymnasium's operation order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunningMeanStd {
+    pub mean: Vec<f64>,
+    pub var: Vec<f64>,
+    pub count: f64,
+    /// The NumPy dtype of `mean` and `var`. Gymnasium's `NormalizeObservation` creates them as
+    /// float32; the first update turns them into float64 (mixed with float64 observations), but
+    /// computes `var * count` of that first update in float32.
+    dtype: DType,
+}
+
+impl RunningMeanStd {
+    /// Mean 0, variance 1, count `epsilon` (Gymnasium: 1e-4).
+    pub fn new(dim: usize, epsilon: f64) -> Self {
+        Self::with_dtype(dim, epsilon, DType::Float64)
+    }
+
+    /// Statistics whose arrays start in `dtype` (NumPy promotion is reproduced).
+    pub fn with_dtype(dim: usize, epsilon: f64, dtype: DType) -> Self {
+        RunningMeanStd {
+            mean: vec![0.0; dim],
+            var: vec![1.0; dim],
+            count: epsilon,
+            dtype,
+        }
+    }
+
+    /// `update(np.array([x]))`: batch mean `x`, batch variance 0, batch count 1.
+    pub fn update(&mut self, x: &[f64]) {
+        let tot_count = self.count + 1.0;
+        for ((m, v), &xi) in self.mean.iter_mut().zip(&mut self.var).zip(x) {
+            let delta = xi - *m;
+            let new_mean = *m + delta * 1.0 / tot_count;
+            let m_a = match self.dtype {
+                // float32 array × Python float stays float32 (NumPy 2, NEP 50).
+                DType::Float32 => f64::from(*v as f32 * self.count as f32),
+                DType::Float64 => *v * self.count,
+            };
+            let m_b = 0.0 * 1.0;
+            let m2 = m_a + m_b + delta * delta * self.count * 1.0 / tot_count;
+            *m = new_mean;
+            *v = m2 / tot_count;
+        }
+        self.count = tot_count;
+        self.dtype = DType::Float64;
+    }
+}
+
+/// `np.clip(x, low, high)`: unlike `f64::clamp` it never panics, and a NaN stays NaN (where
+/// `f64::max` would replace it by a bound).
+pub fn np_clip(x: f64, low: f64, high: f64) -> f64 {
+    if x < low {
+        low
+    } else if x > high {
+        high
+    } else {
+        x
+    }
+}
+
+/// Forwards every `Env` method but the ones a wrapper overrides.
+macro_rules! forward_env {
+    () => {
+        fn id(&self) -> &str {
+            self.env.id()
+        }
+        fn state_dim(&self) -> usize {
+            self.env.state_dim()
+        }
+        fn state(&self) -> Vec<f64> {
+            self.env.state()
+        }
+        fn max_episode_steps(&self) -> Option<usize> {
+            self.env.max_episode_steps()
+        }
+    };
+}
+
+/// `ClipAction`: clips a continuous action to the action space's bounds before the inner env.
+#[derive(Debug, Clone)]
+pub struct ClipAction<E> {
+    env: E,
+}
+
+impl<E: Env> ClipAction<E> {
+    pub fn new(env: E) -> Self {
+        ClipAction { env }
+    }
+}
+
+impl<E: Env> Env for ClipAction<E> {
+    forward_env!();
+    fn observation_space(&self) -> &Space {
+        self.env.observation_space()
+    }
+    fn action_space(&self) -> &Space {
+        self.env.action_space()
+    }
+    fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info) {
+        self.env.reset(seed)
+    }
+    fn reset_to_state(&mut self, state: &[f64]) -> Vec<f64> {
+        self.env.reset_to_state(state)
+    }
+    fn step(&mut self, action: &Action) -> Step {
+        match (action, self.env.action_space()) {
+            (Action::Continuous(a), Space::Box(b)) => {
+                let clipped = a
+                    .iter()
+                    .zip(b.low.iter().zip(&b.high))
+                    .map(|(&x, (&lo, &hi))| np_clip(x, lo, hi))
+                    .collect();
+                self.env.step(&Action::Continuous(clipped))
+            }
+            _ => self.env.step(action),
+        }
+    }
+}
+
+/// `NormalizeObservation`: `float32((obs − mean) / sqrt(var + ε))` with running statistics
+/// updated on every observation (resets included) unless frozen.
+#[derive(Debug, Clone)]
+pub struct NormalizeObservation<E> {
+    env: E,
+    rms: RunningMeanStd,
+    epsilon: f64,
+    update: bool,
+    observation_space: Space,
+}
+
+impl<E: Env> NormalizeObservation<E> {
+    /// Gymnasium's defaults: ε = 1e-8, initial count 1e-4.
+    pub fn new(env: E) -> Self {
+        let dim = env.observation_space().flat_dim();
+        NormalizeObservation {
+            env,
+            rms: RunningMeanStd::with_dtype(dim, 1e-4, DType::Float32),
+            epsilon: 1e-8,
+            update: true,
+            observation_space: Space::Box(BoxSpace::uniform(
+                f64::NEG_INFINITY,
+                f64::INFINITY,
+                dim,
+                DType::Float32,
+            )),
+        }
+    }
+
+    /// Freezes (`false`) or resumes (`true`) the running statistics (`update_running_mean`).
+    pub fn set_update(&mut self, update: bool) {
+        self.update = update;
+    }
+
+    pub fn rms(&self) -> &RunningMeanStd {
+        &self.rms
+    }
+
+    /// Replaces the statistics, e.g. with those of the agent's training environment.
+    pub fn set_rms(&mut self, rms: RunningMeanStd) {
+        self.rms = rms;
+    }
+
+    fn normalize(&mut self, obs: Vec<f64>) -> Vec<f64> {
+        if self.update {
+            self.rms.update(&obs);
+        }
+        obs.iter()
+            .zip(self.rms.mean.iter().zip(&self.rms.var))
+            .map(|(&x, (&m, &v))| ((x - m) / (v + self.epsilon).sqrt()) as f32 as f64)
+            .collect()
+    }
+}
+
+impl<E: Env> Env for NormalizeObservation<E> {
+    forward_env!();
+    fn observation_space(&self) -> &Space {
+        &self.observation_space
+    }
+    fn action_space(&self) -> &Space {
+        self.env.action_space()
+    }
+    fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info) {
+        let (obs, info) = self.env.reset(seed);
+        (self.normalize(obs), info)
+    }
+    fn reset_to_state(&mut self, state: &[f64]) -> Vec<f64> {
+        let obs = self.env.reset_to_state(state);
+        self.normalize(obs)
+    }
+    fn step(&mut self, action: &Action) -> Step {
+        let mut s = self.env.step(action);
+        s.obs = self.normalize(std::mem::take(&mut s.obs));
+        s
+    }
+}
+
+/// `TransformObservation(env, lambda o: np.clip(o, low, high))`.
+#[derive(Debug, Clone)]
+pub struct ClipObservation<E> {
+    env: E,
+    low: f64,
+    high: f64,
+}
+
+impl<E: Env> ClipObservation<E> {
+    pub fn new(env: E, low: f64, high: f64) -> Self {
+        assert!(low <= high, "ClipObservation: low {low} > high {high}");
+        ClipObservation { env, low, high }
+    }
+
+    fn clip(&self, obs: Vec<f64>) -> Vec<f64> {
+        obs.into_iter()
+            .map(|x| np_clip(x, self.low, self.high))
+            .collect()
+    }
+}
+
+impl<E: Env> Env for ClipObservation<E> {
+    forward_env!();
+    fn observation_space(&self) -> &Space {
+        self.env.observation_space()
+    }
+    fn action_space(&self) -> &Space {
+        self.env.action_space()
+    }
+    fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info) {
+        let (obs, info) = self.env.reset(seed);
+        (self.clip(obs), info)
+    }
+    fn reset_to_state(&mut self, state: &[f64]) -> Vec<f64> {
+        let obs = self.env.reset_to_state(state);
+        self.clip(obs)
+    }
+    fn step(&mut self, action: &Action) -> Step {
+        let mut s = self.env.step(action);
+        s.obs = self.clip(std::mem::take(&mut s.obs));
+        s
+    }
+}
+
+/// `ClipReward(env, min_reward, max_reward)`.
+#[derive(Debug, Clone)]
+pub struct ClipReward<E> {
+    env: E,
+    low: f64,
+    high: f64,
+}
+
+impl<E: Env> ClipReward<E> {
+    pub fn new(env: E, low: f64, high: f64) -> Self {
+        assert!(low <= high, "ClipReward: low {low} > high {high}");
+        ClipReward { env, low, high }
+    }
+}
+
+impl<E: Env> Env for ClipReward<E> {
+    forward_env!();
+    fn observation_space(&self) -> &Space {
+        self.env.observation_space()
+    }
+    fn action_space(&self) -> &Space {
+        self.env.action_space()
+    }
+    fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info) {
+        self.env.reset(seed)
+    }
+    fn reset_to_state(&mut self, state: &[f64]) -> Vec<f64> {
+        self.env.reset_to_state(state)
+    }
+    fn step(&mut self, action: &Action) -> Step {
+        let mut s = self.env.step(action);
+        s.reward = np_clip(s.reward, self.low, self.high);
+        s
+    }
+}
+
+/// `NormalizeReward` (Gymnasium 1.4.0): divides each reward by the running standard deviation of
+/// a discounted sum of rewards, `d ← d·γ·(1 − terminated) + r`. As in Gymnasium, `d` survives
+/// truncations and resets; only a termination zeroes its past.
+#[derive(Debug, Clone)]
+pub struct NormalizeReward<E> {
+    env: E,
+    rms: RunningMeanStd,
+    discounted: f64,
+    gamma: f64,
+    epsilon: f64,
+    update: bool,
+}
+
+impl<E: Env> NormalizeReward<E> {
+    /// ε = 1e-8 as Gymnasium's default; γ as the learner's discount.
+    pub fn new(env: E, gamma: f64) -> Self {
+        assert!(
+            (0.0..=1.0).contains(&gamma),
+            "NormalizeReward: gamma {gamma} outside [0, 1]"
+        );
+        NormalizeReward {
+            env,
+            rms: RunningMeanStd::new(1, 1e-4),
+            discounted: 0.0,
+            gamma,
+            epsilon: 1e-8,
+            update: true,
+        }
+    }
+
+    pub fn set_update(&mut self, update: bool) {
+        self.update = update;
+    }
+}
+
+impl<E: Env> Env for NormalizeReward<E> {
+    forward_env!();
+    fn observation_space(&self) -> &Space {
+        self.env.observation_space()
+    }
+    fn action_space(&self) -> &Space {
+        self.env.action_space()
+    }
+    fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info) {
+        self.env.reset(seed)
+    }
+    fn reset_to_state(&mut self, state: &[f64]) -> Vec<f64> {
+        self.env.reset_to_state(state)
+    }
+    fn step(&mut self, action: &Action) -> Step {
+        let mut s = self.env.step(action);
+        let keep = if s.terminated { 0.0 } else { 1.0 };
+        self.discounted = self.discounted * self.gamma * keep + s.reward;
+        if self.update {
+            self.rms.update(&[self.discounted]);
+        }
+        s.reward /= (self.rms.var[0] + self.epsilon).sqrt();
+        s
+    }
+}

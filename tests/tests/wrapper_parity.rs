@@ -1,0 +1,84 @@
+//! Gymnasium's wrapper stacks (the paper's and CleanRL's continuous-PPO one) against Gymnasium
+//! 1.4.0 over long action sequences crossing many episode ends: normalised observations and
+//! rewards bit for bit.
+
+use pbrl_envs::wrappers::{
+    ClipAction, ClipObservation, ClipReward, NormalizeObservation, NormalizeReward,
+};
+use pbrl_envs::{Action, Env, make};
+use pbrl_tests::{WrapperFixture, assert_bits_eq, load_fixture};
+
+fn pair(v: &serde_json::Value) -> (f64, f64) {
+    (v[0].as_f64().unwrap(), v[1].as_f64().unwrap())
+}
+
+fn build(fx: &WrapperFixture) -> Box<dyn Env> {
+    let mut env = make(&fx.env_id).unwrap();
+    for (name, arg) in &fx.stack {
+        env = match name.as_str() {
+            "clip_action" => Box::new(ClipAction::new(env)),
+            "normalize_observation" => Box::new(NormalizeObservation::new(env)),
+            "clip_observation" => {
+                let (lo, hi) = pair(arg);
+                Box::new(ClipObservation::new(env, lo, hi))
+            }
+            "normalize_reward" => Box::new(NormalizeReward::new(env, arg.as_f64().unwrap())),
+            "clip_reward" => {
+                let (lo, hi) = pair(arg);
+                Box::new(ClipReward::new(env, lo, hi))
+            }
+            other => panic!("unknown wrapper {other}"),
+        };
+    }
+    env
+}
+
+fn replay(name: &str) {
+    let fx: WrapperFixture = load_fixture(name);
+    let mut env = build(&fx);
+    let mut k = 0;
+    let obs = env.reset_to_state(&fx.starts[k]);
+    assert_bits_eq("first reset obs", &obs, &fx.reset_obs[k]);
+    let mut clipped_actions = 0;
+    for (t, a) in fx.actions.iter().enumerate() {
+        if let pbrl_envs::Space::Box(b) = env.action_space() {
+            clipped_actions += usize::from(!b.contains(a));
+        }
+        let s = env.step(&Action::Continuous(a.clone()));
+        let at = format!("{name} step {t}");
+        assert_bits_eq(&format!("{at} obs"), &s.obs, &fx.obs[t]);
+        assert_eq!(
+            s.reward.to_bits(),
+            fx.rewards[t].to_bits(),
+            "{at} reward {} vs {}",
+            s.reward,
+            fx.rewards[t]
+        );
+        assert_eq!(s.terminated, fx.terminated[t], "{at} terminated");
+        assert_eq!(s.truncated, fx.truncated[t], "{at} truncated");
+        if s.done() {
+            k += 1;
+            let obs = env.reset_to_state(&fx.starts[k]);
+            assert_bits_eq(&format!("{at} reset obs"), &obs, &fx.reset_obs[k]);
+        }
+    }
+    assert!(
+        fx.actions.len() >= 2000 && k >= 2,
+        "{name}: {} steps, {k} resets",
+        fx.actions.len()
+    );
+    assert!(
+        clipped_actions > 50,
+        "{name}: only {clipped_actions} out-of-bounds actions"
+    );
+}
+
+#[test]
+fn cleanrl_stack_on_half_cheetah_matches_gymnasium() {
+    replay("wrappers_half_cheetah.json");
+}
+
+#[test]
+fn paper_stack_on_inverted_pendulum_matches_gymnasium() {
+    replay("wrappers_inverted_pendulum.json");
+}
