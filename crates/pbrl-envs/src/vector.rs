@@ -20,6 +20,9 @@ pub struct VecStep {
     pub truncated: Vec<bool>,
     /// `infos["final_observation"]`: the last observation of an episode that ended this step.
     pub final_obs: Vec<Option<Vec<f64>>>,
+    /// `infos["final_info"]`: the info of the step that ended an episode.
+    pub final_info: Vec<Option<Info>>,
+    /// The step's info, or the reset's for an environment whose episode ended.
     pub infos: Vec<Info>,
 }
 
@@ -78,21 +81,23 @@ impl<E: Env> SyncVectorEnv<E> {
             terminated: Vec::with_capacity(n),
             truncated: Vec::with_capacity(n),
             final_obs: Vec::with_capacity(n),
+            final_info: Vec::with_capacity(n),
             infos: Vec::with_capacity(n),
         };
         for (env, action) in self.envs.iter_mut().zip(actions) {
             let step = env.step(action);
-            let (obs, final_obs, info) = if step.done() {
+            let (obs, final_obs, final_info, info) = if step.done() {
                 let (obs, info) = env.reset(None);
-                (obs, Some(step.obs), info)
+                (obs, Some(step.obs), Some(step.info), info)
             } else {
-                (step.obs, None, step.info)
+                (step.obs, None, None, step.info)
             };
             out.obs.push(obs);
             out.rewards.push(step.reward);
             out.terminated.push(step.terminated);
             out.truncated.push(step.truncated);
             out.final_obs.push(final_obs);
+            out.final_info.push(final_info);
             out.infos.push(info);
         }
         out

@@ -346,3 +346,53 @@ impl<E: Env> Env for NormalizeReward<E> {
         s
     }
 }
+
+/// `RecordEpisodeStatistics`: adds `episode_return` and `episode_length` to the info of the step
+/// that ends an episode (Gymnasium's `info["episode"]["r"]` and `["l"]`), summing the rewards
+/// of the environment it wraps, whatever the wrappers above it do to the reward.
+#[derive(Debug, Clone)]
+pub struct RecordEpisodeStatistics<E> {
+    env: E,
+    episode_return: f64,
+    episode_length: usize,
+}
+
+impl<E: Env> RecordEpisodeStatistics<E> {
+    pub fn new(env: E) -> Self {
+        RecordEpisodeStatistics {
+            env,
+            episode_return: 0.0,
+            episode_length: 0,
+        }
+    }
+}
+
+impl<E: Env> Env for RecordEpisodeStatistics<E> {
+    forward_env!();
+    fn observation_space(&self) -> &Space {
+        self.env.observation_space()
+    }
+    fn action_space(&self) -> &Space {
+        self.env.action_space()
+    }
+    fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info) {
+        self.episode_return = 0.0;
+        self.episode_length = 0;
+        self.env.reset(seed)
+    }
+    fn reset_to_state(&mut self, state: &[f64]) -> Vec<f64> {
+        self.episode_return = 0.0;
+        self.episode_length = 0;
+        self.env.reset_to_state(state)
+    }
+    fn step(&mut self, action: &Action) -> Step {
+        let mut s = self.env.step(action);
+        self.episode_return += s.reward;
+        self.episode_length += 1;
+        if s.done() {
+            s.info.insert("episode_return", self.episode_return);
+            s.info.insert("episode_length", self.episode_length as f64);
+        }
+        s
+    }
+}

@@ -1,0 +1,22 @@
+//! The Burn pieces every pbrl learner shares, each in one place:
+//!
+//! - [`backend`]: which Burn backend runs the networks (chosen by cargo feature and name, here
+//!   and nowhere else), and what a run records about it.
+//! - [`mlp`]: an MLP built from a serialisable [`mlp::MlpConfig`], tanh or ReLU, with
+//!   orthogonal initialisation ([`init`]).
+//! - [`tanh`]: a vectorised tanh with its gradient (Burn's CPU backends evaluate tanh through libm
+//!   one element at a time and recompute it in the backward pass).
+//! - [`clip`]: gradient clipping by the global norm over all parameters (torch's
+//!   `clip_grad_norm_`; Burn's own clipping is per tensor).
+//! - [`optim`]: Adam with ε = 1e-5 and linear learning-rate annealing (CleanRL's).
+
+pub mod backend;
+pub mod clip;
+pub mod init;
+pub mod mlp;
+pub mod optim;
+pub mod tanh;
+
+pub use backend::{BackendInfo, select_device};
+pub use clip::clip_grad_norm;
+pub use mlp::{Activation, Mlp, MlpConfig};

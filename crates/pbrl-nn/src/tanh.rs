@@ -1,0 +1,110 @@
+//! A vectorised tanh with its gradient, used by every network of the project.
+//!
+//! Written by hand because Burn's CPU backends evaluate `tanh` element by element through libm
+//! (≈ 15 ns each) and evaluate it again in the backward pass, which is about half of a PPO
+//! gradient step (`../shared/docs/stack-notes.md`). Here the value is a rational approximation
+//! (Eigen's `ptanh_float`, odd degree-13 numerator over even degree-6 denominator, accurate to a
+//! few float32 ulp) evaluated on the host in a loop the compiler vectorises, and the gradient
+//! `1 − tanh²` is attached without recomputation:
+//!
+//! `y = t + (x − detach(x)) · g`, with `t = tanh(x)` and `g = 1 − t²` both constants.
+//!
+//! Forward, `x − detach(x)` is exactly 0 for finite `x`, so `y = t`; backward, `dy/dx = g`.
+//! On a GPU backend tensors do not live in host memory and Burn's own tanh is used.
+
+use burn::tensor::{Tensor, TensorData};
+
+const CLAMP: f32 = 7.905_311;
+#[allow(clippy::excessive_precision)] // Eigen's coefficients as published
+const ALPHA: [f32; 7] = [
+    4.893_524_6e-3,
+    6.372_619_3e-4,
+    1.485_722_4e-5,
+    5.122_297e-8,
+    -8.604_671_5e-11,
+    2.000_187_9e-13,
+    -2.760_768_5e-16,
+];
+const BETA: [f32; 4] = [4.893_525e-3, 2.268_434_6e-3, 1.185_347_1e-4, 1.198_258_4e-6];
+
+/// tanh of one float32 by the rational approximation (|error| < 1e-6 everywhere).
+#[inline(always)]
+pub fn tanh_f32(x: f32) -> f32 {
+    let x = x.clamp(-CLAMP, CLAMP);
+    let x2 = x * x;
+    let p = x2.mul_add(ALPHA[6], ALPHA[5]);
+    let p = x2.mul_add(p, ALPHA[4]);
+    let p = x2.mul_add(p, ALPHA[3]);
+    let p = x2.mul_add(p, ALPHA[2]);
+    let p = x2.mul_add(p, ALPHA[1]);
+    let p = x2.mul_add(p, ALPHA[0]);
+    let q = x2.mul_add(BETA[3], BETA[2]);
+    let q = x2.mul_add(q, BETA[1]);
+    let q = x2.mul_add(q, BETA[0]);
+    if x.abs() < 4e-4 {
+        x
+    } else {
+        (x * p / q).clamp(-1.0, 1.0)
+    }
+}
+
+/// `tanh` and `1 − tanh²` of every element, in two vectors.
+pub fn tanh_and_grad(xs: &[f32]) -> (Vec<f32>, Vec<f32>) {
+    let t: Vec<f32> = xs.iter().map(|&x| tanh_f32(x)).collect();
+    let g: Vec<f32> = t.iter().map(|&v| 1.0 - v * v).collect();
+    (t, g)
+}
+
+/// Element-wise tanh with its gradient (see the module documentation).
+pub fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    if !crate::backend::host_backend() {
+        return x.tanh();
+    }
+    let device = x.device();
+    let shape = x.shape();
+    let values = x
+        .to_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .expect("float tensor");
+    let (t, g) = tanh_and_grad(&values);
+    let t = Tensor::<D>::from_data(TensorData::new(t, shape.clone()), &device);
+    if !x.is_tracked() {
+        return t;
+    }
+    let g = Tensor::<D>::from_data(TensorData::new(g, shape), &device);
+    t + (x.clone() - x.detach()) * g
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn accurate_to_one_millionth_everywhere() {
+        let mut worst = 0f64;
+        let mut x = -12.0f64;
+        while x <= 12.0 {
+            let e = (f64::from(tanh_f32(x as f32)) - (x as f32 as f64).tanh()).abs();
+            worst = worst.max(e);
+            x += 1.0 / 4096.0;
+        }
+        assert!(worst < 1e-6, "max |error| {worst}");
+        assert_eq!(tanh_f32(0.0), 0.0);
+        assert_eq!(tanh_f32(1e-5), 1e-5);
+        assert!(tanh_f32(f32::MAX) <= 1.0 && tanh_f32(-f32::MAX) >= -1.0);
+    }
+
+    #[test]
+    fn odd_bounded_and_monotone_to_within_its_error() {
+        let mut prev = -1.0f32;
+        for i in -4000..=4000 {
+            let x = i as f32 / 400.0;
+            let y = tanh_f32(x);
+            assert_eq!(tanh_f32(-x), -y);
+            assert!((-1.0..=1.0).contains(&y));
+            assert!(y >= prev - 1e-6, "decreases at {x}: {prev} -> {y}");
+            prev = y;
+        }
+    }
+}

@@ -1,0 +1,191 @@
+//! The shared network pieces against direct computations.
+
+use burn::module::Module;
+use burn::optim::GradientsParams;
+use burn::tensor::{Tensor, TensorData};
+use pbrl_nn::{Activation, MlpConfig, clip_grad_norm, init, select_device};
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+
+fn vec2(t: Tensor<2>) -> Vec<f32> {
+    t.into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .unwrap()
+}
+
+#[test]
+fn orthogonal_init_has_orthonormal_rows_or_columns_scaled_by_the_gain() {
+    let mut rng = StdRng::seed_from_u64(0);
+    for &(rows, cols, gain) in &[
+        (64usize, 17usize, 2f64.sqrt()),
+        (6, 64, 0.01),
+        (128, 128, 1.0),
+    ] {
+        let w = init::orthogonal(rows, cols, gain, &mut rng);
+        let at = |r: usize, c: usize| f64::from(w[r * cols + c]);
+        // Gram matrix of the shorter side.
+        let (n, dot): (usize, Box<dyn Fn(usize, usize) -> f64>) = if rows <= cols {
+            (
+                rows,
+                Box::new(|i, j| (0..cols).map(|c| at(i, c) * at(j, c)).sum()),
+            )
+        } else {
+            (
+                cols,
+                Box::new(|i, j| (0..rows).map(|r| at(r, i) * at(r, j)).sum()),
+            )
+        };
+        for i in 0..n {
+            for j in 0..n {
+                let want = if i == j { gain * gain } else { 0.0 };
+                assert!(
+                    (dot(i, j) - want).abs() < 1e-5 * gain * gain.max(1.0),
+                    "{rows}x{cols} ({i},{j}) {}",
+                    dot(i, j)
+                );
+            }
+        }
+    }
+    // Seeded: same seed, same matrix.
+    let a = init::orthogonal(8, 4, 1.0, &mut StdRng::seed_from_u64(3));
+    let b = init::orthogonal(8, 4, 1.0, &mut StdRng::seed_from_u64(3));
+    assert_eq!(a, b);
+}
+
+#[test]
+fn mlp_layers_get_the_configured_gains_and_zero_biases() {
+    let (device, _) = select_device(None).unwrap();
+    let cfg = MlpConfig::new(vec![5, 16, 3]).with_output_gain(0.01);
+    let mlp = cfg.init(&device, &mut StdRng::seed_from_u64(1));
+    // Row layout: weight [in, out]; orthonormal columns (out ≤ in? no: 16 > 5) — check norms.
+    let w0 = vec2(mlp.layers[0].weight.val()); // [5, 16]: torch [16, 5] with orthonormal columns
+    let col_norm: f64 = (0..16).map(|o| f64::from(w0[o]).powi(2)).sum();
+    assert!((col_norm - 2.0).abs() < 1e-4, "{col_norm}");
+    let w1 = vec2(mlp.layers[1].weight.val()); // [16, 3]: torch [3, 16], orthonormal rows × 0.01
+    let row_norm: f64 = (0..16).map(|i| f64::from(w1[i * 3]).powi(2)).sum();
+    assert!((row_norm - 1e-4).abs() < 1e-8, "{row_norm}");
+    for l in &mlp.layers {
+        let b = l
+            .bias
+            .as_ref()
+            .unwrap()
+            .val()
+            .into_data()
+            .convert::<f32>()
+            .try_into_vec::<f32>()
+            .unwrap();
+        assert!(b.iter().all(|&x| x == 0.0));
+    }
+    assert_eq!(mlp.activation, Activation::Tanh);
+}
+
+#[test]
+fn fast_tanh_gradient_matches_one_minus_tanh_squared() {
+    let (device, _) = select_device(None).unwrap();
+    let ad = device.autodiff();
+    let xs: Vec<f32> = (-40..40).map(|i| i as f32 * 0.13).collect();
+    let x = Tensor::<2>::from_data(TensorData::new(xs.clone(), [8, 10]), &ad).require_grad();
+    let y = pbrl_nn::tanh::tanh(x.clone());
+    let ys = vec2(y.clone());
+    let grads = (y * Tensor::<2>::ones([8, 10], &ad)).sum().backward();
+    let g = vec2(x.grad(&grads).unwrap());
+    for ((&x, &y), &g) in xs.iter().zip(&ys).zip(&g) {
+        let t = f64::from(x).tanh();
+        assert!((f64::from(y) - t).abs() < 1e-6, "tanh({x}) = {y}");
+        assert!(
+            (f64::from(g) - (1.0 - t * t)).abs() < 2e-6,
+            "tanh'({x}) = {g}"
+        );
+    }
+    // Against Burn's own tanh through autodiff.
+    let x2 = Tensor::<2>::from_data(TensorData::new(xs, [8, 10]), &ad).require_grad();
+    let grads2 = x2.clone().tanh().sum().backward();
+    let g2 = vec2(x2.grad(&grads2).unwrap());
+    for (a, b) in g.iter().zip(&g2) {
+        assert!((a - b).abs() < 2e-6);
+    }
+}
+
+#[test]
+fn global_norm_clipping_matches_a_direct_computation() {
+    let (device, _) = select_device(None).unwrap();
+    let ad = device.autodiff();
+    let mlp = MlpConfig::new(vec![4, 8, 2]).init(&ad, &mut StdRng::seed_from_u64(2));
+    let x = Tensor::<2>::from_data(
+        TensorData::new(
+            (0..12).map(|i| i as f32 * 0.3 - 1.0).collect::<Vec<_>>(),
+            [3, 4],
+        ),
+        &ad,
+    );
+    let loss = (mlp.forward(x) * 10.0).powi_scalar(2).sum();
+    let mut grads = GradientsParams::from_grads(loss.backward(), &mlp);
+    // Direct: every gradient, concatenated.
+    let mut all = Vec::new();
+    for l in &mlp.layers {
+        all.extend(vec2(grads.get::<2>(l.weight.id).unwrap()));
+        all.extend(
+            grads
+                .get::<1>(l.bias.as_ref().unwrap().id)
+                .unwrap()
+                .into_data()
+                .convert::<f32>()
+                .try_into_vec::<f32>()
+                .unwrap(),
+        );
+    }
+    let direct: f64 = all
+        .iter()
+        .map(|&g| f64::from(g).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    let max_norm = 0.5;
+    assert!(
+        direct > 1.0,
+        "the test needs a norm above the limit: {direct}"
+    );
+    let norm = clip_grad_norm(&mlp, &mut grads, max_norm);
+    assert!((norm - direct).abs() < 1e-6 * direct);
+    let mut clipped = Vec::new();
+    for l in &mlp.layers {
+        clipped.extend(vec2(grads.get::<2>(l.weight.id).unwrap()));
+        clipped.extend(
+            grads
+                .get::<1>(l.bias.as_ref().unwrap().id)
+                .unwrap()
+                .into_data()
+                .convert::<f32>()
+                .try_into_vec::<f32>()
+                .unwrap(),
+        );
+    }
+    let coef = max_norm / (direct + 1e-6);
+    for (c, g) in clipped.iter().zip(&all) {
+        assert!((f64::from(*c) - coef * f64::from(*g)).abs() < 1e-6 * f64::from(g.abs()).max(1e-3));
+    }
+    let after: f64 = clipped
+        .iter()
+        .map(|&g| f64::from(g).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!((after - max_norm).abs() < 1e-5, "{after}");
+    // Below the limit nothing changes.
+    let before = clipped.clone();
+    clip_grad_norm(&mlp, &mut grads, 10.0);
+    let mut again = Vec::new();
+    for l in &mlp.layers {
+        again.extend(vec2(grads.get::<2>(l.weight.id).unwrap()));
+        again.extend(
+            grads
+                .get::<1>(l.bias.as_ref().unwrap().id)
+                .unwrap()
+                .into_data()
+                .convert::<f32>()
+                .try_into_vec::<f32>()
+                .unwrap(),
+        );
+    }
+    assert_eq!(again, before);
+    let _ = mlp.num_params();
+}
