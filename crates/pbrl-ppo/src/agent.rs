@@ -1,0 +1,320 @@
+//! Actor and critic (separate MLPs), the policy distributions, and a host copy of the agent
+//! for acting one observation at a time.
+//!
+//! Discrete actions: Categorical over the actor's logits. Continuous: Gaussian with the actor's
+//! output as mean and a state-independent log-std parameter (CleanRL's `actor_logstd`).
+
+use burn::module::{Module, Param};
+use burn::tensor::activation::log_softmax;
+use burn::tensor::{Device, Int, Tensor};
+use pbrl_envs::{Action, Space};
+use pbrl_nn::{Activation, Mlp, MlpConfig};
+use rand::{Rng, RngExt};
+use rand_distr::{Distribution, StandardNormal};
+
+/// `ln √(2π)`.
+pub const LN_SQRT_2PI: f64 = 0.918_938_533_204_672_8;
+
+/// What the policy outputs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ActionSpec {
+    Discrete { n: usize },
+    Continuous { dim: usize },
+}
+
+impl ActionSpec {
+    pub fn from_space(space: &Space) -> Self {
+        match space {
+            Space::Discrete(d) => ActionSpec::Discrete { n: d.n },
+            Space::Box(b) => ActionSpec::Continuous { dim: b.dim() },
+        }
+    }
+
+    /// Actor outputs: logits or means.
+    pub fn actor_outputs(self) -> usize {
+        match self {
+            ActionSpec::Discrete { n } => n,
+            ActionSpec::Continuous { dim } => dim,
+        }
+    }
+
+    /// Floats that store one action (1 for an index).
+    pub fn action_width(self) -> usize {
+        match self {
+            ActionSpec::Discrete { .. } => 1,
+            ActionSpec::Continuous { dim } => dim,
+        }
+    }
+}
+
+#[derive(Module, Debug)]
+pub struct Agent {
+    pub actor: Mlp,
+    pub critic: Mlp,
+    /// `actor_logstd` (continuous actions only).
+    pub log_std: Option<Param<Tensor<1>>>,
+}
+
+/// Log-probabilities of the taken actions, entropies and values of a batch.
+#[derive(Debug)]
+pub struct Evaluated {
+    pub logprob: Tensor<1>,
+    pub entropy: Tensor<1>,
+    pub value: Tensor<1>,
+}
+
+/// Actions of a batch, as the update feeds them back.
+#[derive(Debug, Clone)]
+pub enum ActionBatch {
+    Discrete(Tensor<1, Int>),
+    Continuous(Tensor<2>),
+}
+
+impl Agent {
+    /// Actor `obs → hidden… → outputs` (output gain `actor_gain`), critic `obs → hidden… → 1`.
+    pub fn new<R: Rng + ?Sized>(
+        obs_dim: usize,
+        spec: ActionSpec,
+        hidden: &[usize],
+        actor_gain: f64,
+        critic_gain: f64,
+        init_log_std: f64,
+        device: &Device,
+        rng: &mut R,
+    ) -> Self {
+        let sizes = |out: usize| {
+            let mut s = vec![obs_dim];
+            s.extend_from_slice(hidden);
+            s.push(out);
+            s
+        };
+        // CleanRL builds the critic first, then the actor.
+        let critic = MlpConfig::new(sizes(1))
+            .with_activation(Activation::Tanh)
+            .with_output_gain(critic_gain)
+            .init(device, rng);
+        let actor = MlpConfig::new(sizes(spec.actor_outputs()))
+            .with_activation(Activation::Tanh)
+            .with_output_gain(actor_gain)
+            .init(device, rng);
+        let log_std = match spec {
+            ActionSpec::Continuous { dim } => Some(Param::from_tensor(
+                Tensor::<1>::ones([dim], device).mul_scalar(init_log_std),
+            )),
+            ActionSpec::Discrete { .. } => None,
+        };
+        Agent {
+            actor,
+            critic,
+            log_std,
+        }
+    }
+
+    pub fn value(&self, obs: Tensor<2>) -> Tensor<1> {
+        let v = self.critic.forward(obs);
+        let [b, _] = v.dims();
+        v.reshape([b])
+    }
+
+    /// CleanRL's `get_action_and_value(x, action)`: log-prob of `actions`, entropy, value.
+    pub fn evaluate(&self, obs: Tensor<2>, actions: &ActionBatch) -> Evaluated {
+        let value = self.value(obs.clone());
+        let out = self.actor.forward(obs);
+        let [b, k] = out.dims();
+        let (logprob, entropy) = match (actions, &self.log_std) {
+            (ActionBatch::Discrete(a), None) => {
+                let logp = log_softmax(out, 1);
+                let taken = logp
+                    .clone()
+                    .gather(1, a.clone().reshape([b, 1]))
+                    .reshape([b]);
+                let entropy = (logp.clone().exp() * logp).sum_dim(1).reshape([b]).neg();
+                (taken, entropy)
+            }
+            (ActionBatch::Continuous(a), Some(log_std)) => {
+                let log_std = log_std.val().reshape([1, k]);
+                let var = log_std.clone().mul_scalar(2.0).exp();
+                let diff = a.clone() - out;
+                let lp = (diff.clone() * diff).div(var.mul_scalar(2.0)).neg()
+                    - log_std.clone()
+                    - LN_SQRT_2PI;
+                let logprob = lp.sum_dim(1).reshape([b]);
+                let ent = (log_std + (0.5 + LN_SQRT_2PI))
+                    .sum()
+                    .reshape([1])
+                    .expand([b]);
+                (logprob, ent)
+            }
+            _ => panic!("action batch does not match the agent's action space"),
+        };
+        Evaluated {
+            logprob,
+            entropy,
+            value,
+        }
+    }
+}
+
+/// A plain-Rust copy of a `Linear` layer: `y = b + xᵀW` with W `[in, out]` row-major.
+#[derive(Debug, Clone)]
+struct HostLinear {
+    w: Vec<f32>,
+    b: Vec<f32>,
+    d_in: usize,
+    d_out: usize,
+}
+
+fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .expect("float tensor")
+}
+
+fn host_mlp(mlp: &Mlp) -> Vec<HostLinear> {
+    mlp.layers
+        .iter()
+        .map(|l| {
+            let [d_in, d_out] = l.weight.val().dims();
+            HostLinear {
+                w: floats(l.weight.val()),
+                b: l.bias
+                    .as_ref()
+                    .map_or(vec![0.0; d_out], |b| floats(b.val())),
+                d_in,
+                d_out,
+            }
+        })
+        .collect()
+}
+
+fn host_forward(layers: &[HostLinear], x: &[f32]) -> Vec<f32> {
+    let mut x = x.to_vec();
+    for (i, l) in layers.iter().enumerate() {
+        debug_assert_eq!(x.len(), l.d_in);
+        let mut y = l.b.clone();
+        for (xi, row) in x.iter().zip(l.w.chunks_exact(l.d_out)) {
+            for (yo, w) in y.iter_mut().zip(row) {
+                *yo += xi * w;
+            }
+        }
+        if i + 1 < layers.len() {
+            y.iter_mut().for_each(|v| *v = pbrl_nn::tanh::tanh_f32(*v));
+        }
+        x = y;
+    }
+    x
+}
+
+/// The agent's weights copied to plain vectors, for acting one observation at a time (batch-1
+/// inference through a tensor framework costs more than the forward pass itself). Refreshed
+/// after every update; checked against the Burn forward pass in the tests.
+#[derive(Debug, Clone)]
+pub struct HostAgent {
+    actor: Vec<HostLinear>,
+    critic: Vec<HostLinear>,
+    log_std: Option<Vec<f32>>,
+    spec: ActionSpec,
+}
+
+/// One action with what PPO stores about it.
+#[derive(Debug, Clone)]
+pub struct Acted {
+    pub action: Action,
+    pub logprob: f32,
+    pub value: f32,
+}
+
+impl HostAgent {
+    pub fn from_agent(agent: &Agent, spec: ActionSpec) -> Self {
+        HostAgent {
+            actor: host_mlp(&agent.actor),
+            critic: host_mlp(&agent.critic),
+            log_std: agent.log_std.as_ref().map(|p| floats(p.val())),
+            spec,
+        }
+    }
+
+    pub fn value(&self, obs: &[f32]) -> f32 {
+        host_forward(&self.critic, obs)[0]
+    }
+
+    /// Actor outputs (logits or means) for one observation.
+    pub fn actor_out(&self, obs: &[f32]) -> Vec<f32> {
+        host_forward(&self.actor, obs)
+    }
+
+    /// Samples an action (or takes the mode when `deterministic`), with its log-probability
+    /// and the state's value.
+    pub fn act<R: Rng + ?Sized>(&self, obs: &[f32], deterministic: bool, rng: &mut R) -> Acted {
+        let out = self.actor_out(obs);
+        let value = self.value(obs);
+        match self.spec {
+            ActionSpec::Discrete { .. } => {
+                let max = out.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64;
+                let exps: Vec<f64> = out.iter().map(|&l| (l as f64 - max).exp()).collect();
+                let z: f64 = exps.iter().sum();
+                let a = if deterministic {
+                    argmax(&out)
+                } else {
+                    let u = rng.random::<f64>() * z;
+                    let mut acc = 0.0;
+                    let mut pick = exps.len() - 1;
+                    for (i, e) in exps.iter().enumerate() {
+                        acc += e;
+                        if u < acc {
+                            pick = i;
+                            break;
+                        }
+                    }
+                    pick
+                };
+                let logprob = (out[a] as f64 - max - z.ln()) as f32;
+                Acted {
+                    action: Action::Discrete(a as i64),
+                    logprob,
+                    value,
+                }
+            }
+            ActionSpec::Continuous { .. } => {
+                let log_std = self
+                    .log_std
+                    .as_ref()
+                    .expect("continuous agent has a log-std");
+                let mut lp = 0.0f64;
+                let a: Vec<f64> = out
+                    .iter()
+                    .zip(log_std)
+                    .map(|(&m, &ls)| {
+                        let z: f64 = if deterministic {
+                            0.0
+                        } else {
+                            StandardNormal.sample(rng)
+                        };
+                        let std = (ls as f64).exp();
+                        // Stored as float32, as the agent's tensors are.
+                        let a = (m as f64 + std * z) as f32 as f64;
+                        let d = a - m as f64;
+                        lp += -(d * d) / (2.0 * std * std) - ls as f64 - LN_SQRT_2PI;
+                        a
+                    })
+                    .collect();
+                Acted {
+                    action: Action::Continuous(a),
+                    logprob: lp as f32,
+                    value,
+                }
+            }
+        }
+    }
+}
+
+fn argmax(xs: &[f32]) -> usize {
+    let mut best = 0;
+    for (i, &x) in xs.iter().enumerate() {
+        if x > xs[best] {
+            best = i;
+        }
+    }
+    best
+}

@@ -1,0 +1,410 @@
+//! The PPO loop: rollout, advantages, `update_epochs` passes of shuffled minibatches.
+
+use crate::agent::{ActionBatch, ActionSpec, Agent, HostAgent};
+use crate::config::{ConfigError, PpoConfig};
+use crate::gae::gae;
+use crate::loss::{Targets, normalize_advantages, ppo_loss};
+use crate::rollout::{RewardSource, Rollout};
+use burn::module::Module;
+use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::tensor::{Device, Int, Tensor, TensorData};
+use pbrl_envs::{Action, Env, SyncVectorEnv};
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use serde::Serialize;
+use std::path::Path;
+use std::time::Instant;
+
+/// What one PPO iteration logs (CleanRL's scalars, from its last minibatch where CleanRL's
+/// are), plus the episodes that ended during its rollout.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct IterationLog {
+    pub global_step: usize,
+    pub learning_rate: f64,
+    pub policy_loss: f64,
+    pub value_loss: f64,
+    pub entropy: f64,
+    pub old_approx_kl: f64,
+    pub approx_kl: f64,
+    pub clip_fraction: f64,
+    pub explained_variance: f64,
+    /// Environment steps per second over the whole iteration.
+    pub sps: f64,
+    pub rollout_secs: f64,
+    pub reward_secs: f64,
+    pub update_secs: f64,
+    /// Gradient steps taken (fewer than epochs × minibatches after a target-KL stop).
+    pub gradient_steps: usize,
+    /// (true return, length) of every episode that ended in this iteration's rollout.
+    pub episodes: Vec<(f64, usize)>,
+}
+
+/// A PPO learner with its vector of training environments.
+pub struct Ppo {
+    pub config: PpoConfig,
+    /// On the autodiff device.
+    pub agent: Agent,
+    host: HostAgent,
+    optim: ModuleOptimizer,
+    envs: SyncVectorEnv<Box<dyn Env>>,
+    spec: ActionSpec,
+    obs_dim: usize,
+    next_obs: Vec<Vec<f64>>,
+    next_done: Vec<bool>,
+    /// Per-environment sums of the env's reward, for envs without `RecordEpisodeStatistics`.
+    ep_acc: Vec<(f64, usize)>,
+    rng: StdRng,
+    device: Device,
+    pub global_step: usize,
+}
+
+impl std::fmt::Debug for Ppo {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Ppo")
+            .field("config", &self.config)
+            .field("global_step", &self.global_step)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Ppo {
+    /// A fresh agent for `envs` (one per `config.num_envs`), every random draw seeded from
+    /// `seed`; the environments are reset with `seed` (env i with `seed + i`). `device` is the
+    /// backend's device (an autodiff copy is made here).
+    pub fn new(
+        config: PpoConfig,
+        envs: Vec<Box<dyn Env>>,
+        seed: u64,
+        device: &Device,
+    ) -> Result<Self, ConfigError> {
+        config.validate()?;
+        if envs.len() != config.num_envs {
+            return Err(ConfigError::Invalid {
+                field: "num_envs",
+                problem: format!(
+                    "{} environments given for num_envs = {}",
+                    envs.len(),
+                    config.num_envs
+                ),
+            });
+        }
+        let envs = SyncVectorEnv::new(envs);
+        let spec = ActionSpec::from_space(envs.single_action_space());
+        let obs_dim = envs.single_observation_space().flat_dim();
+        let device = device.clone().autodiff();
+        let mut rng = StdRng::seed_from_u64(seed);
+        let agent = Agent::new(
+            obs_dim,
+            spec,
+            &config.hidden,
+            config.actor_output_gain,
+            config.critic_output_gain,
+            config.init_log_std,
+            &device,
+            &mut rng,
+        );
+        let host = HostAgent::from_agent(&agent, spec);
+        let optim = pbrl_nn::optim::adam(config.adam_epsilon as f32).init();
+        let n = config.num_envs;
+        let mut ppo = Ppo {
+            config,
+            agent,
+            host,
+            optim,
+            envs,
+            spec,
+            obs_dim,
+            next_obs: Vec::new(),
+            next_done: vec![false; n],
+            ep_acc: vec![(0.0, 0); n],
+            rng,
+            device,
+            global_step: 0,
+        };
+        ppo.reset_envs(seed);
+        Ok(ppo)
+    }
+
+    /// Resets every training environment (env i with `seed + i`), as at the start of a run.
+    pub fn reset_envs(&mut self, seed: u64) {
+        self.next_obs = self.envs.reset(Some(seed)).0;
+        self.next_done = vec![false; self.envs.num_envs()];
+        self.ep_acc = vec![(0.0, 0); self.envs.num_envs()];
+    }
+
+    pub fn host_agent(&self) -> &HostAgent {
+        &self.host
+    }
+
+    pub fn action_spec(&self) -> ActionSpec {
+        self.spec
+    }
+
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    pub fn envs(&self) -> &SyncVectorEnv<Box<dyn Env>> {
+        &self.envs
+    }
+
+    /// Collects `num_steps` steps of every environment with the current policy.
+    pub fn collect(&mut self) -> (Rollout, Vec<(f64, usize)>) {
+        let (t_max, n) = (self.config.num_steps, self.config.num_envs);
+        let mut r = Rollout::default();
+        let mut episodes = Vec::new();
+        for _ in 0..t_max {
+            let mut actions = Vec::with_capacity(n);
+            for e in 0..n {
+                let obs: Vec<f32> = self.next_obs[e].iter().map(|&x| x as f32).collect();
+                let acted = self.host.act(&obs, false, &mut self.rng);
+                r.obs.extend_from_slice(&obs);
+                r.dones.push(f32::from(u8::from(self.next_done[e])));
+                r.logprobs.push(acted.logprob);
+                r.values.push(acted.value);
+                actions.push(acted.action);
+            }
+            let s = self.envs.step(&actions);
+            self.global_step += n;
+            for e in 0..n {
+                r.env_rewards.push(s.rewards[e] as f32);
+                let acc = &mut self.ep_acc[e];
+                acc.0 += s.rewards[e];
+                acc.1 += 1;
+                let done = s.terminated[e] || s.truncated[e];
+                let mut tv = None;
+                if done {
+                    let info = s.final_info[e].as_ref();
+                    let ret = info
+                        .and_then(|i| i.get("episode_return"))
+                        .copied()
+                        .unwrap_or(acc.0);
+                    let len = info
+                        .and_then(|i| i.get("episode_length"))
+                        .map_or(acc.1, |&l| l as usize);
+                    episodes.push((ret, len));
+                    *acc = (0.0, 0);
+                    if self.config.bootstrap_truncated && s.truncated[e] && !s.terminated[e] {
+                        let fin: Vec<f32> = s.final_obs[e]
+                            .as_ref()
+                            .expect("final obs")
+                            .iter()
+                            .map(|&x| x as f32)
+                            .collect();
+                        tv = Some(self.host.value(&fin));
+                    }
+                }
+                r.truncation_values.push(tv);
+                self.next_done[e] = done;
+            }
+            r.actions.extend(actions);
+            self.next_obs = s.obs;
+        }
+        (r, episodes)
+    }
+
+    /// One iteration: rollout, rewards from `reward`, GAE, and the update at learning rate `lr`.
+    pub fn iteration(&mut self, reward: &mut RewardSource<'_>, lr: f64) -> IterationLog {
+        let start = Instant::now();
+        let (rollout, episodes) = self.collect();
+        let rollout_secs = start.elapsed().as_secs_f64();
+        let t_reward = Instant::now();
+        let rewards: Vec<f32> = match reward {
+            RewardSource::Env => rollout.env_rewards.clone(),
+            RewardSource::Learned(f) => {
+                let r = f(&rollout.obs, &rollout.actions);
+                assert_eq!(
+                    r.len(),
+                    rollout.actions.len(),
+                    "learned reward: one value per step"
+                );
+                r
+            }
+        };
+        let reward_secs = t_reward.elapsed().as_secs_f64();
+        let next_value: Vec<f32> = self
+            .next_obs
+            .iter()
+            .map(|o| {
+                self.host
+                    .value(&o.iter().map(|&x| x as f32).collect::<Vec<_>>())
+            })
+            .collect();
+        let next_done: Vec<f32> = self
+            .next_done
+            .iter()
+            .map(|&d| f32::from(u8::from(d)))
+            .collect();
+        let (advantages, returns) = gae(
+            &rewards,
+            &rollout.values,
+            &rollout.dones,
+            &rollout.truncation_values,
+            &next_value,
+            &next_done,
+            self.config.num_envs,
+            self.config.gamma,
+            self.config.gae_lambda,
+        );
+        let t_update = Instant::now();
+        let mut log = self.update(&rollout, &advantages, &returns, lr);
+        log.update_secs = t_update.elapsed().as_secs_f64();
+        log.rollout_secs = rollout_secs;
+        log.reward_secs = reward_secs;
+        log.global_step = self.global_step;
+        log.learning_rate = lr;
+        log.episodes = episodes;
+        log.explained_variance = explained_variance(&rollout.values, &returns);
+        log.sps = self.config.batch_size() as f64 / start.elapsed().as_secs_f64();
+        log
+    }
+
+    fn update(
+        &mut self,
+        r: &Rollout,
+        advantages: &[f32],
+        returns: &[f32],
+        lr: f64,
+    ) -> IterationLog {
+        let cfg = self.config.clone();
+        let b = cfg.batch_size();
+        let d = &self.device;
+        let obs = Tensor::<2>::from_data(TensorData::new(r.obs.clone(), [b, self.obs_dim]), d);
+        let width = self.spec.action_width();
+        let act_f = r.action_floats();
+        let mut inds: Vec<usize> = (0..b).collect();
+        let mut log = IterationLog::default();
+        let mut clipfracs = Vec::new();
+        'epochs: for _ in 0..cfg.update_epochs {
+            // Fisher–Yates, as np.random.shuffle.
+            for i in (1..b).rev() {
+                let j = self.rng.random_range(0..=i);
+                inds.swap(i, j);
+            }
+            for mb in inds.chunks(cfg.minibatch_size()) {
+                let m = mb.len();
+                let idx = Tensor::<1, Int>::from_data(
+                    TensorData::new(mb.iter().map(|&i| i as i64).collect::<Vec<_>>(), [m]),
+                    d,
+                );
+                let mb_obs = obs.clone().select(0, idx);
+                let actions = match self.spec {
+                    ActionSpec::Discrete { .. } => {
+                        ActionBatch::Discrete(Tensor::<1, Int>::from_data(
+                            TensorData::new(
+                                mb.iter().map(|&i| act_f[i] as i64).collect::<Vec<_>>(),
+                                [m],
+                            ),
+                            d,
+                        ))
+                    }
+                    ActionSpec::Continuous { .. } => {
+                        let v: Vec<f32> = mb
+                            .iter()
+                            .flat_map(|&i| act_f[i * width..(i + 1) * width].to_vec())
+                            .collect();
+                        ActionBatch::Continuous(Tensor::<2>::from_data(
+                            TensorData::new(v, [m, width]),
+                            d,
+                        ))
+                    }
+                };
+                let pick = |v: &[f32]| mb.iter().map(|&i| v[i]).collect::<Vec<f32>>();
+                let mut adv = pick(advantages);
+                if cfg.norm_adv {
+                    adv = normalize_advantages(&adv);
+                }
+                let vec1 = |v: Vec<f32>| Tensor::<1>::from_data(TensorData::new(v, [m]), d);
+                let targets = Targets {
+                    old_logprob: vec1(pick(&r.logprobs)),
+                    advantages: vec1(adv),
+                    returns: vec1(pick(returns)),
+                    old_values: vec1(pick(&r.values)),
+                };
+                let ev = self.agent.evaluate(mb_obs, &actions);
+                let parts = ppo_loss(ev, &targets, &cfg);
+                let logratio = floats(parts.logratio.clone());
+                let (mut kl_old, mut kl, mut clipped) = (0.0, 0.0, 0usize);
+                for &lr_ in &logratio {
+                    let ratio = (lr_ as f64).exp();
+                    kl_old += -(lr_ as f64);
+                    kl += (ratio - 1.0) - lr_ as f64;
+                    clipped += usize::from((ratio - 1.0).abs() > cfg.clip_coef);
+                }
+                log.old_approx_kl = kl_old / m as f64;
+                log.approx_kl = kl / m as f64;
+                clipfracs.push(clipped as f64 / m as f64);
+                log.policy_loss = scalar(parts.pg_loss.clone());
+                log.value_loss = scalar(parts.v_loss.clone());
+                log.entropy = scalar(parts.entropy.clone());
+                let mut grads = GradientsParams::from_grads(parts.loss.backward(), &self.agent);
+                pbrl_nn::clip_grad_norm(&self.agent, &mut grads, cfg.max_grad_norm);
+                self.agent = self.optim.step(lr, self.agent.clone(), grads);
+                log.gradient_steps += 1;
+            }
+            if let Some(target) = cfg.target_kl
+                && log.approx_kl > target
+            {
+                break 'epochs;
+            }
+        }
+        log.clip_fraction = clipfracs.iter().sum::<f64>() / clipfracs.len().max(1) as f64;
+        self.host = HostAgent::from_agent(&self.agent, self.spec);
+        log
+    }
+
+    /// Saves the agent's parameters (a Burn burnpack record).
+    pub fn save(&self, path: &Path) -> Result<(), String> {
+        self.agent
+            .clone()
+            .valid()
+            .save_file(path)
+            .map_err(|e| format!("{}: {e}", path.display()))
+    }
+
+    /// Loads parameters saved by [`Ppo::save`] into this learner's agent.
+    pub fn load(&mut self, path: &Path) -> Result<(), String> {
+        let record = burn::store::ModuleRecord::load(path)
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        self.agent = self
+            .agent
+            .clone()
+            .try_load_record(record)
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        self.host = HostAgent::from_agent(&self.agent, self.spec);
+        Ok(())
+    }
+}
+
+fn floats(t: Tensor<1>) -> Vec<f32> {
+    t.into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .expect("float tensor")
+}
+
+fn scalar(t: Tensor<1>) -> f64 {
+    floats(t)[0] as f64
+}
+
+/// `1 − Var(returns − values) / Var(returns)` (NaN when the returns are constant).
+pub fn explained_variance(values: &[f32], returns: &[f32]) -> f64 {
+    let var = |xs: &mut dyn Iterator<Item = f64>| {
+        let v: Vec<f64> = xs.collect();
+        let m = v.iter().sum::<f64>() / v.len() as f64;
+        v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len() as f64
+    };
+    let var_y = var(&mut returns.iter().map(|&x| x as f64));
+    if var_y == 0.0 {
+        return f64::NAN;
+    }
+    let var_res = var(&mut returns
+        .iter()
+        .zip(values)
+        .map(|(&r, &v)| r as f64 - v as f64));
+    1.0 - var_res / var_y
+}
+
+/// Unused-import guard for `Action` in docs.
+#[doc(hidden)]
+pub type _Action = Action;
