@@ -13,6 +13,15 @@
 //! On a GPU backend tensors do not live in host memory and Burn's own tanh is used.
 
 use burn::tensor::{Tensor, TensorData};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+static STOCK: AtomicBool = AtomicBool::new(false);
+
+/// Makes [`tanh`] use Burn's own `tanh` (`true`) or the vectorised one (`false`, the default):
+/// for benchmarks that compare the two on the same networks.
+pub fn use_stock_tanh(stock: bool) {
+    STOCK.store(stock, Ordering::Relaxed);
+}
 
 const CLAMP: f32 = 7.905_311;
 #[allow(clippy::excessive_precision)] // Eigen's coefficients as published
@@ -57,7 +66,7 @@ pub fn tanh_and_grad(xs: &[f32]) -> (Vec<f32>, Vec<f32>) {
 
 /// Element-wise tanh with its gradient (see the module documentation).
 pub fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
-    if !crate::backend::host_backend() {
+    if !crate::backend::host_backend() || STOCK.load(Ordering::Relaxed) {
         return x.tanh();
     }
     let device = x.device();
