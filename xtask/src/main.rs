@@ -23,11 +23,16 @@ enum Task {
     /// Fetch MuJoCo 3.17.0 and Gymnasium's model files into .deps/ (pinned by SHA-256), so that
     /// plain `cargo build`, `cargo test` and `cargo run` work in this checkout.
     Setup,
-    /// Benchmarks: `envs` (environment steps per second).
+    /// Benchmarks: `envs` (environment steps per second), `ppo` (gradient step with stock and
+    /// vectorised tanh, acting cost, and the learning benchmark; `--task ID`, `--seeds N`,
+    /// `--no-learning`).
     Bench {
         /// Which benchmark.
-        #[arg(value_parser = ["envs"])]
+        #[arg(value_parser = ["envs", "ppo"])]
         what: String,
+        /// Passed to the benchmark.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
     },
     /// Regenerate the Gymnasium parity fixtures under assets/gymnasium/fixtures from the pinned
     /// Python packages of assets/gymnasium/requirements.txt (needs python3 with venv and pip).
@@ -83,10 +88,15 @@ fn test() -> Result<()> {
     Ok(())
 }
 
-fn bench(what: &str) -> Result<()> {
+fn bench(what: &str, args: &[String]) -> Result<()> {
     deps::setup(&root())?;
     match what {
-        "envs" => run(cargo().args(["bench", "-p", "pbrl-envs", "--bench", "envs"])),
+        "envs" => run(cargo()
+            .args(["bench", "-p", "pbrl-envs", "--bench", "envs", "--"])
+            .args(args)),
+        "ppo" => run(cargo()
+            .args(["bench", "-p", "pbrl-ppo", "--bench", "ppo", "--"])
+            .args(args)),
         other => bail!("unknown benchmark {other:?}"),
     }
 }
@@ -113,7 +123,7 @@ fn main() -> ExitCode {
     let result = match Cli::parse().command {
         Task::Test => test(),
         Task::Setup => deps::setup(&root()),
-        Task::Bench { what } => bench(&what),
+        Task::Bench { what, args } => bench(&what, &args),
         Task::Fixtures => fixtures(),
         Task::Reproduce => Err(anyhow::anyhow!(
             "`cargo xtask reproduce` is not built yet: the environments exist, the learners and \

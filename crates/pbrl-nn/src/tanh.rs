@@ -41,19 +41,29 @@ const BETA: [f32; 4] = [4.893_525e-3, 2.268_434_6e-3, 1.185_347_1e-4, 1.198_258_
 pub fn tanh_f32(x: f32) -> f32 {
     let x = x.clamp(-CLAMP, CLAMP);
     let x2 = x * x;
-    let p = x2.mul_add(ALPHA[6], ALPHA[5]);
-    let p = x2.mul_add(p, ALPHA[4]);
-    let p = x2.mul_add(p, ALPHA[3]);
-    let p = x2.mul_add(p, ALPHA[2]);
-    let p = x2.mul_add(p, ALPHA[1]);
-    let p = x2.mul_add(p, ALPHA[0]);
-    let q = x2.mul_add(BETA[3], BETA[2]);
-    let q = x2.mul_add(q, BETA[1]);
-    let q = x2.mul_add(q, BETA[0]);
+    // Horner's rule with separate multiply and add: `mul_add` is a libm call on x86-64
+    // without the FMA target feature, and would keep the loop from vectorising.
+    let p = x2 * ALPHA[6] + ALPHA[5];
+    let p = x2 * p + ALPHA[4];
+    let p = x2 * p + ALPHA[3];
+    let p = x2 * p + ALPHA[2];
+    let p = x2 * p + ALPHA[1];
+    let p = x2 * p + ALPHA[0];
+    let q = x2 * BETA[3] + BETA[2];
+    let q = x2 * q + BETA[1];
+    let q = x2 * q + BETA[0];
     if x.abs() < 4e-4 {
         x
     } else {
         (x * p / q).clamp(-1.0, 1.0)
+    }
+}
+
+/// `x ← tanh(x)` element-wise, in a loop the compiler vectorises.
+#[inline(never)]
+pub fn tanh_in_place(xs: &mut [f32]) {
+    for x in xs.iter_mut() {
+        *x = tanh_f32(*x);
     }
 }
 

@@ -1,1 +1,311 @@
-fn main() {}
+//! `cargo xtask bench ppo [--task ID] [--seeds N] [--no-learning]`
+//!
+//! 1. The PPO gradient step at the paper's sizes (actor 17-128-128-6 and critic 17-128-128-1,
+//!    minibatch 64), with Burn's stock tanh and with pbrl-nn's vectorised tanh, side by side on
+//!    the same batch (their losses must agree), for every compiled CPU backend.
+//! 2. One paper-config rollout of 2048 steps: µs per environment step split into simulator,
+//!    networks and bookkeeping.
+//! 3. The learning benchmark: CleanRL's default hyper-parameters and step budgets on the
+//!    environment's reward, `--seeds` seeds (3), the mean of the final 10 % of training
+//!    episodes against the threshold. Episode curves are written to
+//!    `target/bench/ppo/<task>-seed<k>.csv`.
+
+use burn::tensor::{Device, Tensor, TensorData};
+use pbrl_envs::wrappers::{
+    ClipAction, ClipObservation, ClipReward, NormalizeObservation, NormalizeReward,
+    RecordEpisodeStatistics,
+};
+use pbrl_envs::{Env, make};
+use pbrl_ppo::agent::{ActionBatch, ActionSpec, Agent};
+use pbrl_ppo::loss::Targets;
+use pbrl_ppo::ppo::gradient_step;
+use pbrl_ppo::{Ppo, PpoConfig, RewardSource};
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use std::io::Write;
+use std::time::Instant;
+
+struct Task {
+    id: &'static str,
+    steps: usize,
+    threshold: f64,
+    continuous: bool,
+}
+
+const TASKS: &[Task] = &[
+    Task {
+        id: "CartPole-v1",
+        steps: 500_000,
+        threshold: 475.0,
+        continuous: false,
+    },
+    Task {
+        id: "Acrobot-v1",
+        steps: 500_000,
+        threshold: -100.0,
+        continuous: false,
+    },
+    Task {
+        id: "InvertedPendulum-v4",
+        steps: 1_000_000,
+        threshold: 900.0,
+        continuous: true,
+    },
+    Task {
+        id: "HalfCheetah-v4",
+        steps: 1_000_000,
+        threshold: 1300.0,
+        continuous: true,
+    },
+];
+
+/// CleanRL's environment stack: `RecordEpisodeStatistics` innermost (true returns), and for
+/// continuous tasks ClipAction, NormalizeObservation, clip ±10, NormalizeReward(γ), clip ±10.
+fn cleanrl_env(id: &str, continuous: bool, gamma: f64) -> Box<dyn Env> {
+    let env = RecordEpisodeStatistics::new(make(id).expect("registered"));
+    if !continuous {
+        return Box::new(env);
+    }
+    let env = ClipObservation::new(NormalizeObservation::new(ClipAction::new(env)), -10.0, 10.0);
+    Box::new(ClipReward::new(
+        NormalizeReward::new(env, gamma),
+        -10.0,
+        10.0,
+    ))
+}
+
+fn time_gradient_steps(device: &Device, stock: bool, n: usize) -> (f64, f64) {
+    pbrl_nn::tanh::use_stock_tanh(stock);
+    let ad = device.clone().autodiff();
+    let cfg = PpoConfig::paper(true);
+    let spec = ActionSpec::Continuous { dim: 6 };
+    let mut rng = StdRng::seed_from_u64(0);
+    let mut agent = Agent::new(17, spec, &cfg.hidden, 0.01, 0.1, 0.0, &ad, &mut rng);
+    let m = cfg.minibatch_size();
+    let obs = Tensor::<2>::from_data(
+        TensorData::new(
+            (0..m * 17)
+                .map(|_| rng.random_range(-2.0f32..2.0))
+                .collect::<Vec<_>>(),
+            [m, 17],
+        ),
+        &ad,
+    );
+    let actions = ActionBatch::Continuous(Tensor::<2>::from_data(
+        TensorData::new(
+            (0..m * 6)
+                .map(|_| rng.random_range(-1.0f32..1.0))
+                .collect::<Vec<_>>(),
+            [m, 6],
+        ),
+        &ad,
+    ));
+    let vec1 = |rng: &mut StdRng, lo: f32, hi: f32| {
+        Tensor::<1>::from_data(
+            TensorData::new(
+                (0..m).map(|_| rng.random_range(lo..hi)).collect::<Vec<_>>(),
+                [m],
+            ),
+            &ad,
+        )
+    };
+    let targets = Targets {
+        old_logprob: vec1(&mut rng, -9.0, -7.0),
+        advantages: vec1(&mut rng, -1.0, 1.0),
+        returns: vec1(&mut rng, -1.0, 1.0),
+        old_values: vec1(&mut rng, -0.1, 0.1),
+    };
+    let mut optim = pbrl_nn::optim::adam(1e-5).init();
+    // The loss on the initial weights, for the equality check.
+    let (a, first) = gradient_step(
+        agent.clone(),
+        &mut optim,
+        obs.clone(),
+        &actions,
+        &targets,
+        &cfg,
+        cfg.learning_rate,
+    );
+    agent = a;
+    for _ in 0..20 {
+        agent = gradient_step(
+            agent,
+            &mut optim,
+            obs.clone(),
+            &actions,
+            &targets,
+            &cfg,
+            cfg.learning_rate,
+        )
+        .0;
+    }
+    let start = Instant::now();
+    for _ in 0..n {
+        agent = gradient_step(
+            agent,
+            &mut optim,
+            obs.clone(),
+            &actions,
+            &targets,
+            &cfg,
+            cfg.learning_rate,
+        )
+        .0;
+    }
+    let us = start.elapsed().as_secs_f64() * 1e6 / n as f64;
+    pbrl_nn::tanh::use_stock_tanh(false);
+    (us, first.loss)
+}
+
+fn gradient_step_table() {
+    println!("## PPO gradient step (actor 17-128-128-6, critic 17-128-128-1, minibatch 64)");
+    println!(
+        "{:<10} {:>16} {:>16} {:>9} {:>22}",
+        "backend", "stock tanh µs", "pbrl tanh µs", "speed-up", "loss stock / pbrl"
+    );
+    for &name in pbrl_nn::backend::COMPILED
+        .iter()
+        .filter(|b| matches!(**b, "flex" | "ndarray"))
+    {
+        let (device, _) = pbrl_nn::select_device(Some(name)).expect("compiled");
+        let (stock, l_stock) = time_gradient_steps(&device, true, 300);
+        let (ours, l_ours) = time_gradient_steps(&device, false, 300);
+        let same = (l_stock - l_ours).abs() <= 1e-5 * l_stock.abs().max(1.0);
+        println!(
+            "{name:<10} {stock:>16.0} {ours:>16.0} {:>8.1}× {:>10.6} / {:<10.6} {}",
+            stock / ours,
+            l_stock,
+            l_ours,
+            if same { "same loss" } else { "LOSSES DIFFER" }
+        );
+    }
+}
+
+fn acting_split(device: &Device) {
+    println!("\n## Acting: µs per environment step of a paper-config rollout (2048 steps)");
+    println!(
+        "{:<22} {:>10} {:>10} {:>12} {:>10}",
+        "task", "simulator", "networks", "bookkeeping", "total"
+    );
+    for t in TASKS {
+        let cfg = PpoConfig::paper(t.continuous);
+        let mut ppo = Ppo::new(
+            cfg.clone(),
+            vec![cleanrl_env(t.id, t.continuous, 0.99)],
+            0,
+            device,
+        )
+        .unwrap();
+        ppo.collect(); // warm up
+        let start = Instant::now();
+        let (_, _, (env, policy)) = ppo.collect();
+        let total = start.elapsed().as_secs_f64();
+        let per = |s: f64| s * 1e6 / cfg.num_steps as f64;
+        println!(
+            "{:<22} {:>10.2} {:>10.2} {:>12.2} {:>10.2}",
+            t.id,
+            per(env),
+            per(policy),
+            per(total - env - policy),
+            per(total)
+        );
+    }
+}
+
+/// One seed of the learning benchmark; returns the mean of the final 10 % of its episodes.
+fn learn(t: &Task, seed: u64, device: &Device) -> (f64, usize, f64) {
+    let cfg = if t.continuous {
+        PpoConfig::cleanrl_continuous()
+    } else {
+        PpoConfig::cleanrl_discrete()
+    };
+    let envs = (0..cfg.num_envs)
+        .map(|_| cleanrl_env(t.id, t.continuous, cfg.gamma))
+        .collect();
+    let mut ppo = Ppo::new(cfg.clone(), envs, seed, device).unwrap();
+    let iterations = t.steps / cfg.batch_size();
+    let mut episodes: Vec<(usize, f64)> = Vec::new();
+    let start = Instant::now();
+    for k in 1..=iterations {
+        let lr = if cfg.anneal_lr {
+            pbrl_nn::optim::annealed_lr(cfg.learning_rate, k, iterations)
+        } else {
+            cfg.learning_rate
+        };
+        let log = ppo.iteration(&mut RewardSource::Env, lr);
+        episodes.extend(log.episodes.iter().map(|&(r, _)| (log.global_step, r)));
+    }
+    let secs = start.elapsed().as_secs_f64();
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/bench/ppo");
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut f = std::fs::File::create(dir.join(format!("{}-seed{seed}.csv", t.id))).unwrap();
+    writeln!(f, "global_step,episode_return").unwrap();
+    for (s, r) in &episodes {
+        writeln!(f, "{s},{r}").unwrap();
+    }
+    let tail = &episodes[episodes.len() - (episodes.len() / 10).max(1)..];
+    let mean = tail.iter().map(|e| e.1).sum::<f64>() / tail.len() as f64;
+    (mean, episodes.len(), secs)
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let value = |flag: &str| {
+        args.iter()
+            .position(|a| a == flag)
+            .and_then(|i| args.get(i + 1))
+            .cloned()
+    };
+    let only = value("--task");
+    let seeds: u64 = value("--seeds")
+        .map(|s| s.parse().expect("--seeds N"))
+        .unwrap_or(3);
+    if let Some(id) = &only {
+        assert!(
+            TASKS.iter().any(|t| t.id == id),
+            "--task {id}: one of {:?}",
+            TASKS.iter().map(|t| t.id).collect::<Vec<_>>()
+        );
+    }
+    let (device, info) = pbrl_nn::select_device(None).unwrap();
+    println!(
+        "backend {} ({}), {} thread(s) per learner",
+        info.backend, info.device, info.threads
+    );
+    gradient_step_table();
+    acting_split(&device);
+    if args.iter().any(|a| a == "--no-learning") {
+        return;
+    }
+    println!("\n## Learning benchmark (CleanRL defaults, environment reward, {seeds} seeds)");
+    for t in TASKS
+        .iter()
+        .filter(|t| only.as_deref().is_none_or(|id| id == t.id))
+    {
+        // Seeds in parallel, one thread each (the CPU backends run single-threaded).
+        let results: Vec<(f64, usize, f64)> = std::thread::scope(|s| {
+            let handles: Vec<_> = (0..seeds)
+                .map(|seed| {
+                    let d = device.clone();
+                    s.spawn(move || learn(t, seed, &d))
+                })
+                .collect();
+            handles.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        for (seed, (m, n, secs)) in results.iter().enumerate() {
+            println!(
+                "{:<22} seed {seed}: final-10% mean return {m:>9.1} over {n} episodes, {secs:.0} s",
+                t.id
+            );
+        }
+        let mean = results.iter().map(|r| r.0).sum::<f64>() / results.len() as f64;
+        let pass = mean >= t.threshold;
+        println!(
+            "{:<22} mean return {mean:.1} (threshold {}, {} steps × {seeds} seeds): {}",
+            t.id,
+            t.threshold,
+            t.steps,
+            if pass { "PASS" } else { "FAIL" }
+        );
+    }
+}

@@ -188,18 +188,26 @@ fn host_mlp(mlp: &Mlp) -> Vec<HostLinear> {
         .collect()
 }
 
+/// `b + xᵀW` for one layer. A function of its own, not inlined into the loop over layers:
+/// inlined there, LLVM leaves the inner loop scalar (measured 4× slower for 17-128-128-1).
+#[inline(never)]
+fn host_linear(l: &HostLinear, x: &[f32]) -> Vec<f32> {
+    debug_assert_eq!(x.len(), l.d_in);
+    let mut y = l.b.clone();
+    for (xi, row) in x.iter().zip(l.w.chunks_exact(l.d_out)) {
+        for (yo, w) in y.iter_mut().zip(row) {
+            *yo += xi * w;
+        }
+    }
+    y
+}
+
 fn host_forward(layers: &[HostLinear], x: &[f32]) -> Vec<f32> {
     let mut x = x.to_vec();
     for (i, l) in layers.iter().enumerate() {
-        debug_assert_eq!(x.len(), l.d_in);
-        let mut y = l.b.clone();
-        for (xi, row) in x.iter().zip(l.w.chunks_exact(l.d_out)) {
-            for (yo, w) in y.iter_mut().zip(row) {
-                *yo += xi * w;
-            }
-        }
+        let mut y = host_linear(l, &x);
         if i + 1 < layers.len() {
-            y.iter_mut().for_each(|v| *v = pbrl_nn::tanh::tanh_f32(*v));
+            pbrl_nn::tanh::tanh_in_place(&mut y);
         }
         x = y;
     }

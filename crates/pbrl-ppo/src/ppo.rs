@@ -8,7 +8,7 @@ use crate::rollout::{RewardSource, Rollout};
 use burn::module::Module;
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Int, Tensor, TensorData};
-use pbrl_envs::{Action, Env, SyncVectorEnv};
+use pbrl_envs::{Env, SyncVectorEnv};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde::Serialize;
@@ -31,6 +31,10 @@ pub struct IterationLog {
     /// Environment steps per second over the whole iteration.
     pub sps: f64,
     pub rollout_secs: f64,
+    /// Of `rollout_secs`: inside the environments' `step` (simulator and wrappers).
+    pub rollout_env_secs: f64,
+    /// Of `rollout_secs`: the policy and value networks choosing actions.
+    pub rollout_policy_secs: f64,
     pub reward_secs: f64,
     pub update_secs: f64,
     /// Gradient steps taken (fewer than epochs × minibatches after a target-KL stop).
@@ -148,23 +152,29 @@ impl Ppo {
         &self.envs
     }
 
-    /// Collects `num_steps` steps of every environment with the current policy.
-    pub fn collect(&mut self) -> (Rollout, Vec<(f64, usize)>) {
+    /// Collects `num_steps` steps of every environment with the current policy; also returns
+    /// the episodes that ended and the seconds spent in the environments and in the networks.
+    pub fn collect(&mut self) -> (Rollout, Vec<(f64, usize)>, (f64, f64)) {
         let (t_max, n) = (self.config.num_steps, self.config.num_envs);
         let mut r = Rollout::default();
         let mut episodes = Vec::new();
+        let (mut env_secs, mut policy_secs) = (0.0, 0.0);
         for _ in 0..t_max {
             let mut actions = Vec::with_capacity(n);
             for e in 0..n {
                 let obs: Vec<f32> = self.next_obs[e].iter().map(|&x| x as f32).collect();
+                let t0 = Instant::now();
                 let acted = self.host.act(&obs, false, &mut self.rng);
+                policy_secs += t0.elapsed().as_secs_f64();
                 r.obs.extend_from_slice(&obs);
                 r.dones.push(f32::from(u8::from(self.next_done[e])));
                 r.logprobs.push(acted.logprob);
                 r.values.push(acted.value);
                 actions.push(acted.action);
             }
+            let t0 = Instant::now();
             let s = self.envs.step(&actions);
+            env_secs += t0.elapsed().as_secs_f64();
             self.global_step += n;
             for e in 0..n {
                 r.env_rewards.push(s.rewards[e] as f32);
@@ -200,13 +210,13 @@ impl Ppo {
             r.actions.extend(actions);
             self.next_obs = s.obs;
         }
-        (r, episodes)
+        (r, episodes, (env_secs, policy_secs))
     }
 
     /// One iteration: rollout, rewards from `reward`, GAE, and the update at learning rate `lr`.
     pub fn iteration(&mut self, reward: &mut RewardSource<'_>, lr: f64) -> IterationLog {
         let start = Instant::now();
-        let (rollout, episodes) = self.collect();
+        let (rollout, episodes, (env_secs, policy_secs)) = self.collect();
         let rollout_secs = start.elapsed().as_secs_f64();
         let t_reward = Instant::now();
         let rewards: Vec<f32> = match reward {
@@ -250,6 +260,8 @@ impl Ppo {
         let mut log = self.update(&rollout, &advantages, &returns, lr);
         log.update_secs = t_update.elapsed().as_secs_f64();
         log.rollout_secs = rollout_secs;
+        log.rollout_env_secs = env_secs;
+        log.rollout_policy_secs = policy_secs;
         log.reward_secs = reward_secs;
         log.global_step = self.global_step;
         log.learning_rate = lr;
@@ -321,11 +333,18 @@ impl Ppo {
                     returns: vec1(pick(returns)),
                     old_values: vec1(pick(&r.values)),
                 };
-                let ev = self.agent.evaluate(mb_obs, &actions);
-                let parts = ppo_loss(ev, &targets, &cfg);
-                let logratio = floats(parts.logratio.clone());
+                let (agent, step) = gradient_step(
+                    self.agent.clone(),
+                    &mut self.optim,
+                    mb_obs,
+                    &actions,
+                    &targets,
+                    &cfg,
+                    lr,
+                );
+                self.agent = agent;
                 let (mut kl_old, mut kl, mut clipped) = (0.0, 0.0, 0usize);
-                for &lr_ in &logratio {
+                for &lr_ in &step.logratio {
                     let ratio = (lr_ as f64).exp();
                     kl_old += -(lr_ as f64);
                     kl += (ratio - 1.0) - lr_ as f64;
@@ -334,12 +353,9 @@ impl Ppo {
                 log.old_approx_kl = kl_old / m as f64;
                 log.approx_kl = kl / m as f64;
                 clipfracs.push(clipped as f64 / m as f64);
-                log.policy_loss = scalar(parts.pg_loss.clone());
-                log.value_loss = scalar(parts.v_loss.clone());
-                log.entropy = scalar(parts.entropy.clone());
-                let mut grads = GradientsParams::from_grads(parts.loss.backward(), &self.agent);
-                pbrl_nn::clip_grad_norm(&self.agent, &mut grads, cfg.max_grad_norm);
-                self.agent = self.optim.step(lr, self.agent.clone(), grads);
+                log.policy_loss = step.policy_loss;
+                log.value_loss = step.value_loss;
+                log.entropy = step.entropy;
                 log.gradient_steps += 1;
             }
             if let Some(target) = cfg.target_kl
@@ -376,6 +392,39 @@ impl Ppo {
     }
 }
 
+/// The scalars of one gradient step, and its log-ratios (for KL and clip statistics).
+#[derive(Debug, Clone)]
+pub struct StepStats {
+    pub loss: f64,
+    pub policy_loss: f64,
+    pub value_loss: f64,
+    pub entropy: f64,
+    pub logratio: Vec<f32>,
+}
+
+/// One gradient step on one minibatch: loss, backward, global-norm clipping, Adam step.
+pub fn gradient_step(
+    agent: Agent,
+    optim: &mut ModuleOptimizer,
+    obs: Tensor<2>,
+    actions: &ActionBatch,
+    targets: &Targets,
+    cfg: &PpoConfig,
+    lr: f64,
+) -> (Agent, StepStats) {
+    let parts = ppo_loss(agent.evaluate(obs, actions), targets, cfg);
+    let stats = StepStats {
+        loss: scalar(parts.loss.clone()),
+        policy_loss: scalar(parts.pg_loss.clone()),
+        value_loss: scalar(parts.v_loss.clone()),
+        entropy: scalar(parts.entropy.clone()),
+        logratio: floats(parts.logratio.clone()),
+    };
+    let mut grads = GradientsParams::from_grads(parts.loss.backward(), &agent);
+    pbrl_nn::clip_grad_norm(&agent, &mut grads, cfg.max_grad_norm);
+    (optim.step(lr, agent, grads), stats)
+}
+
 fn floats(t: Tensor<1>) -> Vec<f32> {
     t.into_data()
         .convert::<f32>()
@@ -404,7 +453,3 @@ pub fn explained_variance(values: &[f32], returns: &[f32]) -> f64 {
         .map(|(&r, &v)| r as f64 - v as f64));
     1.0 - var_res / var_y
 }
-
-/// Unused-import guard for `Action` in docs.
-#[doc(hidden)]
-pub type _Action = Action;

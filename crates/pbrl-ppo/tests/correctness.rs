@@ -16,7 +16,10 @@ fn device() -> Device {
 }
 
 fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-    t.into_data().convert::<f32>().try_into_vec::<f32>().unwrap()
+    t.into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .unwrap()
 }
 
 fn random_obs(rng: &mut StdRng, b: usize, d: usize) -> Vec<f32> {
@@ -25,7 +28,16 @@ fn random_obs(rng: &mut StdRng, b: usize, d: usize) -> Vec<f32> {
 
 fn agent(spec: ActionSpec, obs_dim: usize, log_std: f64, device: &Device) -> Agent {
     // Large output gains so that the policy is far from uniform and the test is sharp.
-    Agent::new(obs_dim, spec, &[16, 16], 1.0, 1.0, log_std, device, &mut StdRng::seed_from_u64(9))
+    Agent::new(
+        obs_dim,
+        spec,
+        &[16, 16],
+        1.0,
+        1.0,
+        log_std,
+        device,
+        &mut StdRng::seed_from_u64(9),
+    )
 }
 
 #[test]
@@ -37,15 +49,29 @@ fn categorical_log_prob_and_entropy_match_closed_forms() {
     let actions: Vec<i64> = (0..8).map(|i| i % 3).collect();
     let t = Tensor::<2>::from_data(TensorData::new(obs.clone(), [8, 4]), &d);
     let logits = floats(a.actor.forward(t.clone()));
-    let ev = a.evaluate(t, &ActionBatch::Discrete(Tensor::<1, Int>::from_data(TensorData::new(actions.clone(), [8]), &d)));
+    let ev = a.evaluate(
+        t,
+        &ActionBatch::Discrete(Tensor::<1, Int>::from_data(
+            TensorData::new(actions.clone(), [8]),
+            &d,
+        )),
+    );
     let (lp, ent) = (floats(ev.logprob), floats(ev.entropy));
     for i in 0..8 {
         let l: Vec<f64> = logits[i * 3..i * 3 + 3].iter().map(|&x| x as f64).collect();
         let lse = l.iter().map(|x| x.exp()).sum::<f64>().ln();
         let want_lp = l[actions[i] as usize] - lse;
         let want_ent: f64 = -l.iter().map(|x| (x - lse).exp() * (x - lse)).sum::<f64>();
-        assert!((lp[i] as f64 - want_lp).abs() < 1e-5, "{} vs {want_lp}", lp[i]);
-        assert!((ent[i] as f64 - want_ent).abs() < 1e-5, "{} vs {want_ent}", ent[i]);
+        assert!(
+            (lp[i] as f64 - want_lp).abs() < 1e-5,
+            "{} vs {want_lp}",
+            lp[i]
+        );
+        assert!(
+            (ent[i] as f64 - want_ent).abs() < 1e-5,
+            "{} vs {want_ent}",
+            ent[i]
+        );
     }
 }
 
@@ -58,7 +84,13 @@ fn gaussian_log_prob_and_entropy_match_closed_forms() {
     let acts: Vec<f32> = (0..10).map(|_| rng.random_range(-1.5..1.5)).collect();
     let t = Tensor::<2>::from_data(TensorData::new(obs, [5, 3]), &d);
     let means = floats(a.actor.forward(t.clone()));
-    let ev = a.evaluate(t, &ActionBatch::Continuous(Tensor::<2>::from_data(TensorData::new(acts.clone(), [5, 2]), &d)));
+    let ev = a.evaluate(
+        t,
+        &ActionBatch::Continuous(Tensor::<2>::from_data(
+            TensorData::new(acts.clone(), [5, 2]),
+            &d,
+        )),
+    );
     let (lp, ent) = (floats(ev.logprob), floats(ev.entropy));
     let sigma = (-0.7f64).exp();
     for i in 0..5 {
@@ -77,7 +109,10 @@ fn gaussian_log_prob_and_entropy_match_closed_forms() {
 #[test]
 fn host_agent_matches_the_burn_forward_pass_and_its_log_probs() {
     let d = device();
-    for spec in [ActionSpec::Discrete { n: 3 }, ActionSpec::Continuous { dim: 2 }] {
+    for spec in [
+        ActionSpec::Discrete { n: 3 },
+        ActionSpec::Continuous { dim: 2 },
+    ] {
         let a = agent(spec, 5, -0.3, &d);
         let host = HostAgent::from_agent(&a, spec);
         let mut rng = StdRng::seed_from_u64(3);
@@ -97,12 +132,29 @@ fn host_agent_matches_the_burn_forward_pass_and_its_log_probs() {
         }
         let batch = match spec {
             ActionSpec::Discrete { .. } => ActionBatch::Discrete(Tensor::<1, Int>::from_data(
-                TensorData::new(acted.iter().map(|a| match a.action { pbrl_envs::Action::Discrete(i) => i, _ => unreachable!() }).collect::<Vec<i64>>(), [6]),
+                TensorData::new(
+                    acted
+                        .iter()
+                        .map(|a| match a.action {
+                            pbrl_envs::Action::Discrete(i) => i,
+                            _ => unreachable!(),
+                        })
+                        .collect::<Vec<i64>>(),
+                    [6],
+                ),
                 &d,
             )),
             ActionSpec::Continuous { dim } => ActionBatch::Continuous(Tensor::<2>::from_data(
                 TensorData::new(
-                    acted.iter().flat_map(|a| match &a.action { pbrl_envs::Action::Continuous(v) => v.iter().map(|&x| x as f32).collect::<Vec<_>>(), _ => unreachable!() }).collect::<Vec<f32>>(),
+                    acted
+                        .iter()
+                        .flat_map(|a| match &a.action {
+                            pbrl_envs::Action::Continuous(v) => {
+                                v.iter().map(|&x| x as f32).collect::<Vec<_>>()
+                            }
+                            _ => unreachable!(),
+                        })
+                        .collect::<Vec<f32>>(),
                     [6, dim],
                 ),
                 &d,
@@ -110,7 +162,11 @@ fn host_agent_matches_the_burn_forward_pass_and_its_log_probs() {
         };
         let lp = floats(a.evaluate(t, &batch).logprob);
         for (x, y) in acted.iter().zip(&lp) {
-            assert!((x.logprob - y).abs() < 2e-5, "{spec:?}: host {} vs burn {y}", x.logprob);
+            assert!(
+                (x.logprob - y).abs() < 2e-5,
+                "{spec:?}: host {} vs burn {y}",
+                x.logprob
+            );
         }
     }
 }
@@ -142,7 +198,12 @@ fn gae_matches_a_hand_computation_with_terminations_and_truncations() {
     let a0 = d0 + g * l * a1;
     let want = [a0, a1, a2, a3, a4];
     for i in 0..5 {
-        assert!((adv[i] as f64 - want[i]).abs() < 1e-6, "adv[{i}] {} vs {}", adv[i], want[i]);
+        assert!(
+            (adv[i] as f64 - want[i]).abs() < 1e-6,
+            "adv[{i}] {} vs {}",
+            adv[i],
+            want[i]
+        );
         assert!((ret[i] as f64 - (want[i] + v[i] as f64)).abs() < 1e-6);
     }
     // Bootstrapping the truncation with V(final obs) = 2.0 changes only the last episode.
@@ -154,13 +215,26 @@ fn gae_matches_a_hand_computation_with_terminations_and_truncations() {
     let a2b = d2 + g * l * a3b;
     let want2 = [a0, a1, a2b, a3b, a4b];
     for i in 0..5 {
-        assert!((adv2[i] as f64 - want2[i]).abs() < 1e-6, "bootstrapped adv[{i}]");
+        assert!(
+            (adv2[i] as f64 - want2[i]).abs() < 1e-6,
+            "bootstrapped adv[{i}]"
+        );
     }
     // Two environments interleaved (index t·N + e) give each its own chain.
     let r2: Vec<f32> = r.iter().flat_map(|&x| [x, 0.0]).collect();
     let v2: Vec<f32> = v.iter().flat_map(|&x| [x, 0.0]).collect();
     let d2_: Vec<f32> = dones.iter().flat_map(|&x| [x, 0.0]).collect();
-    let (adv3, _) = gae(&r2, &v2, &d2_, &[None; 10], &[5.0, 0.0], &[1.0, 0.0], 2, g, l);
+    let (adv3, _) = gae(
+        &r2,
+        &v2,
+        &d2_,
+        &[None; 10],
+        &[5.0, 0.0],
+        &[1.0, 0.0],
+        2,
+        g,
+        l,
+    );
     for i in 0..5 {
         assert!((adv3[2 * i] - adv[i]).abs() < 1e-6);
         assert_eq!(adv3[2 * i + 1], 0.0);
@@ -173,7 +247,10 @@ fn gae_matches_a_hand_computation_with_terminations_and_truncations() {
 fn ppo_loss_gradients_match_finite_differences() {
     let d = device();
     let ad = d.clone().autodiff();
-    for spec in [ActionSpec::Discrete { n: 3 }, ActionSpec::Continuous { dim: 2 }] {
+    for spec in [
+        ActionSpec::Discrete { n: 3 },
+        ActionSpec::Continuous { dim: 2 },
+    ] {
         let a = agent(spec, 4, -0.2, &ad);
         let mut rng = StdRng::seed_from_u64(5);
         let b = 16;
@@ -184,7 +261,12 @@ fn ppo_loss_gradients_match_finite_differences() {
                 &ad,
             )),
             ActionSpec::Continuous { dim } => ActionBatch::Continuous(Tensor::<2>::from_data(
-                TensorData::new((0..b * dim).map(|_| rng.random_range(-1.0f32..1.0)).collect::<Vec<_>>(), [b, dim]),
+                TensorData::new(
+                    (0..b * dim)
+                        .map(|_| rng.random_range(-1.0f32..1.0))
+                        .collect::<Vec<_>>(),
+                    [b, dim],
+                ),
                 &ad,
             )),
         };
@@ -194,12 +276,27 @@ fn ppo_loss_gradients_match_finite_differences() {
         let vec1 = |v: Vec<f32>| Tensor::<1>::from_data(TensorData::new(v, [b]), &ad);
         let targets = Targets {
             // Offsets of ±0.5 put some ratios beyond 1 ± 0.2.
-            old_logprob: vec1(lp0.iter().map(|&x| x + rng.random_range(-0.5f32..0.5)).collect()),
-            advantages: vec1(normalize_advantages(&(0..b).map(|_| rng.random_range(-1.0f32..1.0)).collect::<Vec<_>>())),
+            old_logprob: vec1(
+                lp0.iter()
+                    .map(|&x| x + rng.random_range(-0.5f32..0.5))
+                    .collect(),
+            ),
+            advantages: vec1(normalize_advantages(
+                &(0..b)
+                    .map(|_| rng.random_range(-1.0f32..1.0))
+                    .collect::<Vec<_>>(),
+            )),
             returns: vec1((0..b).map(|_| rng.random_range(-1.0f32..1.0)).collect()),
-            old_values: vec1(v0.iter().map(|&x| x + rng.random_range(-0.5f32..0.5)).collect()),
+            old_values: vec1(
+                v0.iter()
+                    .map(|&x| x + rng.random_range(-0.5f32..0.5))
+                    .collect(),
+            ),
         };
-        let cfg = PpoConfig { ent_coef: 0.05, ..PpoConfig::cleanrl_discrete() };
+        let cfg = PpoConfig {
+            ent_coef: 0.05,
+            ..PpoConfig::cleanrl_discrete()
+        };
         let loss_of = |agent: &Agent| -> f64 {
             floats(ppo_loss(agent.evaluate(obs.clone(), &actions), &targets, &cfg).loss)[0] as f64
         };
@@ -224,33 +321,56 @@ fn ppo_loss_gradients_match_finite_differences() {
                     let mut w = base.clone();
                     w[idx] += delta;
                     let mut q = a.clone();
-                    *get(&mut q) = Param::from_tensor(Tensor::<2>::from_data(TensorData::new(w, shape), &ad));
+                    *get(&mut q) =
+                        Param::from_tensor(Tensor::<2>::from_data(TensorData::new(w, shape), &ad));
                     loss_of(&q)
                 };
                 let fd = (at(h) - at(-h)) / (2.0 * h as f64);
                 let tol = 2e-3 + 2e-2 * fd.abs();
-                assert!((g[idx] as f64 - fd).abs() < tol, "{spec:?} {name}[{idx}]: autodiff {} vs fd {fd}", g[idx]);
+                assert!(
+                    (g[idx] as f64 - fd).abs() < tol,
+                    "{spec:?} {name}[{idx}]: autodiff {} vs fd {fd}",
+                    g[idx]
+                );
                 checked += usize::from(fd.abs() > 1e-4);
             }
         }
-        assert!(checked >= 5, "{spec:?}: too few non-zero gradients checked ({checked})");
+        assert!(
+            checked >= 5,
+            "{spec:?}: too few non-zero gradients checked ({checked})"
+        );
     }
 }
 
 fn cartpole_envs(n: usize) -> Vec<Box<dyn Env>> {
-    (0..n).map(|_| Box::new(RecordEpisodeStatistics::new(make("CartPole-v1").unwrap())) as Box<dyn Env>).collect()
+    (0..n)
+        .map(|_| {
+            Box::new(RecordEpisodeStatistics::new(make("CartPole-v1").unwrap())) as Box<dyn Env>
+        })
+        .collect()
 }
 
 #[test]
 fn same_seed_gives_identical_training_metrics() {
     let d = device();
-    let cfg = PpoConfig { num_steps: 64, ..PpoConfig::cleanrl_discrete() };
+    let cfg = PpoConfig {
+        num_steps: 64,
+        ..PpoConfig::cleanrl_discrete()
+    };
     let run = |seed| {
         let mut ppo = Ppo::new(cfg.clone(), cartpole_envs(cfg.num_envs), seed, &d).unwrap();
         (0..3)
             .map(|_| {
                 let l = ppo.iteration(&mut RewardSource::Env, cfg.learning_rate);
-                (l.policy_loss, l.value_loss, l.entropy, l.approx_kl, l.clip_fraction, l.explained_variance, l.episodes)
+                (
+                    l.policy_loss,
+                    l.value_loss,
+                    l.entropy,
+                    l.approx_kl,
+                    l.clip_fraction,
+                    l.explained_variance,
+                    l.episodes,
+                )
             })
             .collect::<Vec<_>>()
     };
@@ -262,7 +382,10 @@ fn same_seed_gives_identical_training_metrics() {
 #[test]
 fn a_learned_reward_is_what_ppo_trains_on_and_true_returns_are_still_recorded() {
     let d = device();
-    let cfg = PpoConfig { num_steps: 64, ..PpoConfig::cleanrl_discrete() };
+    let cfg = PpoConfig {
+        num_steps: 64,
+        ..PpoConfig::cleanrl_discrete()
+    };
     let mut calls = 0;
     let mut seen_rows = 0;
     let mut zero = |obs: &[f32], actions: &[pbrl_envs::Action]| {
@@ -275,32 +398,64 @@ fn a_learned_reward_is_what_ppo_trains_on_and_true_returns_are_still_recorded() 
     let log = ppo.iteration(&mut RewardSource::Learned(&mut zero), cfg.learning_rate);
     assert_eq!((calls, seen_rows), (1, 256));
     // CartPole pays +1 per step: the recorded returns are the env's, not the zero reward's.
-    assert!(!log.episodes.is_empty() && log.episodes.iter().all(|&(r, l)| r == l as f64 && r > 0.0));
+    assert!(
+        !log.episodes.is_empty() && log.episodes.iter().all(|&(r, l)| r == l as f64 && r > 0.0)
+    );
 }
 
 #[test]
 fn bad_configuration_names_the_field() {
-    let bad = PpoConfig { num_minibatches: 3, ..PpoConfig::cleanrl_discrete() };
+    let bad = PpoConfig {
+        num_minibatches: 3,
+        ..PpoConfig::cleanrl_discrete()
+    };
     let e = bad.validate().unwrap_err().to_string();
-    assert!(e.contains("ppo.num_minibatches") && e.contains("512"), "{e}");
-    let bad = PpoConfig { gamma: 1.5, ..PpoConfig::paper(false) };
-    assert!(bad.validate().unwrap_err().to_string().contains("ppo.gamma"));
+    assert!(
+        e.contains("ppo.num_minibatches") && e.contains("512"),
+        "{e}"
+    );
+    let bad = PpoConfig {
+        gamma: 1.5,
+        ..PpoConfig::paper(false)
+    };
+    assert!(
+        bad.validate()
+            .unwrap_err()
+            .to_string()
+            .contains("ppo.gamma")
+    );
     let paper = PpoConfig::paper(true);
-    assert_eq!((paper.learning_rate, paper.critic_output_gain, paper.minibatch_size()), (1e-5, 0.1, 64));
+    assert_eq!(
+        (
+            paper.learning_rate,
+            paper.critic_output_gain,
+            paper.minibatch_size()
+        ),
+        (1e-5, 0.1, 64)
+    );
 }
 
 #[test]
 fn save_and_load_restore_the_agent() {
     let d = device();
-    let cfg = PpoConfig { num_steps: 32, ..PpoConfig::cleanrl_discrete() };
+    let cfg = PpoConfig {
+        num_steps: 32,
+        ..PpoConfig::cleanrl_discrete()
+    };
     let mut a = Ppo::new(cfg.clone(), cartpole_envs(4), 0, &d).unwrap();
     a.iteration(&mut RewardSource::Env, 1e-3);
     let path = std::env::temp_dir().join(format!("pbrl-agent-{}.bpk", std::process::id()));
     a.save(&path).unwrap();
     let mut b = Ppo::new(cfg, cartpole_envs(4), 99, &d).unwrap();
     let obs = [0.01f32, -0.02, 0.03, 0.04];
-    assert_ne!(a.host_agent().actor_out(&obs), b.host_agent().actor_out(&obs));
+    assert_ne!(
+        a.host_agent().actor_out(&obs),
+        b.host_agent().actor_out(&obs)
+    );
     b.load(&path).unwrap();
-    assert_eq!(a.host_agent().actor_out(&obs), b.host_agent().actor_out(&obs));
+    assert_eq!(
+        a.host_agent().actor_out(&obs),
+        b.host_agent().actor_out(&obs)
+    );
     assert_eq!(a.host_agent().value(&obs), b.host_agent().value(&obs));
 }
