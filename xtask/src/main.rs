@@ -25,10 +25,10 @@ enum Task {
     Setup,
     /// Benchmarks: `envs` (environment steps per second), `ppo` (gradient step with stock and
     /// vectorised tanh, acting cost, and the learning benchmark; `--task ID`, `--seeds N`,
-    /// `--no-learning`).
+    /// `--no-learning`), `reward` (one reward-model training call at the paper's sizes).
     Bench {
         /// Which benchmark.
-        #[arg(value_parser = ["envs", "ppo"])]
+        #[arg(value_parser = ["envs", "ppo", "reward"])]
         what: String,
         /// Passed to the benchmark.
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]

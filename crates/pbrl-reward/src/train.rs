@@ -1,0 +1,421 @@
+//! Training the reward model with the Bradley–Terry cross-entropy (protocol.md §2.4):
+//! softmax cross-entropy over the two segment sums [Σ r̂(A), Σ r̂(B)] against the delivered
+//! label, on this call's pairs only (the model persists across calls), random 80/20 split,
+//! shuffled minibatches, Adam.
+
+use crate::model::{ActionEncoding, RewardModel};
+use crate::teacher::{LabeledPair, effective_flip_rate};
+use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::tensor::activation::log_softmax;
+use burn::tensor::{Device, Tensor, TensorData};
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    pub epochs: usize,
+    pub batch_size: usize,
+    pub learning_rate: f64,
+    /// Adam ε (torch's default, as the authors' reward optimiser).
+    pub adam_epsilon: f64,
+    /// Fraction of the pairs held out for validation.
+    pub val_fraction: f64,
+    /// Every segment is padded to this length.
+    pub segment_len: usize,
+    /// `false`: the paper's padding (padded rows add r̂ to the sum); `true`: masked out.
+    pub mask_padding: bool,
+}
+
+impl TrainConfig {
+    /// The paper's: 9 epochs, batch 32, 20 % validation, length 50, unmasked padding.
+    pub fn paper(learning_rate: f64) -> Self {
+        TrainConfig {
+            epochs: 9,
+            batch_size: 32,
+            learning_rate,
+            adam_epsilon: 1e-8,
+            val_fraction: 0.2,
+            segment_len: 50,
+            mask_padding: false,
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), TrainError> {
+        let bad = |field, problem: String| Err(TrainError::Invalid { field, problem });
+        if self.epochs == 0 || self.batch_size == 0 || self.segment_len == 0 {
+            return bad(
+                "epochs",
+                "epochs, batch_size and segment_len must be ≥ 1".into(),
+            );
+        }
+        if !(self.learning_rate > 0.0) {
+            return bad(
+                "learning_rate",
+                format!("{} must be > 0", self.learning_rate),
+            );
+        }
+        if !(0.0..1.0).contains(&self.val_fraction) {
+            return bad(
+                "val_fraction",
+                format!("{} is outside [0, 1)", self.val_fraction),
+            );
+        }
+        Ok(())
+    }
+}
+
+#[derive(Debug, Error, PartialEq)]
+pub enum TrainError {
+    #[error("reward.{field}: {problem}")]
+    Invalid {
+        field: &'static str,
+        problem: String,
+    },
+    #[error("reward training got an empty dataset (no labelled pairs)")]
+    EmptyDataset,
+    #[error("a segment of {len} steps is longer than the padding length segment_len = {max}")]
+    SegmentTooLong { len: usize, max: usize },
+}
+
+/// One epoch's numbers.
+#[derive(Debug, Clone, Serialize)]
+pub struct EpochStats {
+    pub loss: f64,
+    pub train_accuracy: f64,
+    /// Against the delivered (possibly corrupted) labels.
+    pub val_accuracy: f64,
+    /// Against the true labels.
+    pub val_accuracy_true: f64,
+}
+
+/// What one training call measured.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrainReport {
+    pub epochs: Vec<EpochStats>,
+    /// The paper's "reward model accuracy": best validation accuracy over the epochs against
+    /// the delivered labels.
+    pub best_val_accuracy: f64,
+    /// Against the true labels, at the epoch of `best_val_accuracy`.
+    pub val_accuracy_true: f64,
+    pub effective_flip_rate: f64,
+    /// Correlations of r̂ with the true reward on the validation pairs' real transitions.
+    pub pearson: f64,
+    pub spearman: f64,
+    pub train_pairs: usize,
+    pub val_pairs: usize,
+}
+
+/// The reward model, its optimiser, and the stream its splits and shuffles are drawn from.
+pub struct RewardTrainer {
+    pub model: RewardModel,
+    pub config: TrainConfig,
+    encoding: ActionEncoding,
+    obs_dim: usize,
+    optim: ModuleOptimizer,
+    device: Device,
+    rng: StdRng,
+}
+
+impl std::fmt::Debug for RewardTrainer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RewardTrainer")
+            .field("config", &self.config)
+            .finish_non_exhaustive()
+    }
+}
+
+/// The encoded rows of a set of pairs: `[pairs, 2, segment_len]` rows of inputs, masks of
+/// the real rows, labels, and the true rewards of the real rows.
+struct Encoded {
+    inputs: Vec<f32>,
+    mask: Vec<f32>,
+    labels: Vec<f32>,
+    true_labels: Vec<f32>,
+}
+
+impl RewardTrainer {
+    /// A fresh model on `device` (an autodiff copy is used), weights and splits from `seed`.
+    pub fn new(
+        model_cfg: &crate::model::RewardModelConfig,
+        config: TrainConfig,
+        obs_dim: usize,
+        encoding: ActionEncoding,
+        device: &Device,
+        seed: u64,
+    ) -> Result<Self, TrainError> {
+        config.validate()?;
+        let device = device.clone().autodiff();
+        let mut rng = StdRng::seed_from_u64(seed);
+        let model = RewardModel::new(model_cfg, obs_dim + encoding.width(), &device, &mut rng);
+        let optim = pbrl_nn::optim::adam(config.adam_epsilon as f32).init();
+        Ok(RewardTrainer {
+            model,
+            config,
+            encoding,
+            obs_dim,
+            optim,
+            device,
+            rng,
+        })
+    }
+
+    pub fn input_dim(&self) -> usize {
+        self.obs_dim + self.encoding.width()
+    }
+
+    /// The model's input row for (obs, action).
+    pub fn encode_row(&self, obs: &[f64], action: Option<&pbrl_envs::Action>, out: &mut Vec<f32>) {
+        out.extend(obs.iter().map(|&x| x as f32));
+        self.encoding.push(action, out);
+    }
+
+    /// r̂ for `n` observations (row-major) and actions: what PPO is trained on.
+    pub fn reward(&self, obs: &[f32], actions: &[pbrl_envs::Action]) -> Vec<f32> {
+        let mut rows = Vec::with_capacity(actions.len() * self.input_dim());
+        for (o, a) in obs.chunks_exact(self.obs_dim).zip(actions) {
+            rows.extend_from_slice(o);
+            self.encoding.push(Some(a), &mut rows);
+        }
+        let model = self.model.clone();
+        model.predict(rows, self.input_dim(), &self.device)
+    }
+
+    fn encode(&self, pairs: &[&LabeledPair]) -> Result<Encoded, TrainError> {
+        let l = self.config.segment_len;
+        let mut e = Encoded {
+            inputs: Vec::with_capacity(pairs.len() * 2 * l * self.input_dim()),
+            mask: Vec::with_capacity(pairs.len() * 2 * l),
+            labels: Vec::new(),
+            true_labels: Vec::new(),
+        };
+        for p in pairs {
+            for s in [&p.a, &p.b] {
+                if s.len() > l {
+                    return Err(TrainError::SegmentTooLong {
+                        len: s.len(),
+                        max: l,
+                    });
+                }
+                for t in 0..l {
+                    if t < s.len() {
+                        self.encode_row(&s.obs[t], Some(&s.actions[t]), &mut e.inputs);
+                    } else if t == s.len() {
+                        // The paper's padding: the terminal observation with a padded action...
+                        self.encode_row(&s.final_obs, None, &mut e.inputs);
+                    } else {
+                        // ...then zero observations with padded actions.
+                        self.encode_row(&vec![0.0; self.obs_dim], None, &mut e.inputs);
+                    }
+                    e.mask.push(f32::from(u8::from(t < s.len())));
+                }
+            }
+            e.labels.push(p.label as f32);
+            e.true_labels.push(p.true_label as f32);
+        }
+        Ok(e)
+    }
+
+    /// Segment sums `[pairs, 2]` of the encoded pairs `idx`.
+    fn sums(&self, model: &RewardModel, e: &Encoded, idx: &[usize]) -> Tensor<2> {
+        let (l, d) = (self.config.segment_len, self.input_dim());
+        let rows = 2 * l;
+        let mut x = Vec::with_capacity(idx.len() * rows * d);
+        let mut m = Vec::with_capacity(idx.len() * rows);
+        for &i in idx {
+            x.extend_from_slice(&e.inputs[i * rows * d..(i + 1) * rows * d]);
+            m.extend_from_slice(&e.mask[i * rows..(i + 1) * rows]);
+        }
+        let n = idx.len();
+        let x = Tensor::<2>::from_data(TensorData::new(x, [n * rows, d]), &self.device);
+        let r = model.forward(x).reshape([n, 2, l]);
+        let r = if self.config.mask_padding {
+            r * Tensor::<3>::from_data(TensorData::new(m, [n, 2, l]), &self.device)
+        } else {
+            r
+        };
+        r.sum_dim(2).reshape([n, 2])
+    }
+
+    /// The Bradley–Terry loss of pairs `idx`: −mean(y · log σ_A + (1 − y) · log σ_B) with
+    /// (σ_A, σ_B) = softmax(Σ r̂(A), Σ r̂(B)), y = P(A preferred).
+    pub fn loss_of(&self, model: &RewardModel, pairs: &[LabeledPair]) -> Result<f64, TrainError> {
+        let refs: Vec<&LabeledPair> = pairs.iter().collect();
+        let e = self.encode(&refs)?;
+        let idx: Vec<usize> = (0..pairs.len()).collect();
+        let loss = self.bt_loss(model, &e, &idx);
+        Ok(floats(loss)[0] as f64)
+    }
+
+    fn bt_loss(&self, model: &RewardModel, e: &Encoded, idx: &[usize]) -> Tensor<1> {
+        let n = idx.len();
+        let logp = log_softmax(self.sums(model, e, idx), 1);
+        let y: Vec<f32> = idx
+            .iter()
+            .flat_map(|&i| [e.labels[i], 1.0 - e.labels[i]])
+            .collect();
+        let y = Tensor::<2>::from_data(TensorData::new(y, [n, 2]), &self.device);
+        (logp * y).sum_dim(1).mean().neg().reshape([1])
+    }
+
+    /// Accuracy of the model's preferences on pairs `idx` against `labels` (0.5 labels are
+    /// not counted).
+    fn accuracy(&self, e: &Encoded, idx: &[usize], labels: &[f32]) -> f64 {
+        if idx.is_empty() {
+            return f64::NAN;
+        }
+        let s = floats2(self.sums(&self.model.clone(), e, idx));
+        let (mut right, mut counted) = (0, 0);
+        for (k, &i) in idx.iter().enumerate() {
+            let y = labels[i];
+            if y == 0.5 {
+                continue;
+            }
+            counted += 1;
+            right += usize::from((s[2 * k] > s[2 * k + 1]) == (y > 0.5));
+        }
+        if counted == 0 {
+            f64::NAN
+        } else {
+            right as f64 / counted as f64
+        }
+    }
+
+    /// Trains on `pairs` (this call's only), returning the metrics of protocol.md §2.4 and §6.5.
+    pub fn train(&mut self, pairs: &[LabeledPair]) -> Result<TrainReport, TrainError> {
+        if pairs.is_empty() {
+            return Err(TrainError::EmptyDataset);
+        }
+        let refs: Vec<&LabeledPair> = pairs.iter().collect();
+        let e = self.encode(&refs)?;
+        let mut order: Vec<usize> = (0..pairs.len()).collect();
+        shuffle(&mut order, &mut self.rng);
+        let n_val = ((pairs.len() as f64) * self.config.val_fraction).round() as usize;
+        let n_val = n_val.min(pairs.len() - 1);
+        let (train_idx, val_idx) = order.split_at(pairs.len() - n_val);
+        let (mut train_idx, val_idx) = (train_idx.to_vec(), val_idx.to_vec());
+        let mut epochs = Vec::new();
+        for _ in 0..self.config.epochs {
+            shuffle(&mut train_idx, &mut self.rng);
+            let (mut loss_sum, mut batches) = (0.0, 0);
+            for batch in train_idx.chunks(self.config.batch_size) {
+                let loss = self.bt_loss(&self.model, &e, batch);
+                loss_sum += floats(loss.clone())[0] as f64;
+                batches += 1;
+                let grads = GradientsParams::from_grads(loss.backward(), &self.model);
+                self.model = self
+                    .optim
+                    .step(self.config.learning_rate, self.model.clone(), grads);
+            }
+            epochs.push(EpochStats {
+                loss: loss_sum / batches as f64,
+                train_accuracy: self.accuracy(&e, &train_idx, &e.labels),
+                val_accuracy: self.accuracy(&e, &val_idx, &e.labels),
+                val_accuracy_true: self.accuracy(&e, &val_idx, &e.true_labels),
+            });
+        }
+        let best = epochs
+            .iter()
+            .enumerate()
+            .max_by(|a, b| {
+                a.1.val_accuracy
+                    .total_cmp(&b.1.val_accuracy)
+                    .then(b.0.cmp(&a.0))
+            })
+            .map(|(i, _)| i)
+            .unwrap_or(0);
+        // Correlation of r̂ with the true reward on the held-out real transitions.
+        let (mut pred_rows, mut truth) = (Vec::new(), Vec::new());
+        for &i in &val_idx {
+            for s in [&pairs[i].a, &pairs[i].b] {
+                for t in 0..s.len() {
+                    self.encode_row(&s.obs[t], Some(&s.actions[t]), &mut pred_rows);
+                    truth.push(s.rewards[t]);
+                }
+            }
+        }
+        let pred: Vec<f64> = if truth.is_empty() {
+            Vec::new()
+        } else {
+            self.model
+                .clone()
+                .predict(pred_rows, self.input_dim(), &self.device)
+                .into_iter()
+                .map(f64::from)
+                .collect()
+        };
+        Ok(TrainReport {
+            best_val_accuracy: epochs[best].val_accuracy,
+            val_accuracy_true: epochs[best].val_accuracy_true,
+            epochs,
+            effective_flip_rate: effective_flip_rate(pairs),
+            pearson: pearson(&pred, &truth),
+            spearman: pearson(&ranks(&pred), &ranks(&truth)),
+            train_pairs: train_idx.len(),
+            val_pairs: val_idx.len(),
+        })
+    }
+}
+
+fn shuffle(v: &mut [usize], rng: &mut StdRng) {
+    for i in (1..v.len()).rev() {
+        let j = rng.random_range(0..=i);
+        v.swap(i, j);
+    }
+}
+
+fn floats(t: Tensor<1>) -> Vec<f32> {
+    t.into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .expect("float tensor")
+}
+
+fn floats2(t: Tensor<2>) -> Vec<f32> {
+    t.into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .expect("float tensor")
+}
+
+/// Pearson's correlation (NaN when either side is constant or empty).
+pub fn pearson(x: &[f64], y: &[f64]) -> f64 {
+    let n = x.len() as f64;
+    if x.len() < 2 || x.len() != y.len() {
+        return f64::NAN;
+    }
+    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
+    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    for (a, b) in x.iter().zip(y) {
+        sxy += (a - mx) * (b - my);
+        sxx += (a - mx).powi(2);
+        syy += (b - my).powi(2);
+    }
+    if sxx == 0.0 || syy == 0.0 {
+        f64::NAN
+    } else {
+        sxy / (sxx * syy).sqrt()
+    }
+}
+
+/// Ranks with ties averaged (for Spearman's correlation).
+pub fn ranks(x: &[f64]) -> Vec<f64> {
+    let mut idx: Vec<usize> = (0..x.len()).collect();
+    idx.sort_by(|&a, &b| x[a].total_cmp(&x[b]));
+    let mut r = vec![0.0; x.len()];
+    let mut i = 0;
+    while i < idx.len() {
+        let mut j = i;
+        while j + 1 < idx.len() && x[idx[j + 1]] == x[idx[i]] {
+            j += 1;
+        }
+        let avg = (i + j) as f64 / 2.0 + 1.0;
+        for k in i..=j {
+            r[idx[k]] = avg;
+        }
+        i = j + 1;
+    }
+    r
+}
