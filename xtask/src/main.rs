@@ -94,9 +94,12 @@ fn bench(what: &str, args: &[String]) -> Result<()> {
         "envs" => run(cargo()
             .args(["bench", "-p", "pbrl-envs", "--bench", "envs", "--"])
             .args(args)),
-        "ppo" => run(cargo()
-            .args(["bench", "-p", "pbrl-ppo", "--bench", "ppo", "--"])
-            .args(args)),
+        "ppo" | "reward" => {
+            let package = format!("pbrl-{what}");
+            run(cargo()
+                .args(["bench", "-p", &package, "--bench", what, "--"])
+                .args(args))
+        }
         other => bail!("unknown benchmark {other:?}"),
     }
 }

@@ -72,6 +72,7 @@ pub enum ActionBatch {
 
 impl Agent {
     /// Actor `obs → hidden… → outputs` (output gain `actor_gain`), critic `obs → hidden… → 1`.
+    #[allow(clippy::too_many_arguments)] // CleanRL's Agent constructor, one argument per knob
     pub fn new<R: Rng + ?Sized>(
         obs_dim: usize,
         spec: ActionSpec,

@@ -140,7 +140,7 @@ impl PpoConfig {
         if self.num_envs == 0 || self.num_steps == 0 {
             return bad("num_steps", "num_envs and num_steps must be ≥ 1".into());
         }
-        if self.num_minibatches == 0 || self.batch_size() % self.num_minibatches != 0 {
+        if self.num_minibatches == 0 || !self.batch_size().is_multiple_of(self.num_minibatches) {
             return bad(
                 "num_minibatches",
                 format!(

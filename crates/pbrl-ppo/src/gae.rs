@@ -21,7 +21,7 @@ pub fn gae(
     lambda: f64,
 ) -> (Vec<f32>, Vec<f32>) {
     let n = rewards.len();
-    assert!(n % num_envs == 0 && values.len() == n && dones.len() == n);
+    assert!(n.is_multiple_of(num_envs) && values.len() == n && dones.len() == n);
     let num_steps = n / num_envs;
     let mut adv = vec![0f32; n];
     for e in 0..num_envs {

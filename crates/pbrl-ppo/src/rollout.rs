@@ -2,6 +2,9 @@
 
 use pbrl_envs::Action;
 
+/// r̂ of a rollout: (observations row-major `n × obs_dim`, actions) → `n` rewards.
+pub type LearnedReward<'a> = &'a mut dyn FnMut(&[f32], &[Action]) -> Vec<f32>;
+
 /// The reward PPO is trained on. Whatever it is, the episode statistics record the
 /// environment's own return.
 pub enum RewardSource<'a> {
@@ -10,7 +13,7 @@ pub enum RewardSource<'a> {
     /// A learned reward r̂(s_t, a_t) of the observation *before* each step and its action:
     /// called once per rollout with every observation (row-major, `n × obs_dim`) and the `n`
     /// actions; returns `n` rewards.
-    Learned(&'a mut dyn FnMut(&[f32], &[Action]) -> Vec<f32>),
+    Learned(LearnedReward<'a>),
 }
 
 impl std::fmt::Debug for RewardSource<'_> {

@@ -303,7 +303,7 @@ fn ppo_loss_gradients_match_finite_differences() {
         let parts = ppo_loss(ev, &targets, &cfg);
         let grads = parts.loss.backward();
         // Check entries of the actor's first and last weights and the critic's first weight.
-        let layers: [(&str, fn(&mut Agent) -> &mut Param<Tensor<2>>); 3] = [
+        let layers: [(&str, WeightOf); 3] = [
             ("actor.0", |a| &mut a.actor.layers[0].weight),
             ("actor.2", |a| &mut a.actor.layers[2].weight),
             ("critic.0", |a| &mut a.critic.layers[0].weight),
@@ -341,6 +341,9 @@ fn ppo_loss_gradients_match_finite_differences() {
         );
     }
 }
+
+/// Picks one weight matrix of an agent.
+type WeightOf = fn(&mut Agent) -> &mut Param<Tensor<2>>;
 
 fn cartpole_envs(n: usize) -> Vec<Box<dyn Env>> {
     (0..n)
