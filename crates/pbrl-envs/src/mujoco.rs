@@ -9,7 +9,7 @@
 //! through `PBRL_MUJOCO_ASSETS`), or a user's file given to `make_with`.
 
 use crate::env::{Env, Info, Step};
-use crate::np_random::{NpRandom, entropy_seed};
+use crate::np_random::{self, NpRandom};
 use crate::spaces::{Action, BoxSpace, DType, Space};
 use mujoco_rs::prelude::{MjData, MjModel};
 use std::path::{Path, PathBuf};
@@ -284,11 +284,7 @@ impl Env for MujocoEnv {
     }
 
     fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info) {
-        let mut rng = match (seed, self.rng.take()) {
-            (Some(s), _) => NpRandom::from_seed(s),
-            (None, Some(r)) => r,
-            (None, None) => NpRandom::from_seed(entropy_seed()),
-        };
+        let mut rng = np_random::for_reset(seed, self.rng.take());
         self.data.reset();
         let (qpos, qvel): (Vec<f64>, Vec<f64>) = match self.task {
             MujocoTask::InvertedPendulum => {

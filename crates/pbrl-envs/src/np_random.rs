@@ -150,9 +150,19 @@ impl NpRandom {
     }
 }
 
+/// The generator a `reset(seed)` draws from: a fresh one for `Some(seed)`, else the previous
+/// one continued (Gymnasium's `np_random`), else one seeded from the operating system.
+pub fn for_reset(seed: Option<u64>, previous: Option<NpRandom>) -> NpRandom {
+    match (seed, previous) {
+        (Some(s), _) => NpRandom::from_seed(s),
+        (None, Some(r)) => r,
+        (None, None) => NpRandom::from_seed(entropy_seed()),
+    }
+}
+
 /// A seed drawn from the operating system, for `reset(None)` before any seed was given (what
 /// Gymnasium does). The study never relies on it: every reset it makes is seeded.
-pub(crate) fn entropy_seed() -> u64 {
+fn entropy_seed() -> u64 {
     use std::collections::hash_map::RandomState;
     use std::hash::{BuildHasher, Hasher};
     let mut h = RandomState::new().build_hasher();

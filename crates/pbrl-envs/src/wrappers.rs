@@ -70,8 +70,27 @@ pub fn np_clip(x: f64, low: f64, high: f64) -> f64 {
     }
 }
 
-/// Forwards every `Env` method but the ones a wrapper overrides.
+/// Forwards the `Env` methods a wrapper does not change: always the identity and state ones;
+/// with `spaces`, the two spaces; with `reset`, `reset` and `reset_to_state` as well.
 macro_rules! forward_env {
+    (spaces, reset) => {
+        forward_env!(spaces);
+        fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info) {
+            self.env.reset(seed)
+        }
+        fn reset_to_state(&mut self, state: &[f64]) -> Vec<f64> {
+            self.env.reset_to_state(state)
+        }
+    };
+    (spaces) => {
+        forward_env!();
+        fn observation_space(&self) -> &Space {
+            self.env.observation_space()
+        }
+        fn action_space(&self) -> &Space {
+            self.env.action_space()
+        }
+    };
     () => {
         fn id(&self) -> &str {
             self.env.id()
@@ -101,19 +120,7 @@ impl<E: Env> ClipAction<E> {
 }
 
 impl<E: Env> Env for ClipAction<E> {
-    forward_env!();
-    fn observation_space(&self) -> &Space {
-        self.env.observation_space()
-    }
-    fn action_space(&self) -> &Space {
-        self.env.action_space()
-    }
-    fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info) {
-        self.env.reset(seed)
-    }
-    fn reset_to_state(&mut self, state: &[f64]) -> Vec<f64> {
-        self.env.reset_to_state(state)
-    }
+    forward_env!(spaces, reset);
     fn step(&mut self, action: &Action) -> Step {
         match (action, self.env.action_space()) {
             (Action::Continuous(a), Space::Box(b)) => {
@@ -228,13 +235,7 @@ impl<E: Env> ClipObservation<E> {
 }
 
 impl<E: Env> Env for ClipObservation<E> {
-    forward_env!();
-    fn observation_space(&self) -> &Space {
-        self.env.observation_space()
-    }
-    fn action_space(&self) -> &Space {
-        self.env.action_space()
-    }
+    forward_env!(spaces);
     fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info) {
         let (obs, info) = self.env.reset(seed);
         (self.clip(obs), info)
@@ -266,19 +267,7 @@ impl<E: Env> ClipReward<E> {
 }
 
 impl<E: Env> Env for ClipReward<E> {
-    forward_env!();
-    fn observation_space(&self) -> &Space {
-        self.env.observation_space()
-    }
-    fn action_space(&self) -> &Space {
-        self.env.action_space()
-    }
-    fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info) {
-        self.env.reset(seed)
-    }
-    fn reset_to_state(&mut self, state: &[f64]) -> Vec<f64> {
-        self.env.reset_to_state(state)
-    }
+    forward_env!(spaces, reset);
     fn step(&mut self, action: &Action) -> Step {
         let mut s = self.env.step(action);
         s.reward = np_clip(s.reward, self.low, self.high);
@@ -322,19 +311,7 @@ impl<E: Env> NormalizeReward<E> {
 }
 
 impl<E: Env> Env for NormalizeReward<E> {
-    forward_env!();
-    fn observation_space(&self) -> &Space {
-        self.env.observation_space()
-    }
-    fn action_space(&self) -> &Space {
-        self.env.action_space()
-    }
-    fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info) {
-        self.env.reset(seed)
-    }
-    fn reset_to_state(&mut self, state: &[f64]) -> Vec<f64> {
-        self.env.reset_to_state(state)
-    }
+    forward_env!(spaces, reset);
     fn step(&mut self, action: &Action) -> Step {
         let mut s = self.env.step(action);
         let keep = if s.terminated { 0.0 } else { 1.0 };
@@ -368,13 +345,7 @@ impl<E: Env> RecordEpisodeStatistics<E> {
 }
 
 impl<E: Env> Env for RecordEpisodeStatistics<E> {
-    forward_env!();
-    fn observation_space(&self) -> &Space {
-        self.env.observation_space()
-    }
-    fn action_space(&self) -> &Space {
-        self.env.action_space()
-    }
+    forward_env!(spaces);
     fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info) {
         self.episode_return = 0.0;
         self.episode_length = 0;

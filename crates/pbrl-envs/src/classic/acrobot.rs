@@ -1,7 +1,7 @@
 //! `Acrobot-v1` (gymnasium/envs/classic_control/acrobot.py), with the book's dynamics.
 
 use crate::env::{Env, Info, Step};
-use crate::np_random::{NpRandom, entropy_seed};
+use crate::np_random::{self, NpRandom};
 use crate::spaces::{Action, BoxSpace, DType, DiscreteSpace, Space};
 use std::f64::consts::PI;
 
@@ -138,11 +138,7 @@ impl Env for Acrobot {
     }
 
     fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info) {
-        let rng = match (seed, self.rng.take()) {
-            (Some(s), _) => NpRandom::from_seed(s),
-            (None, Some(r)) => r,
-            (None, None) => NpRandom::from_seed(entropy_seed()),
-        };
+        let rng = np_random::for_reset(seed, self.rng.take());
         let rng = self.rng.insert(rng);
         // Gymnasium draws in float64 and stores the start state as float32.
         let s = rng.uniform_n(-0.1, 0.1, 4);

@@ -1,7 +1,7 @@
 //! `CartPole-v1` (gymnasium/envs/classic_control/cartpole.py).
 
 use crate::env::{Env, Info, Step};
-use crate::np_random::{NpRandom, entropy_seed};
+use crate::np_random::{self, NpRandom};
 use crate::spaces::{Action, BoxSpace, DType, DiscreteSpace, Space};
 
 const GRAVITY: f64 = 9.8;
@@ -69,11 +69,7 @@ impl Env for CartPole {
     }
 
     fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info) {
-        let rng = match (seed, self.rng.take()) {
-            (Some(s), _) => NpRandom::from_seed(s),
-            (None, Some(r)) => r,
-            (None, None) => NpRandom::from_seed(entropy_seed()),
-        };
+        let rng = np_random::for_reset(seed, self.rng.take());
         let rng = self.rng.insert(rng);
         let s = rng.uniform_n(-0.05, 0.05, 4);
         self.state = [s[0], s[1], s[2], s[3]];
