@@ -1,0 +1,137 @@
+//! Algorithm 1 on a tiny cell, and the paper's numbers in the task configurations.
+
+use pbrl_study::algorithm1::{Quirks, TaskConfig, run_cell};
+
+fn tiny(env_id: &str) -> TaskConfig {
+    let mut t = TaskConfig::paper(env_id).unwrap();
+    t.outer_iterations = 2;
+    t.ppo_iterations = 2;
+    t.pairs = 12;
+    t.eval_episodes = 3;
+    t.ppo.num_steps = 64;
+    t.ppo.num_minibatches = 4;
+    t.ppo.update_epochs = 2;
+    t.reward_model.hidden = vec![16, 16];
+    t.reward_train.epochs = 2;
+    t
+}
+
+#[test]
+fn paper_configs_have_the_papers_numbers() {
+    for (id, pairs, lr, ppo_lr) in [
+        ("CartPole-v1", 125, 1e-4, 3e-5),
+        ("Acrobot-v1", 125, 1e-4, 3e-5),
+        ("InvertedPendulum-v4", 250, 3e-5, 1e-5),
+        ("HalfCheetah-v4", 250, 3e-5, 1e-5),
+    ] {
+        let t = TaskConfig::paper(id).unwrap();
+        assert_eq!(
+            (t.outer_iterations, t.pairs, t.segment_len, t.eval_episodes),
+            (4, pairs, 50, 20),
+            "{id}"
+        );
+        assert_eq!(t.steps_per_outer(), 98_304, "{id}: 48 × 2048");
+        assert_eq!(t.outer_iterations * t.steps_per_outer(), 393_216);
+        let val = (t.pairs as f64 * t.reward_train.val_fraction).round() as usize;
+        assert_eq!(
+            (t.pairs - val, val),
+            (pairs * 4 / 5, pairs / 5),
+            "{id}: 80/20 split"
+        );
+        assert_eq!(
+            (
+                t.reward_train.learning_rate,
+                t.reward_train.epochs,
+                t.reward_train.batch_size
+            ),
+            (lr, 9, 32)
+        );
+        assert_eq!(
+            (t.ppo.learning_rate, t.ppo.ent_coef, t.ppo.hidden.clone()),
+            (ppo_lr, 0.02, vec![128, 128])
+        );
+        assert_eq!(t.reward_model.hidden, vec![256, 256, 256]);
+    }
+    use pbrl_reward::OutputScale::*;
+    assert_eq!(
+        TaskConfig::paper("Acrobot-v1").unwrap().reward_model.scale,
+        NegSigmoid
+    );
+    assert_eq!(
+        TaskConfig::paper("HalfCheetah-v4")
+            .unwrap()
+            .reward_model
+            .scale,
+        Sigmoid {
+            min: -10.0,
+            max: 10.0
+        }
+    );
+    assert_eq!(
+        TaskConfig::paper("HalfCheetah-v4").unwrap().reward_clip,
+        Some((-10.0, 10.0))
+    );
+    assert!(TaskConfig::paper("Pong-v5").is_none());
+}
+
+#[test]
+fn a_tiny_cell_runs_algorithm_1_and_the_baseline_deterministically() {
+    let (device, _) = pbrl_nn::select_device(None).unwrap();
+    let task = tiny("CartPole-v1");
+    let mut phases = Vec::new();
+    let r = run_cell(&task, 3, 0.2, &Quirks::paper(), true, &device, &mut |p| {
+        phases.push(p.to_string())
+    })
+    .unwrap();
+    // 2 outer × 2 PPO iterations for each agent, each evaluated.
+    assert_eq!(r.outer.len(), 2);
+    assert_eq!(r.ppo.iter().filter(|x| x.agent == "pbrl").count(), 4);
+    assert_eq!(r.ppo.iter().filter(|x| x.agent == "baseline").count(), 4);
+    assert!(r.ppo.iter().all(|x| x.eval.returns.len() == 3));
+    assert_eq!(r.ppo.last().unwrap().steps, 4 * 64);
+    for o in &r.outer {
+        assert_eq!(o.pairs, 12, "the paper's teacher labels every pair");
+        assert!(
+            o.report.best_val_accuracy.is_nan()
+                || (0.0..=1.0).contains(&o.report.best_val_accuracy)
+        );
+    }
+    assert!(
+        phases.iter().any(|p| p.contains("collecting 12 pairs"))
+            && phases.iter().any(|p| p.starts_with("baseline"))
+    );
+    // Same seed, same everything.
+    let again = run_cell(&task, 3, 0.2, &Quirks::paper(), true, &device, &mut |_| {}).unwrap();
+    let key = |r: &pbrl_study::algorithm1::CellResult| {
+        let evals: Vec<_> = r
+            .ppo
+            .iter()
+            .map(|x| (x.eval.returns.clone(), x.log.policy_loss, x.log.value_loss))
+            .collect();
+        let outer: Vec<_> = r
+            .outer
+            .iter()
+            .map(|o| format!("{:?}", o.report.epochs))
+            .collect();
+        format!("{evals:?}{outer:?}")
+    };
+    assert_eq!(key(&r), key(&again));
+    let other = run_cell(&task, 4, 0.2, &Quirks::paper(), false, &device, &mut |_| {}).unwrap();
+    assert_ne!(key(&r), key(&other));
+}
+
+#[test]
+fn a_tiny_mujoco_cell_runs_with_the_clean_switches() {
+    let (device, _) = pbrl_nn::select_device(None).unwrap();
+    let mut task = tiny("InvertedPendulum-v4");
+    task.ppo.num_steps = 32;
+    let r = run_cell(&task, 1, 0.5, &Quirks::clean(), false, &device, &mut |_| {}).unwrap();
+    assert_eq!(r.ppo.len(), 4);
+    // Independent evaluation starts: the episodes are not all from one state.
+    assert!(
+        r.ppo
+            .iter()
+            .all(|x| x.eval.returns.iter().all(|&g| g >= 1.0))
+    );
+    assert!(r.outer.iter().all(|o| o.report.effective_flip_rate <= 1.0));
+}
