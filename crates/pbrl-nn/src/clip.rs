@@ -22,11 +22,7 @@ impl ModuleVisitor for GlobalNorm<'_> {
         match self.scale {
             None => {
                 if let Some(g) = self.grads.get::<D>(id) {
-                    let v = g
-                        .to_data()
-                        .convert::<f32>()
-                        .try_into_vec::<f32>()
-                        .expect("float grad");
+                    let v = crate::floats(g);
                     self.sum_sq += v.iter().map(|&x| f64::from(x) * f64::from(x)).sum::<f64>();
                 }
             }

@@ -18,5 +18,14 @@ pub mod optim;
 pub mod tanh;
 
 pub use backend::{BackendInfo, select_device};
+
+/// A float tensor's values on the host, as `f32` (row-major): the one conversion every crate
+/// uses to read results, statistics and weights out of Burn.
+pub fn floats<const D: usize>(t: burn::tensor::Tensor<D>) -> Vec<f32> {
+    t.into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .expect("a float tensor converts to f32")
+}
 pub use clip::clip_grad_norm;
 pub use mlp::{Activation, Mlp, MlpConfig};

@@ -81,11 +81,7 @@ pub fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
     }
     let device = x.device();
     let shape = x.shape();
-    let values = x
-        .to_data()
-        .convert::<f32>()
-        .try_into_vec::<f32>()
-        .expect("float tensor");
+    let values = crate::floats(x.clone());
     let (t, g) = tanh_and_grad(&values);
     let t = Tensor::<D>::from_data(TensorData::new(t, shape.clone()), &device);
     if !x.is_tracked() {

@@ -8,10 +8,19 @@ use rand::SeedableRng;
 use rand::rngs::StdRng;
 
 fn vec2(t: Tensor<2>) -> Vec<f32> {
-    t.into_data()
-        .convert::<f32>()
-        .try_into_vec::<f32>()
-        .unwrap()
+    pbrl_nn::floats(t)
+}
+
+/// Every gradient of an MLP, concatenated in layer order (weight, then bias).
+fn all_grads(mlp: &pbrl_nn::Mlp, grads: &GradientsParams) -> Vec<f32> {
+    let mut all = Vec::new();
+    for l in &mlp.layers {
+        all.extend(pbrl_nn::floats(grads.get::<2>(l.weight.id).unwrap()));
+        all.extend(pbrl_nn::floats(
+            grads.get::<1>(l.bias.as_ref().unwrap().id).unwrap(),
+        ));
+    }
+    all
 }
 
 #[test]
@@ -122,19 +131,7 @@ fn global_norm_clipping_matches_a_direct_computation() {
     let loss = (mlp.forward(x) * 10.0).powi_scalar(2).sum();
     let mut grads = GradientsParams::from_grads(loss.backward(), &mlp);
     // Direct: every gradient, concatenated.
-    let mut all = Vec::new();
-    for l in &mlp.layers {
-        all.extend(vec2(grads.get::<2>(l.weight.id).unwrap()));
-        all.extend(
-            grads
-                .get::<1>(l.bias.as_ref().unwrap().id)
-                .unwrap()
-                .into_data()
-                .convert::<f32>()
-                .try_into_vec::<f32>()
-                .unwrap(),
-        );
-    }
+    let all = all_grads(&mlp, &grads);
     let direct: f64 = all
         .iter()
         .map(|&g| f64::from(g).powi(2))
@@ -147,19 +144,7 @@ fn global_norm_clipping_matches_a_direct_computation() {
     );
     let norm = clip_grad_norm(&mlp, &mut grads, max_norm);
     assert!((norm - direct).abs() < 1e-6 * direct);
-    let mut clipped = Vec::new();
-    for l in &mlp.layers {
-        clipped.extend(vec2(grads.get::<2>(l.weight.id).unwrap()));
-        clipped.extend(
-            grads
-                .get::<1>(l.bias.as_ref().unwrap().id)
-                .unwrap()
-                .into_data()
-                .convert::<f32>()
-                .try_into_vec::<f32>()
-                .unwrap(),
-        );
-    }
+    let clipped = all_grads(&mlp, &grads);
     let coef = max_norm / (direct + 1e-6);
     for (c, g) in clipped.iter().zip(&all) {
         assert!((f64::from(*c) - coef * f64::from(*g)).abs() < 1e-6 * f64::from(g.abs()).max(1e-3));
@@ -173,19 +158,7 @@ fn global_norm_clipping_matches_a_direct_computation() {
     // Below the limit nothing changes.
     let before = clipped.clone();
     clip_grad_norm(&mlp, &mut grads, 10.0);
-    let mut again = Vec::new();
-    for l in &mlp.layers {
-        again.extend(vec2(grads.get::<2>(l.weight.id).unwrap()));
-        again.extend(
-            grads
-                .get::<1>(l.bias.as_ref().unwrap().id)
-                .unwrap()
-                .into_data()
-                .convert::<f32>()
-                .try_into_vec::<f32>()
-                .unwrap(),
-        );
-    }
+    let again = all_grads(&mlp, &grads);
     assert_eq!(again, before);
     let _ = mlp.num_params();
 }

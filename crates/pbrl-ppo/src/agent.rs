@@ -8,7 +8,7 @@ use burn::module::{Module, Param};
 use burn::tensor::activation::log_softmax;
 use burn::tensor::{Device, Int, Tensor};
 use pbrl_envs::{Action, Space};
-use pbrl_nn::{Activation, Mlp, MlpConfig};
+use pbrl_nn::{Activation, Mlp, MlpConfig, floats};
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
 
@@ -163,13 +163,6 @@ struct HostLinear {
     b: Vec<f32>,
     d_in: usize,
     d_out: usize,
-}
-
-fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-    t.into_data()
-        .convert::<f32>()
-        .try_into_vec::<f32>()
-        .expect("float tensor")
 }
 
 fn host_mlp(mlp: &Mlp) -> Vec<HostLinear> {

@@ -9,6 +9,7 @@ use burn::module::Module;
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use pbrl_envs::{Env, SyncVectorEnv};
+use pbrl_nn::floats;
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde::Serialize;
@@ -423,13 +424,6 @@ pub fn gradient_step(
     let mut grads = GradientsParams::from_grads(parts.loss.backward(), &agent);
     pbrl_nn::clip_grad_norm(&agent, &mut grads, cfg.max_grad_norm);
     (optim.step(lr, agent, grads), stats)
-}
-
-fn floats(t: Tensor<1>) -> Vec<f32> {
-    t.into_data()
-        .convert::<f32>()
-        .try_into_vec::<f32>()
-        .expect("float tensor")
 }
 
 fn scalar(t: Tensor<1>) -> f64 {

@@ -15,12 +15,7 @@ fn device() -> Device {
     pbrl_nn::select_device(None).unwrap().0
 }
 
-fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-    t.into_data()
-        .convert::<f32>()
-        .try_into_vec::<f32>()
-        .unwrap()
-}
+use pbrl_nn::floats;
 
 fn random_obs(rng: &mut StdRng, b: usize, d: usize) -> Vec<f32> {
     (0..b * d).map(|_| rng.random_range(-2.0..2.0)).collect()

@@ -131,10 +131,6 @@ impl RewardModel {
     pub fn predict(&self, inputs: Vec<f32>, input_dim: usize, device: &Device) -> Vec<f32> {
         let n = inputs.len() / input_dim;
         let x = Tensor::<2>::from_data(TensorData::new(inputs, [n, input_dim]), device);
-        self.forward(x)
-            .into_data()
-            .convert::<f32>()
-            .try_into_vec::<f32>()
-            .expect("float tensor")
+        pbrl_nn::floats(self.forward(x))
     }
 }

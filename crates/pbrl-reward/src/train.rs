@@ -8,6 +8,7 @@ use crate::teacher::{LabeledPair, effective_flip_rate};
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::activation::log_softmax;
 use burn::tensor::{Device, Tensor, TensorData};
+use pbrl_nn::floats;
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
@@ -266,7 +267,7 @@ impl RewardTrainer {
         if idx.is_empty() {
             return f64::NAN;
         }
-        let s = floats2(self.sums(&self.model.clone(), e, idx));
+        let s = floats(self.sums(&self.model.clone(), e, idx));
         let (mut right, mut counted) = (0, 0);
         for (k, &i) in idx.iter().enumerate() {
             let y = labels[i];
@@ -364,20 +365,6 @@ fn shuffle(v: &mut [usize], rng: &mut StdRng) {
         let j = rng.random_range(0..=i);
         v.swap(i, j);
     }
-}
-
-fn floats(t: Tensor<1>) -> Vec<f32> {
-    t.into_data()
-        .convert::<f32>()
-        .try_into_vec::<f32>()
-        .expect("float tensor")
-}
-
-fn floats2(t: Tensor<2>) -> Vec<f32> {
-    t.into_data()
-        .convert::<f32>()
-        .try_into_vec::<f32>()
-        .expect("float tensor")
 }
 
 /// Pearson's correlation (NaN when either side is constant or empty).
