@@ -25,10 +25,11 @@ enum Task {
     Setup,
     /// Benchmarks: `envs` (environment steps per second), `ppo` (gradient step with stock and
     /// vectorised tanh, acting cost, and the learning benchmark; `--task ID`, `--seeds N`,
-    /// `--no-learning`), `reward` (one reward-model training call at the paper's sizes).
+    /// `--no-learning`), `reward` (one reward-model training call at the paper's sizes), `cell` (one
+    /// full paper cell; `--task ID`, `--epsilon E`, `--no-baseline`).
     Bench {
         /// Which benchmark.
-        #[arg(value_parser = ["envs", "ppo", "reward"])]
+        #[arg(value_parser = ["envs", "ppo", "reward", "cell"])]
         what: String,
         /// Passed to the benchmark.
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
@@ -94,8 +95,12 @@ fn bench(what: &str, args: &[String]) -> Result<()> {
         "envs" => run(cargo()
             .args(["bench", "-p", "pbrl-envs", "--bench", "envs", "--"])
             .args(args)),
-        "ppo" | "reward" => {
-            let package = format!("pbrl-{what}");
+        "ppo" | "reward" | "cell" => {
+            let package = if what == "cell" {
+                "pbrl-study".to_string()
+            } else {
+                format!("pbrl-{what}")
+            };
             run(cargo()
                 .args(["bench", "-p", &package, "--bench", what, "--"])
                 .args(args))

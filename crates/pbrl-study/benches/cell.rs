@@ -1,0 +1,65 @@
+//! `cargo xtask bench cell [--task ID] [--epsilon E] [--no-baseline]`: the wall time of one full
+//! paper cell (Algorithm 1 with the paper's numbers, seed 0), to project the study's cost.
+
+use pbrl_study::algorithm1::{Quirks, TaskConfig, run_cell};
+use std::time::Instant;
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let value = |flag: &str| {
+        args.iter()
+            .position(|a| a == flag)
+            .and_then(|i| args.get(i + 1))
+            .cloned()
+    };
+    let id = value("--task").unwrap_or_else(|| "CartPole-v1".into());
+    let epsilon: f64 = value("--epsilon")
+        .map(|e| e.parse().expect("--epsilon E"))
+        .unwrap_or(0.0);
+    let baseline = !args.iter().any(|a| a == "--no-baseline");
+    let task =
+        TaskConfig::paper(&id).unwrap_or_else(|| panic!("--task {id}: not a task of the paper"));
+    let (device, info) = pbrl_nn::select_device(None).unwrap();
+    let start = Instant::now();
+    let mut last = String::new();
+    let result = run_cell(
+        &task,
+        0,
+        epsilon,
+        &Quirks::paper(),
+        baseline,
+        &device,
+        &mut |p| {
+            if p.split(':').next() != last.split(':').next() {
+                eprintln!("[{:>6.0} s] {p}", start.elapsed().as_secs_f64());
+            }
+            last = p.to_string();
+        },
+    )
+    .unwrap();
+    let secs = start.elapsed().as_secs_f64();
+    let final_eval = |agent: &str| {
+        result
+            .ppo
+            .iter()
+            .rev()
+            .find(|r| r.agent == agent)
+            .map(|r| r.eval.mean)
+    };
+    println!(
+        "{id} paper cell (ε = {epsilon}, seed 0, backend {}{}): {secs:.0} s; final evaluation PbRL {:?}, baseline {:?}; \
+         last reward-model accuracy {:.3}",
+        info.backend,
+        if baseline {
+            ", with the task-reward baseline"
+        } else {
+            ""
+        },
+        final_eval("pbrl"),
+        final_eval("baseline"),
+        result
+            .outer
+            .last()
+            .map_or(f64::NAN, |o| o.report.best_val_accuracy)
+    );
+}
