@@ -127,31 +127,17 @@ fn time_gradient_steps(device: &Device, stock: bool, n: usize) -> (f64, f64) {
         cfg.learning_rate,
     );
     agent = a;
-    for _ in 0..20 {
-        agent = gradient_step(
-            agent,
-            &mut optim,
-            obs.clone(),
-            &actions,
-            &targets,
-            &cfg,
-            cfg.learning_rate,
-        )
-        .0;
-    }
+    // `k` more steps on the same batch: a warm-up, then the timed ones.
+    let mut steps = |mut agent, k: usize| {
+        for _ in 0..k {
+            let lr = cfg.learning_rate;
+            agent = gradient_step(agent, &mut optim, obs.clone(), &actions, &targets, &cfg, lr).0;
+        }
+        agent
+    };
+    agent = steps(agent, 20);
     let start = Instant::now();
-    for _ in 0..n {
-        agent = gradient_step(
-            agent,
-            &mut optim,
-            obs.clone(),
-            &actions,
-            &targets,
-            &cfg,
-            cfg.learning_rate,
-        )
-        .0;
-    }
+    steps(agent, n);
     let us = start.elapsed().as_secs_f64() * 1e6 / n as f64;
     pbrl_nn::tanh::use_stock_tanh(false);
     (us, first.loss)
