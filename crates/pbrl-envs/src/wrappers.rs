@@ -7,6 +7,7 @@
 
 use crate::env::{Env, Info, Step};
 use crate::spaces::{Action, BoxSpace, DType, Space};
+use std::sync::{Arc, Mutex};
 
 /// `gymnasium.wrappers.utils.RunningMeanStd` fed one sample at a time (Chan et al.'s parallel
 /// update with a batch of one), in Gymnasium's operation order.
@@ -136,24 +137,45 @@ impl<E: Env> Env for ClipAction<E> {
     }
 }
 
+/// Running observation statistics that several environments can share (one normaliser per
+/// agent, the clean variant of protocol.md §6.3): every [`NormalizeObservation`] holding a clone
+/// of the handle reads and (unless frozen) updates the same statistics.
+pub type SharedRms = Arc<Mutex<RunningMeanStd>>;
+
 /// `NormalizeObservation`: `float32((obs − mean) / sqrt(var + ε))` with running statistics
 /// updated on every observation (resets included) unless frozen.
 #[derive(Debug, Clone)]
 pub struct NormalizeObservation<E> {
     env: E,
-    rms: RunningMeanStd,
+    rms: SharedRms,
     epsilon: f64,
     update: bool,
     observation_space: Space,
 }
 
 impl<E: Env> NormalizeObservation<E> {
-    /// Gymnasium's defaults: ε = 1e-8, initial count 1e-4.
+    /// Gymnasium's defaults: ε = 1e-8, initial count 1e-4, statistics of its own.
     pub fn new(env: E) -> Self {
+        let dim = env.observation_space().flat_dim();
+        let rms = RunningMeanStd::with_dtype(dim, 1e-4, DType::Float32);
+        Self::shared(env, Arc::new(Mutex::new(rms)))
+    }
+
+    /// A fresh Gymnasium-initialised statistics handle for observations of `dim` values.
+    pub fn new_shared_rms(dim: usize) -> SharedRms {
+        Arc::new(Mutex::new(RunningMeanStd::with_dtype(
+            dim,
+            1e-4,
+            DType::Float32,
+        )))
+    }
+
+    /// Normalises with (and updates, unless frozen) the statistics behind `rms`.
+    pub fn shared(env: E, rms: SharedRms) -> Self {
         let dim = env.observation_space().flat_dim();
         NormalizeObservation {
             env,
-            rms: RunningMeanStd::with_dtype(dim, 1e-4, DType::Float32),
+            rms,
             epsilon: 1e-8,
             update: true,
             observation_space: Space::Box(BoxSpace::uniform(
@@ -170,22 +192,36 @@ impl<E: Env> NormalizeObservation<E> {
         self.update = update;
     }
 
-    pub fn rms(&self) -> &RunningMeanStd {
-        &self.rms
+    /// A copy of the current statistics.
+    pub fn rms(&self) -> RunningMeanStd {
+        self.lock().clone()
     }
 
-    /// Replaces the statistics, e.g. with those of the agent's training environment.
+    /// The handle to the statistics, to share them with another environment.
+    pub fn rms_handle(&self) -> SharedRms {
+        Arc::clone(&self.rms)
+    }
+
+    /// Replaces the statistics (of every environment sharing them).
     pub fn set_rms(&mut self, rms: RunningMeanStd) {
-        self.rms = rms;
+        *self.lock() = rms;
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, RunningMeanStd> {
+        // A panic while holding the lock cannot leave the statistics half-written in a way
+        // that matters more than the panic itself, so a poisoned lock is still used.
+        self.rms.lock().unwrap_or_else(|e| e.into_inner())
     }
 
     fn normalize(&mut self, obs: Vec<f64>) -> Vec<f64> {
+        let mut rms = self.rms.lock().unwrap_or_else(|e| e.into_inner());
         if self.update {
-            self.rms.update(&obs);
+            rms.update(&obs);
         }
+        let eps = self.epsilon;
         obs.iter()
-            .zip(self.rms.mean.iter().zip(&self.rms.var))
-            .map(|(&x, (&m, &v))| ((x - m) / (v + self.epsilon).sqrt()) as f32 as f64)
+            .zip(rms.mean.iter().zip(&rms.var))
+            .map(|(&x, (&m, &v))| ((x - m) / (v + eps).sqrt()) as f32 as f64)
             .collect()
     }
 }

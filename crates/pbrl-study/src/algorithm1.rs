@@ -3,14 +3,13 @@
 //! model → 48 PPO iterations on r̂, evaluated after each), plus, when asked (the ε = 0 cell),
 //! the task-reward PPO baseline.
 //!
-//! Status: the library core of the study. Quirks 1, 2 and 4 of protocol.md §6 are switches
-//! ([`Quirks`]); quirk 3 (a fresh MuJoCo observation normaliser for every pair and every
-//! evaluation episode) is always the paper's behaviour here — its clean variant (one
-//! normaliser per agent) is not built yet. Results directories, resume, sweeps and figures are
-//! not built yet either.
+//! Quirks 1–4 of protocol.md §6 are switches ([`Quirks`]); quirk 5 (accuracy against the
+//! corrupted labels only) is not a run switch: every cell records the accuracy against both the
+//! delivered and the true labels, and the correlation of r̂ with the true reward.
 
 use pbrl_envs::wrappers::{
     ClipAction, ClipObservation, ClipReward, NormalizeObservation, RecordEpisodeStatistics,
+    SharedRms,
 };
 use pbrl_envs::{Action, Env, make};
 use pbrl_ppo::{EvalStats, IterationLog, Ppo, PpoConfig, RewardSource, evaluate};
@@ -22,6 +21,7 @@ use pbrl_reward::{
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
+use std::time::Instant;
 
 /// The switches of protocol.md §6 that this module implements.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -31,6 +31,10 @@ pub struct Quirks {
     pub ties: TieRule,
     /// §6.2: padded rows add r̂ (paper: `false`) or are masked out.
     pub mask_padding: bool,
+    /// §6.3 (MuJoCo tasks): `false` (paper) builds a fresh observation normaliser for every
+    /// pair and every evaluation episode; `true` keeps one per agent, updated by its training
+    /// environment and segment collection, frozen during evaluation.
+    pub shared_normalizer: bool,
     /// §6.4: every evaluation episode starts from `reset(run seed)` (paper: `true`).
     pub eval_same_start: bool,
 }
@@ -40,6 +44,7 @@ impl Quirks {
         Quirks {
             ties: TieRule::FirstPreferred,
             mask_padding: false,
+            shared_normalizer: false,
             eval_same_start: true,
         }
     }
@@ -48,6 +53,7 @@ impl Quirks {
         Quirks {
             ties: TieRule::Drop,
             mask_padding: true,
+            shared_normalizer: true,
             eval_same_start: false,
         }
     }
@@ -126,17 +132,24 @@ impl TaskConfig {
 
     /// A fresh environment with the task's wrappers; `RecordEpisodeStatistics` sits on the
     /// (clipped) environment reward, so recorded returns are the ground truth of protocol.md §2.
-    pub fn make_env(&self) -> Box<dyn Env> {
-        let env = make(&self.env_id).expect("task ids are registered");
+    /// `norm`: the observation statistics to use and whether this environment updates them
+    /// (`None`: a normaliser of its own, the paper's behaviour).
+    pub fn make_env(&self, norm: Option<(&SharedRms, bool)>) -> Box<dyn Env> {
+        let env = make(&self.env_id).expect("task ids are checked when the config is loaded");
         match self.reward_clip {
             None => Box::new(RecordEpisodeStatistics::new(env)),
             Some((lo, hi)) => {
-                let env = RecordEpisodeStatistics::new(ClipReward::new(env, lo, hi));
-                Box::new(ClipObservation::new(
-                    NormalizeObservation::new(ClipAction::new(env)),
-                    -10.0,
-                    10.0,
-                ))
+                let env =
+                    ClipAction::new(RecordEpisodeStatistics::new(ClipReward::new(env, lo, hi)));
+                let norm = match norm {
+                    None => NormalizeObservation::new(env),
+                    Some((rms, update)) => {
+                        let mut n = NormalizeObservation::shared(env, rms.clone());
+                        n.set_update(update);
+                        n
+                    }
+                };
+                Box::new(ClipObservation::new(norm, -10.0, 10.0))
             }
         }
     }
@@ -153,6 +166,8 @@ pub struct PpoRow {
     pub steps: usize,
     pub eval: EvalStats,
     pub log: IterationLog,
+    /// Wall time of the evaluation.
+    pub eval_secs: f64,
 }
 
 /// One outer iteration's preference data and reward-model training.
@@ -162,12 +177,43 @@ pub struct OuterRow {
     pub pairs: usize,
     pub ties: usize,
     pub report: TrainReport,
+    pub collect_secs: f64,
+    pub train_secs: f64,
+}
+
+/// Wall time of one agent's phases, in seconds.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PhaseTimes {
+    pub pair_collection: f64,
+    pub reward_training: f64,
+    /// Environment steps, acting, and (PbRL) the learned reward of every step.
+    pub rollout: f64,
+    pub ppo_update: f64,
+    pub evaluation: f64,
+}
+
+impl PhaseTimes {
+    pub fn total(&self) -> f64 {
+        self.pair_collection
+            + self.reward_training
+            + self.rollout
+            + self.ppo_update
+            + self.evaluation
+    }
+
+    fn add_iteration(&mut self, row: &PpoRow) {
+        self.rollout += row.log.rollout_secs + row.log.reward_secs;
+        self.ppo_update += row.log.update_secs;
+        self.evaluation += row.eval_secs;
+    }
 }
 
 #[derive(Debug, Clone, Serialize)]
 pub struct CellResult {
     pub ppo: Vec<PpoRow>,
     pub outer: Vec<OuterRow>,
+    pub pbrl_times: PhaseTimes,
+    pub baseline_times: Option<PhaseTimes>,
 }
 
 /// Independent streams derived from the cell's seed, one per use, so that adding draws to one
@@ -176,14 +222,30 @@ fn stream(seed: u64, purpose: u64) -> StdRng {
     StdRng::seed_from_u64(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ purpose)
 }
 
+/// One agent's observation statistics under the clean §6.3 (`None` under the paper's).
+fn agent_rms(task: &TaskConfig, quirks: &Quirks) -> Option<SharedRms> {
+    (quirks.shared_normalizer && task.reward_clip.is_some()).then(|| {
+        let dim = make(&task.env_id)
+            .expect("task ids are checked when the config is loaded")
+            .observation_space()
+            .flat_dim();
+        NormalizeObservation::<Box<dyn Env>>::new_shared_rms(dim)
+    })
+}
+
 fn eval_agent(
     task: &TaskConfig,
     ppo: &Ppo,
+    rms: Option<&SharedRms>,
     seed: u64,
     quirks: &Quirks,
     rng: &mut StdRng,
-) -> EvalStats {
-    let envs = (0..task.eval_episodes).map(|_| task.make_env()).collect();
+) -> (EvalStats, f64) {
+    let t = Instant::now();
+    // Frozen statistics during evaluation (clean §6.3); a fresh normaliser per episode (paper).
+    let envs = (0..task.eval_episodes)
+        .map(|_| task.make_env(rms.map(|r| (r, false))))
+        .collect();
     let seeds: Vec<Option<u64>> = (0..task.eval_episodes)
         .map(|_| {
             Some(if quirks.eval_same_start {
@@ -193,7 +255,8 @@ fn eval_agent(
             })
         })
         .collect();
-    evaluate(ppo.host_agent(), envs, &seeds, false, rng)
+    let stats = evaluate(ppo.host_agent(), envs, &seeds, false, rng);
+    (stats, t.elapsed().as_secs_f64())
 }
 
 /// Runs one cell. `progress` hears a short phase description as the cell advances.
@@ -222,8 +285,10 @@ pub fn run_cell(
         stream(seed, 3),
         stream(seed, 4),
     );
-    let mut ppo = Ppo::new(task.ppo.clone(), vec![task.make_env()], seed, device)?;
-    let probe = task.make_env();
+    let rms = agent_rms(task, quirks);
+    let train_env = task.make_env(rms.as_ref().map(|r| (r, true)));
+    let mut ppo = Ppo::new(task.ppo.clone(), vec![train_env], seed, device)?;
+    let probe = task.make_env(None);
     let obs_dim = probe.observation_space().flat_dim();
     let space = probe.action_space().clone();
     let mut trainer = RewardTrainer::new(
@@ -238,19 +303,23 @@ pub fn run_cell(
     let mut result = CellResult {
         ppo: Vec::new(),
         outer: Vec::new(),
+        pbrl_times: PhaseTimes::default(),
+        baseline_times: None,
     };
-    for d in 0..task.outer_iterations {
+    let d_total = task.outer_iterations;
+    for d in 0..d_total {
         progress(&format!(
-            "outer {}/{}: collecting {} pairs",
+            "outer {}/{d_total}: collecting {} pairs",
             d + 1,
-            task.outer_iterations,
             task.pairs
         ));
+        let t = Instant::now();
         let mut pairs = Vec::with_capacity(task.pairs);
         for _ in 0..task.pairs {
             let reset_seed = pair_rng.random_range(0..=65534u64);
-            // Quirk 3 (always on here): a fresh environment, and normaliser, for every pair.
-            let mut env = task.make_env();
+            // A fresh environment for every pair; its normaliser is fresh too (paper §6.3) or
+            // the agent's (clean).
+            let mut env = task.make_env(rms.as_ref().map(|r| (r, true)));
             let host = ppo.host_agent().clone();
             let mut policy = |obs: &[f64]| -> Action {
                 if d == 0 {
@@ -265,60 +334,82 @@ pub fn run_cell(
                 pairs.push(p);
             }
         }
+        let collect_secs = t.elapsed().as_secs_f64();
         progress(&format!(
-            "outer {}/{}: training the reward model",
-            d + 1,
-            task.outer_iterations
+            "outer {}/{d_total}: training the reward model",
+            d + 1
         ));
+        let t = Instant::now();
         let report = trainer.train(&pairs)?;
+        let train_secs = t.elapsed().as_secs_f64();
+        result.pbrl_times.pair_collection += collect_secs;
+        result.pbrl_times.reward_training += train_secs;
         result.outer.push(OuterRow {
             outer: d,
             pairs: pairs.len(),
             ties: pairs.iter().filter(|p| p.tie).count(),
             report,
+            collect_secs,
+            train_secs,
         });
         // The PbRL agent's training env is reset with the run seed every outer iteration.
         ppo.reset_envs(seed);
         for i in 0..task.ppo_iterations {
             let k = d * task.ppo_iterations + i + 1;
             progress(&format!(
-                "outer {}/{}: PPO iteration {k}/{total}",
-                d + 1,
-                task.outer_iterations
+                "outer {}/{d_total}: PPO iteration {k}/{total}",
+                d + 1
             ));
             let lr = pbrl_nn::optim::annealed_lr(task.ppo.learning_rate, k, total);
             let mut reward = |obs: &[f32], actions: &[Action]| trainer.reward(obs, actions);
             let log = ppo.iteration(&mut RewardSource::Learned(&mut reward), lr);
-            let eval = eval_agent(task, &ppo, seed, quirks, &mut eval_rng);
-            result.ppo.push(PpoRow {
+            let (eval, eval_secs) =
+                eval_agent(task, &ppo, rms.as_ref(), seed, quirks, &mut eval_rng);
+            let row = PpoRow {
                 agent: "pbrl",
                 outer: d,
                 iteration: k,
                 steps: log.global_step,
                 eval,
                 log,
-            });
+                eval_secs,
+            };
+            result.pbrl_times.add_iteration(&row);
+            result.ppo.push(row);
         }
     }
     if with_baseline {
         // The task-reward baseline: same hyper-parameters, its env reset once at the start.
-        let mut base = Ppo::new(task.ppo.clone(), vec![task.make_env()], seed, device)?;
+        let base_rms = agent_rms(task, quirks);
+        let env = task.make_env(base_rms.as_ref().map(|r| (r, true)));
+        let mut base = Ppo::new(task.ppo.clone(), vec![env], seed, device)?;
         let mut base_eval_rng = stream(seed, 5);
+        let mut times = PhaseTimes::default();
         for k in 1..=total {
             progress(&format!("baseline: PPO iteration {k}/{total}"));
             let lr = pbrl_nn::optim::annealed_lr(task.ppo.learning_rate, k, total);
             let log = base.iteration(&mut RewardSource::Env, lr);
-            let eval = eval_agent(task, &base, seed, quirks, &mut base_eval_rng);
-            let outer = (k - 1) / task.ppo_iterations;
-            result.ppo.push(PpoRow {
+            let (eval, eval_secs) = eval_agent(
+                task,
+                &base,
+                base_rms.as_ref(),
+                seed,
+                quirks,
+                &mut base_eval_rng,
+            );
+            let row = PpoRow {
                 agent: "baseline",
-                outer,
+                outer: (k - 1) / task.ppo_iterations,
                 iteration: k,
                 steps: log.global_step,
                 eval,
                 log,
-            });
+                eval_secs,
+            };
+            times.add_iteration(&row);
+            result.ppo.push(row);
         }
+        result.baseline_times = Some(times);
     }
     Ok(result)
 }

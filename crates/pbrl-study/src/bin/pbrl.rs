@@ -2,7 +2,9 @@
 
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
+use pbrl_study::config::{self, CellSpec, Protocol};
 use pbrl_study::env_cmd::{self, Start};
+use pbrl_study::{figures, report, results, sweep};
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -23,6 +25,84 @@ enum Command {
     /// Inspect and run the registered environments.
     #[command(subcommand)]
     Env(EnvCommand),
+    /// Run one cell (task, seed, ε) into a results directory.
+    Run(RunArgs),
+    /// Run every cell of a study file, resuming whatever is complete.
+    Sweep(SweepArgs),
+    /// Draw the figures of a results directory (PNG and SVG).
+    Plot(OutArgs),
+    /// Write the results table of a results directory (Markdown and CSV).
+    Report(OutArgs),
+    /// Print the paper's configuration of a task as TOML (what configs/tasks/ holds).
+    PaperConfig {
+        /// Gymnasium id, e.g. CartPole-v1.
+        env: String,
+    },
+    /// Run the cell whose config.toml is in DIR (the worker of `pbrl sweep`).
+    #[command(hide = true)]
+    Cell(CellArgs),
+}
+
+#[derive(Args, Debug)]
+struct RunArgs {
+    /// A task file, e.g. configs/tasks/cartpole.toml.
+    #[arg(long)]
+    task: PathBuf,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Label-flip probability ε.
+    #[arg(long, default_value_t = 0.0)]
+    epsilon: f64,
+    #[arg(long, value_enum, default_value = "paper")]
+    protocol: ProtocolArg,
+    /// Also train the task-reward baseline (the study does in every ε = 0 cell).
+    #[arg(long)]
+    baseline: bool,
+    /// Results root; the cell goes to OUT/cells/ENV_ID/eps-ε/seed-N.
+    #[arg(long, default_value = "results/run")]
+    out: PathBuf,
+    /// Burn backend (default: the first compiled in).
+    #[arg(long)]
+    backend: Option<String>,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+enum ProtocolArg {
+    Paper,
+    Clean,
+}
+
+#[derive(Args, Debug)]
+struct SweepArgs {
+    /// A study file, e.g. configs/studies/paper.toml.
+    study: PathBuf,
+    /// Results root (default: results/STUDY-NAME).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Worker processes, each single-threaded (default: the number of cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    #[arg(long)]
+    backend: Option<String>,
+    /// Also draw the figures and write the table when the sweep completes.
+    #[arg(long)]
+    plot: bool,
+}
+
+#[derive(Args, Debug)]
+struct OutArgs {
+    /// A results root written by `pbrl sweep`.
+    dir: PathBuf,
+}
+
+#[derive(Args, Debug)]
+struct CellArgs {
+    dir: PathBuf,
+    /// Report progress as plain lines on stdout (for `pbrl sweep`) instead of a spinner.
+    #[arg(long)]
+    progress_lines: bool,
+    #[arg(long)]
+    backend: Option<String>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -65,8 +145,171 @@ fn run(cli: Cli) -> Result<()> {
             };
             env_cmd::rollout(&a.env, &start, &a.actions, !a.no_time_limit, &mut out)?;
         }
+        Command::Run(a) => run_one(a)?,
+        Command::PaperConfig { env } => {
+            let task = pbrl_study::algorithm1::TaskConfig::paper(&env).ok_or_else(|| {
+                anyhow::anyhow!(
+                    "no paper configuration for {env:?}; the paper's tasks are {}",
+                    pbrl_study::report::TASK_ORDER.join(", ")
+                )
+            })?;
+            write!(out, "{}", config::to_toml(&task)?)?;
+        }
+        Command::Cell(a) => cell(a)?,
+        Command::Sweep(a) => run_sweep(a)?,
+        Command::Plot(a) => {
+            for f in figures::plot_all(&a.dir)? {
+                writeln!(out, "{}", f.display())?;
+            }
+        }
+        Command::Report(a) => {
+            for f in report::write_report(&a.dir)? {
+                writeln!(out, "{}", f.display())?;
+            }
+        }
     }
     out.flush()?;
+    Ok(())
+}
+
+fn device(backend: Option<&str>) -> Result<(burn::tensor::Device, pbrl_nn::BackendInfo)> {
+    let (device, info) = pbrl_nn::select_device(backend)?;
+    eprintln!(
+        "pbrl: backend {} on {} ({} thread{})",
+        info.backend,
+        info.device,
+        info.threads,
+        if info.threads == 1 { "" } else { "s" }
+    );
+    Ok((device, info))
+}
+
+fn spinner(prefix: String) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new_spinner();
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{spinner} {prefix} [{elapsed}] {msg}")
+            .expect("valid template"),
+    );
+    bar.set_prefix(prefix);
+    bar.enable_steady_tick(std::time::Duration::from_millis(250));
+    bar
+}
+
+fn run_one(a: RunArgs) -> Result<()> {
+    let task = config::load_task(&a.task)?;
+    let protocol = match a.protocol {
+        ProtocolArg::Paper => Protocol::Paper,
+        ProtocolArg::Clean => Protocol::Clean,
+    };
+    let spec = CellSpec {
+        study: "run".into(),
+        protocol,
+        seed: a.seed,
+        epsilon: a.epsilon,
+        baseline: a.baseline,
+        quirks: protocol.quirks(),
+        task,
+    };
+    spec.validate(&a.task)?;
+    let dir = a.out.join("cells").join(spec.rel_dir());
+    if results::is_done(&dir) {
+        eprintln!("pbrl: {} is already complete; nothing to do", dir.display());
+        return Ok(());
+    }
+    let (device, info) = device(a.backend.as_deref())?;
+    results::prepare_cell_dir(&dir, &spec)?;
+    let bar = spinner(format!(
+        "{} ε={} seed {}",
+        spec.task.env_id, spec.epsilon, spec.seed
+    ));
+    results::run_cell_dir(&dir, &device, &info, &mut |m| {
+        bar.set_message(m.to_string())
+    })?;
+    bar.finish_and_clear();
+    let meta = results::read_cell(&dir)?.meta;
+    eprintln!(
+        "pbrl: cell complete in {:.1} s: {}",
+        meta.wall_secs,
+        dir.display()
+    );
+    Ok(())
+}
+
+fn cell(a: CellArgs) -> Result<()> {
+    // The parent keeps our stdin open; when it dies, stop rather than write on as an orphan.
+    std::thread::spawn(|| {
+        let mut sink = [0u8; 64];
+        while let Ok(n) = std::io::Read::read(&mut std::io::stdin(), &mut sink) {
+            if n == 0 {
+                break;
+            }
+        }
+        std::process::exit(3);
+    });
+    let (device, info) = device(a.backend.as_deref())?;
+    if a.progress_lines {
+        let mut last = std::time::Instant::now() - std::time::Duration::from_secs(1);
+        results::run_cell_dir(&a.dir, &device, &info, &mut |m| {
+            // At most a few lines a second: the parent only shows the latest.
+            if last.elapsed().as_millis() >= 200 {
+                last = std::time::Instant::now();
+                println!("{m}");
+            }
+        })
+    } else {
+        let bar = spinner(a.dir.display().to_string());
+        let r = results::run_cell_dir(&a.dir, &device, &info, &mut |m| {
+            bar.set_message(m.to_string())
+        });
+        bar.finish_and_clear();
+        r
+    }
+}
+
+fn run_sweep(a: SweepArgs) -> Result<()> {
+    let study = config::load_study(&a.study)?;
+    let out = a
+        .out
+        .unwrap_or_else(|| PathBuf::from("results").join(&study.name));
+    let jobs = match a.jobs {
+        Some(j) => j,
+        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    };
+    // Fail here, not in every worker, when the backend is not compiled in.
+    pbrl_nn::select_device(a.backend.as_deref())?;
+    sweep::install_interrupt_handler()?;
+    let opts = sweep::SweepOptions {
+        jobs,
+        exe: std::env::current_exe()?,
+        backend: a.backend,
+    };
+    let t = std::time::Instant::now();
+    let summary = sweep::sweep(&study, &out, &opts)?;
+    if summary.interrupted {
+        anyhow::bail!(
+            "interrupted after {:.0} s: {} of {} cells complete in {}; run the same command again to resume",
+            t.elapsed().as_secs_f64(),
+            summary.skipped + summary.computed,
+            summary.total,
+            out.display()
+        );
+    }
+    eprintln!(
+        "pbrl: {} cells complete ({} computed now, {} already done) in {:.0} s: {}",
+        summary.total,
+        summary.computed,
+        summary.skipped,
+        t.elapsed().as_secs_f64(),
+        out.display()
+    );
+    if a.plot {
+        for f in figures::plot_all(&out)?
+            .into_iter()
+            .chain(report::write_report(&out)?)
+        {
+            println!("{}", f.display());
+        }
+    }
     Ok(())
 }
 

@@ -1,0 +1,243 @@
+//! The study's TOML files: one task file per environment (`configs/tasks/*.toml`, every
+//! hyper-parameter of protocol.md §1–§5) and study files (`configs/studies/*.toml`) that declare
+//! the grid. A study resolves into cells; each cell's resolved configuration is written into its
+//! results directory, so a cell can be re-run from that file alone.
+//!
+//! Unknown keys and wrong types are errors naming the file, the key and the expected type
+//! (serde's `deny_unknown_fields` and the `toml` crate's spans).
+
+use crate::algorithm1::{Quirks, TaskConfig};
+use anyhow::{Context, Result, bail};
+use pbrl_reward::TieRule;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// `protocol = "paper"` (the authors' run, quirks included) or `"clean"` (every quirk of
+/// protocol.md §6 switched off).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Protocol {
+    Paper,
+    Clean,
+}
+
+impl Protocol {
+    pub fn quirks(self) -> Quirks {
+        match self {
+            Protocol::Paper => Quirks::paper(),
+            Protocol::Clean => Quirks::clean(),
+        }
+    }
+}
+
+/// Per-quirk overrides on top of the protocol's switches.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct QuirkOverrides {
+    pub ties: Option<TieRule>,
+    pub mask_padding: Option<bool>,
+    pub shared_normalizer: Option<bool>,
+    pub eval_same_start: Option<bool>,
+}
+
+/// Reductions of every task's budget (the quick profile); unset values keep the task file's.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskOverrides {
+    pub outer_iterations: Option<usize>,
+    pub ppo_iterations: Option<usize>,
+    pub pairs: Option<usize>,
+    pub eval_episodes: Option<usize>,
+    /// Steps per PPO rollout (`ppo.num_steps`); the minibatch count is kept.
+    pub num_steps: Option<usize>,
+}
+
+/// A study file as written.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StudyFile {
+    pub name: String,
+    pub protocol: Protocol,
+    /// Task files, relative to the study file.
+    pub tasks: Vec<PathBuf>,
+    pub epsilons: Vec<f64>,
+    pub seeds: Vec<u64>,
+    /// Train the task-reward baseline in every ε = 0 cell (the paper: yes).
+    #[serde(default = "yes")]
+    pub baseline: bool,
+    #[serde(default)]
+    pub quirks: QuirkOverrides,
+    #[serde(default)]
+    pub overrides: TaskOverrides,
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// One cell, fully resolved: what `pbrl cell` runs and what its results directory records.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CellSpec {
+    pub study: String,
+    pub protocol: Protocol,
+    pub seed: u64,
+    pub epsilon: f64,
+    pub baseline: bool,
+    pub quirks: Quirks,
+    pub task: TaskConfig,
+}
+
+impl CellSpec {
+    /// `ENV_ID/eps-ε/seed-N`, the cell's directory under a study's `cells/`.
+    pub fn rel_dir(&self) -> PathBuf {
+        cell_rel_dir(&self.task.env_id, self.epsilon, self.seed)
+    }
+
+    pub fn validate(&self, origin: &Path) -> Result<()> {
+        let e = self.epsilon;
+        if !(0.0..=1.0).contains(&e) {
+            bail!("{}: epsilon = {e} is outside [0, 1]", origin.display());
+        }
+        validate_task(&self.task).with_context(|| origin.display().to_string())
+    }
+}
+
+pub fn cell_rel_dir(env_id: &str, epsilon: f64, seed: u64) -> PathBuf {
+    PathBuf::from(env_id)
+        .join(format!("eps-{epsilon}"))
+        .join(format!("seed-{seed}"))
+}
+
+/// A resolved study: its name, where it came from, and its cells in grid order.
+#[derive(Debug, Clone)]
+pub struct Study {
+    pub name: String,
+    pub source: PathBuf,
+    pub file: StudyFile,
+    pub cells: Vec<CellSpec>,
+}
+
+fn read(path: &Path) -> Result<String> {
+    std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))
+}
+
+/// Parses TOML into `T`, naming the file in every error (the `toml` crate's message names the
+/// key, the expected type and the line).
+pub fn parse_toml<T: serde::de::DeserializeOwned>(path: &Path, text: &str) -> Result<T> {
+    toml::from_str(text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+}
+
+fn validate_task(task: &TaskConfig) -> Result<()> {
+    if pbrl_envs::registry::spec(&task.env_id).is_err() {
+        bail!(
+            "env_id = {:?} is not a registered environment (`pbrl env list` shows them)",
+            task.env_id
+        );
+    }
+    let positive = [
+        ("outer_iterations", task.outer_iterations),
+        ("ppo_iterations", task.ppo_iterations),
+        ("pairs", task.pairs),
+        ("segment_len", task.segment_len),
+        ("eval_episodes", task.eval_episodes),
+    ];
+    for (key, v) in positive {
+        if v == 0 {
+            bail!("{key} = 0; it must be at least 1");
+        }
+    }
+    if let Some((lo, hi)) = task.reward_clip
+        && !(lo < hi)
+    {
+        bail!("reward_clip = [{lo}, {hi}]; the lower bound must be below the upper");
+    }
+    task.ppo.validate().context("[ppo]")?;
+    task.reward_train.validate().context("[reward_train]")?;
+    Ok(())
+}
+
+/// Loads and checks a task file.
+pub fn load_task(path: &Path) -> Result<TaskConfig> {
+    let task: TaskConfig = parse_toml(path, &read(path)?)?;
+    validate_task(&task).with_context(|| path.display().to_string())?;
+    Ok(task)
+}
+
+/// Loads a study file and its task files, and resolves the grid into cells.
+pub fn load_study(path: &Path) -> Result<Study> {
+    let file: StudyFile = parse_toml(path, &read(path)?)?;
+    let at = |key: &str| format!("{}: {key}", path.display());
+    if file.tasks.is_empty() || file.epsilons.is_empty() || file.seeds.is_empty() {
+        bail!(
+            "{}: tasks, epsilons and seeds must each list at least one value",
+            path.display()
+        );
+    }
+    for &e in &file.epsilons {
+        if !(0.0..=1.0).contains(&e) {
+            bail!("{} = {e} is outside [0, 1]", at("epsilons"));
+        }
+    }
+    let base = path.parent().unwrap_or(Path::new("."));
+    let mut quirks = file.protocol.quirks();
+    let q = &file.quirks;
+    if let Some(v) = q.ties {
+        quirks.ties = v;
+    }
+    if let Some(v) = q.mask_padding {
+        quirks.mask_padding = v;
+    }
+    if let Some(v) = q.shared_normalizer {
+        quirks.shared_normalizer = v;
+    }
+    if let Some(v) = q.eval_same_start {
+        quirks.eval_same_start = v;
+    }
+    let mut cells = Vec::new();
+    let mut seen = std::collections::BTreeSet::new();
+    for rel in &file.tasks {
+        let mut task = load_task(&base.join(rel))?;
+        let o = &file.overrides;
+        task.outer_iterations = o.outer_iterations.unwrap_or(task.outer_iterations);
+        task.ppo_iterations = o.ppo_iterations.unwrap_or(task.ppo_iterations);
+        task.pairs = o.pairs.unwrap_or(task.pairs);
+        task.eval_episodes = o.eval_episodes.unwrap_or(task.eval_episodes);
+        task.ppo.num_steps = o.num_steps.unwrap_or(task.ppo.num_steps);
+        validate_task(&task).with_context(|| at("overrides"))?;
+        if !seen.insert(task.env_id.clone()) {
+            bail!("{}: {} is listed twice", at("tasks"), task.env_id);
+        }
+        for &epsilon in &file.epsilons {
+            for &seed in &file.seeds {
+                cells.push(CellSpec {
+                    study: file.name.clone(),
+                    protocol: file.protocol,
+                    seed,
+                    epsilon,
+                    baseline: file.baseline && epsilon == 0.0,
+                    quirks: quirks.clone(),
+                    task: task.clone(),
+                });
+            }
+        }
+    }
+    Ok(Study {
+        name: file.name.clone(),
+        source: path.to_path_buf(),
+        file,
+        cells,
+    })
+}
+
+/// Reads a cell's resolved `config.toml`.
+pub fn load_cell(path: &Path) -> Result<CellSpec> {
+    let spec: CellSpec = parse_toml(path, &read(path)?)?;
+    spec.validate(path)?;
+    Ok(spec)
+}
+
+/// The TOML text of a value (cells and task files are written with this).
+pub fn to_toml<T: Serialize>(value: &T) -> Result<String> {
+    toml::to_string_pretty(value).context("serialising a configuration to TOML")
+}

@@ -1,0 +1,439 @@
+//! The paper's figures from the recorded results (`pbrl plot`), each as PNG and SVG:
+//!
+//! - `fig1`: 2×2 panels, one per task: mean evaluation return against agent steps, a curve per
+//!   ε and the task-reward baseline, ±1 std bands over seeds;
+//! - `fig3`–`fig6`: CartPole, Acrobot, InvertedPendulum, HalfCheetah alone, larger;
+//! - `fig7`: Acrobot, one panel per ε, one curve per seed (the failing seeds);
+//! - `fig8`: reward-model accuracy in the last outer iteration, bars by task × ε, against the
+//!   delivered and against the true labels.
+//!
+//! Text is rendered with `ab_glyph` from a system TrueType font ([`load_font`]); no font file
+//! is shipped.
+
+use crate::report::{Curve, Series, TASK_ORDER, accuracies, curves, tasks};
+use crate::results::{CellRecord, read_study};
+use anyhow::{Context, Result, anyhow};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+/// Where a sans-serif TrueType font is usually found; `PBRL_FONT` overrides.
+const FONT_CANDIDATES: &[&str] = &[
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/TTF/DejaVuSans.ttf",
+    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/dejavu-sans-fonts/DejaVuSans.ttf",
+    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
+    "/usr/share/fonts/liberation-sans/LiberationSans-Regular.ttf",
+    "/System/Library/Fonts/Supplemental/Arial.ttf",
+    "/Library/Fonts/Arial.ttf",
+    "C:\\Windows\\Fonts\\arial.ttf",
+];
+
+/// Registers the figures' font once per process.
+pub fn load_font() -> Result<()> {
+    static LOADED: OnceLock<Result<(), String>> = OnceLock::new();
+    LOADED
+        .get_or_init(|| {
+            let path = match std::env::var_os("PBRL_FONT") {
+                Some(p) => PathBuf::from(p),
+                None => FONT_CANDIDATES
+                    .iter()
+                    .map(PathBuf::from)
+                    .find(|p| p.is_file())
+                    .ok_or_else(|| {
+                        "no TrueType font found for the figures' text; install DejaVu Sans \
+                         (Debian/Ubuntu: apt install fonts-dejavu-core) or set \
+                         PBRL_FONT=/path/to/font.ttf"
+                            .to_string()
+                    })?,
+            };
+            let bytes =
+                std::fs::read(&path).map_err(|e| format!("PBRL_FONT {}: {e}", path.display()))?;
+            // plotters keeps registered fonts for the life of the process.
+            let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+            plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
+                .map_err(|_| format!("{} is not a TrueType font", path.display()))
+        })
+        .clone()
+        .map_err(|e| anyhow!(e))
+}
+
+fn ge(e: impl std::fmt::Debug) -> anyhow::Error {
+    anyhow!("drawing a figure: {e:?}")
+}
+
+/// Colour of a series: ε from blue (clean) to red (most corrupted), the baseline black.
+fn colour(series: Series, rank: usize) -> RGBColor {
+    const PBRL: [RGBColor; 6] = [
+        RGBColor(31, 119, 180),
+        RGBColor(44, 160, 44),
+        RGBColor(255, 127, 14),
+        RGBColor(214, 39, 40),
+        RGBColor(148, 103, 189),
+        RGBColor(140, 86, 75),
+    ];
+    match series {
+        Series::Baseline => RGBColor(0, 0, 0),
+        Series::Pbrl { .. } => PBRL[rank % PBRL.len()],
+    }
+}
+
+const SEED_COLOURS: [RGBColor; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+];
+
+struct Line {
+    label: String,
+    colour: RGBColor,
+    x: Vec<f64>,
+    /// (mean, std); std 0 draws no band.
+    y: Vec<(f64, f64)>,
+}
+
+struct CurvePanel {
+    title: String,
+    y_desc: String,
+    lines: Vec<Line>,
+}
+
+/// One colour of bars: label, colour, and per group (mean (NaN = absent), std).
+type BarSeries = (String, RGBColor, Vec<(f64, f64)>);
+
+struct BarPanel {
+    title: String,
+    groups: Vec<String>,
+    series: Vec<BarSeries>,
+}
+
+enum Figure {
+    Curves {
+        title: Option<String>,
+        cols: usize,
+        panels: Vec<CurvePanel>,
+    },
+    Bars(Vec<BarPanel>),
+}
+
+fn curve_lines(cs: &[Curve]) -> Vec<Line> {
+    let mut rank = 0;
+    cs.iter()
+        .map(|c| {
+            let col = colour(c.series, rank);
+            if matches!(c.series, Series::Pbrl { .. }) {
+                rank += 1;
+            }
+            Line {
+                label: format!("{} ({} seeds)", c.series.name(), c.seeds.len()),
+                colour: col,
+                x: c.steps.clone(),
+                y: c.mean_std(),
+            }
+        })
+        .collect()
+}
+
+fn draw_curves<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    p: &CurvePanel,
+    font: u32,
+) -> Result<()> {
+    let finite = |v: f64| v.is_finite();
+    let xmax = p
+        .lines
+        .iter()
+        .flat_map(|l| l.x.iter().copied())
+        .filter(|v| finite(*v))
+        .fold(1.0, f64::max);
+    let (mut ymin, mut ymax) = (f64::INFINITY, f64::NEG_INFINITY);
+    for l in &p.lines {
+        for &(m, s) in &l.y {
+            if m.is_finite() {
+                ymin = ymin.min(m - s);
+                ymax = ymax.max(m + s);
+            }
+        }
+    }
+    if !ymin.is_finite() {
+        (ymin, ymax) = (0.0, 1.0);
+    }
+    let pad = ((ymax - ymin) * 0.05).max(1e-3);
+    let mut chart = ChartBuilder::on(area)
+        .caption(&p.title, ("sans-serif", font + 6))
+        .margin(12)
+        .x_label_area_size(font * 2 + 10)
+        .y_label_area_size(font * 3 + 20)
+        .build_cartesian_2d(0f64..xmax, (ymin - pad)..(ymax + pad))
+        .map_err(ge)?;
+    chart
+        .configure_mesh()
+        .x_desc("agent steps")
+        .y_desc(p.y_desc.as_str())
+        .x_label_formatter(&|x| {
+            if *x >= 1000.0 {
+                format!("{:.0}k", x / 1000.0)
+            } else {
+                format!("{x:.0}")
+            }
+        })
+        .label_style(("sans-serif", font))
+        .axis_desc_style(("sans-serif", font))
+        .light_line_style(WHITE.mix(0.0))
+        .draw()
+        .map_err(ge)?;
+    for l in &p.lines {
+        let pts: Vec<(f64, f64, f64)> =
+            l.x.iter()
+                .zip(&l.y)
+                .filter(|(x, (m, _))| x.is_finite() && m.is_finite())
+                .map(|(&x, &(m, s))| (x, m, s))
+                .collect();
+        if pts.iter().any(|p| p.2 > 0.0) {
+            let mut poly: Vec<(f64, f64)> = pts.iter().map(|&(x, m, s)| (x, m + s)).collect();
+            poly.extend(pts.iter().rev().map(|&(x, m, s)| (x, m - s)));
+            chart
+                .draw_series(std::iter::once(Polygon::new(
+                    poly,
+                    l.colour.mix(0.15).filled(),
+                )))
+                .map_err(ge)?;
+        }
+        let c = l.colour;
+        chart
+            .draw_series(LineSeries::new(
+                pts.iter().map(|&(x, m, _)| (x, m)),
+                c.stroke_width(2),
+            ))
+            .map_err(ge)?
+            .label(l.label.as_str())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.5))
+        .position(SeriesLabelPosition::LowerRight)
+        .label_font(("sans-serif", font.saturating_sub(2)))
+        .draw()
+        .map_err(ge)?;
+    Ok(())
+}
+
+fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &BarPanel) -> Result<()> {
+    let n = p.groups.len().max(1);
+    let mut chart = ChartBuilder::on(area)
+        .caption(&p.title, ("sans-serif", 26))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0f64..n as f64, 0f64..1.05)
+        .map_err(ge)?;
+    let groups = p.groups.clone();
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .y_desc("validation accuracy")
+        // Tick marks fall every half group; only the group centres are named.
+        .x_labels(2 * n + 1)
+        .x_label_formatter(&|x| {
+            let i = x.floor() as usize;
+            if (x - x.floor() - 0.5).abs() < 1e-6 {
+                groups.get(i).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
+        })
+        .label_style(("sans-serif", 18))
+        .axis_desc_style(("sans-serif", 18))
+        .draw()
+        .map_err(ge)?;
+    let k = p.series.len().max(1) as f64;
+    let width = 0.8 / k;
+    for (j, (label, col, vals)) in p.series.iter().enumerate() {
+        let col = *col;
+        let bars = vals
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| v.0.is_finite())
+            .map(|(i, &(m, _))| {
+                let x0 = i as f64 + 0.1 + j as f64 * width;
+                Rectangle::new([(x0, 0.0), (x0 + width * 0.9, m)], col.filled())
+            });
+        chart
+            .draw_series(bars)
+            .map_err(ge)?
+            .label(label.as_str())
+            .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], col.filled()));
+        let whiskers = vals
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| v.0.is_finite())
+            .map(|(i, &(m, s))| {
+                let xc = i as f64 + 0.1 + (j as f64 + 0.45) * width;
+                PathElement::new(
+                    vec![(xc, (m - s).max(0.0)), (xc, (m + s).min(1.05))],
+                    BLACK.stroke_width(1),
+                )
+            });
+        chart.draw_series(whiskers).map_err(ge)?;
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.5))
+        .position(SeriesLabelPosition::UpperRight)
+        .label_font(("sans-serif", 16))
+        .draw()
+        .map_err(ge)?;
+    Ok(())
+}
+
+fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, fig: &Figure) -> Result<()> {
+    root.fill(&WHITE).map_err(ge)?;
+    match fig {
+        Figure::Curves {
+            title,
+            cols,
+            panels,
+        } => {
+            let inner = match title {
+                Some(t) => root.titled(t, ("sans-serif", 30)).map_err(ge)?,
+                None => root.clone(),
+            };
+            let rows = panels.len().div_ceil(*cols).max(1);
+            let areas = inner.split_evenly((rows, *cols));
+            let font = if panels.len() > 1 { 16 } else { 20 };
+            for (p, a) in panels.iter().zip(areas.iter()) {
+                draw_curves(a, p, font)?;
+            }
+        }
+        Figure::Bars(panels) => {
+            let areas = root.split_evenly((1, panels.len().max(1)));
+            for (p, a) in panels.iter().zip(areas.iter()) {
+                draw_bars(a, p)?;
+            }
+        }
+    }
+    root.present().map_err(ge)
+}
+
+fn render(dir: &Path, name: &str, size: (u32, u32), fig: &Figure) -> Result<Vec<PathBuf>> {
+    let png = dir.join(format!("{name}.png"));
+    let svg = dir.join(format!("{name}.svg"));
+    draw(BitMapBackend::new(&png, size).into_drawing_area(), fig)
+        .with_context(|| png.display().to_string())?;
+    draw(SVGBackend::new(&svg, size).into_drawing_area(), fig)
+        .with_context(|| svg.display().to_string())?;
+    Ok(vec![png, svg])
+}
+
+fn short(task: &str) -> String {
+    task.rsplit_once("-v").map_or(task, |(n, _)| n).to_string()
+}
+
+fn task_panel(records: &[CellRecord], task: &str) -> CurvePanel {
+    CurvePanel {
+        title: short(task),
+        y_desc: "evaluation return".into(),
+        lines: curve_lines(&curves(records, task)),
+    }
+}
+
+/// Draws every figure the results allow into `root/figures`; returns the files written.
+pub fn plot_all(root: &Path) -> Result<Vec<PathBuf>> {
+    load_font()?;
+    let records = read_study(root)?;
+    anyhow::ensure!(
+        !records.is_empty(),
+        "{} holds no completed cell",
+        root.display()
+    );
+    let dir = root.join("figures");
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let tasks = tasks(&records);
+    let mut out = Vec::new();
+    let fig1 = Figure::Curves {
+        title: Some("PPO on preference data with different error rates".into()),
+        cols: if tasks.len() == 1 { 1 } else { 2 },
+        panels: tasks.iter().map(|t| task_panel(&records, t)).collect(),
+    };
+    out.extend(render(&dir, "fig1", (1600, 1200), &fig1)?);
+    for t in &tasks {
+        if let Some(i) = TASK_ORDER.iter().position(|o| o == t) {
+            let fig = Figure::Curves {
+                title: None,
+                cols: 1,
+                panels: vec![task_panel(&records, t)],
+            };
+            out.extend(render(&dir, &format!("fig{}", 3 + i), (1000, 700), &fig)?);
+        }
+    }
+    if tasks.iter().any(|t| t == "Acrobot-v1") {
+        let panels = curves(&records, "Acrobot-v1")
+            .into_iter()
+            .filter(|c| matches!(c.series, Series::Pbrl { .. }))
+            .map(|c| CurvePanel {
+                title: format!("Acrobot, {}", c.series.name()),
+                y_desc: "evaluation return".into(),
+                lines: c
+                    .seeds
+                    .iter()
+                    .enumerate()
+                    .map(|(i, (seed, v))| Line {
+                        label: format!("seed {seed}"),
+                        colour: SEED_COLOURS[i % SEED_COLOURS.len()],
+                        x: c.steps.clone(),
+                        y: v.iter().map(|&m| (m, 0.0)).collect(),
+                    })
+                    .collect(),
+            })
+            .collect();
+        let fig7 = Figure::Curves {
+            title: Some("Acrobot: every seed of the PbRL agent".into()),
+            cols: 2,
+            panels,
+        };
+        out.extend(render(&dir, "fig7", (1600, 1200), &fig7)?);
+    }
+    let accs: Vec<_> = tasks.iter().map(|t| accuracies(&records, t)).collect();
+    let mut epsilons: Vec<f64> = accs.iter().flatten().map(|a| a.epsilon).collect();
+    epsilons.sort_by(f64::total_cmp);
+    epsilons.dedup();
+    let bars = |title: &str, pick: fn(&crate::report::Accuracy) -> (f64, f64)| BarPanel {
+        title: title.into(),
+        groups: tasks.iter().map(|t| short(t)).collect(),
+        series: epsilons
+            .iter()
+            .enumerate()
+            .map(|(j, &e)| {
+                (
+                    format!("ε = {e}"),
+                    colour(Series::Pbrl { epsilon: e }, j),
+                    accs.iter()
+                        .map(|a| {
+                            a.iter()
+                                .find(|x| x.epsilon == e)
+                                .map_or((f64::NAN, 0.0), pick)
+                        })
+                        .collect(),
+                )
+            })
+            .collect(),
+    };
+    let fig8 = Figure::Bars(vec![
+        bars("against the delivered labels (paper)", |a| a.delivered),
+        bars("against the true labels", |a| a.true_labels),
+    ]);
+    out.extend(render(&dir, "fig8", (1800, 700), &fig8)?);
+    Ok(out)
+}

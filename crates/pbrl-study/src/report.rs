@@ -1,0 +1,306 @@
+//! Aggregation of completed cells into curves and the results table (`pbrl report`), from the
+//! results directories alone.
+
+use crate::results::{CellRecord, read_study, write_atomic};
+use anyhow::Result;
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// The paper's task order (figures and tables); other tasks follow in name order.
+pub const TASK_ORDER: &[&str] = &[
+    "CartPole-v1",
+    "Acrobot-v1",
+    "InvertedPendulum-v4",
+    "HalfCheetah-v4",
+];
+
+/// A curve of the figures: the PbRL agent at one ε, or the task-reward baseline.
+#[derive(Debug, Clone, Copy, PartialEq, PartialOrd)]
+pub enum Series {
+    Pbrl { epsilon: f64 },
+    Baseline,
+}
+
+impl Series {
+    pub fn name(self) -> String {
+        match self {
+            Series::Pbrl { epsilon } => format!("ε = {epsilon}"),
+            Series::Baseline => "PPO with task reward".into(),
+        }
+    }
+}
+
+/// One series of one task: per seed, the evaluation mean after every PPO iteration.
+#[derive(Debug, Clone)]
+pub struct Curve {
+    pub series: Series,
+    /// Agent steps after each PPO iteration.
+    pub steps: Vec<f64>,
+    /// `(seed, evaluation means)`, in seed order.
+    pub seeds: Vec<(u64, Vec<f64>)>,
+}
+
+impl Curve {
+    /// Mean and (population) standard deviation over seeds at each point.
+    pub fn mean_std(&self) -> Vec<(f64, f64)> {
+        (0..self.steps.len())
+            .map(|i| mean_std(self.seeds.iter().map(|(_, v)| v[i])))
+            .collect()
+    }
+}
+
+pub fn mean_std(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let v: Vec<f64> = values.collect();
+    if v.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let var = v.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / n;
+    (mean, var.sqrt())
+}
+
+/// Tasks present in `records`, in the paper's order.
+pub fn tasks(records: &[CellRecord]) -> Vec<String> {
+    let mut t: Vec<String> = records.iter().map(|r| r.spec.task.env_id.clone()).collect();
+    t.sort_by_key(|id| {
+        (
+            TASK_ORDER
+                .iter()
+                .position(|&o| o == id)
+                .unwrap_or(usize::MAX),
+            id.clone(),
+        )
+    });
+    t.dedup();
+    t
+}
+
+fn key(e: f64) -> u64 {
+    e.to_bits()
+}
+
+/// The curves of one task: one per ε, then the baseline (from the cells that trained one).
+pub fn curves(records: &[CellRecord], task: &str) -> Vec<Curve> {
+    let mut by: BTreeMap<(u8, u64), Curve> = BTreeMap::new();
+    for r in records.iter().filter(|r| r.spec.task.env_id == task) {
+        for (agent, series, k) in [
+            (
+                "pbrl",
+                Series::Pbrl {
+                    epsilon: r.spec.epsilon,
+                },
+                (0, key(r.spec.epsilon)),
+            ),
+            ("baseline", Series::Baseline, (1, 0)),
+        ] {
+            let rows: Vec<_> = r.ppo.iter().filter(|p| p.agent == agent).collect();
+            if rows.is_empty() {
+                continue;
+            }
+            let c = by.entry(k).or_insert_with(|| Curve {
+                series,
+                steps: rows.iter().map(|p| p.steps as f64).collect(),
+                seeds: Vec::new(),
+            });
+            let mut v: Vec<f64> = rows.iter().map(|p| p.eval_mean).collect();
+            // Cells of one study share the budget; guard against mixing studies anyway.
+            v.resize(c.steps.len(), f64::NAN);
+            c.seeds.push((r.spec.seed, v));
+        }
+    }
+    let mut out: Vec<Curve> = by.into_values().collect();
+    for c in &mut out {
+        c.seeds.sort_by_key(|s| s.0);
+    }
+    out.sort_by(|a, b| match (a.series, b.series) {
+        (Series::Pbrl { epsilon: x }, Series::Pbrl { epsilon: y }) => x.total_cmp(&y),
+        (Series::Pbrl { .. }, Series::Baseline) => std::cmp::Ordering::Less,
+        (Series::Baseline, Series::Pbrl { .. }) => std::cmp::Ordering::Greater,
+        _ => std::cmp::Ordering::Equal,
+    });
+    out
+}
+
+/// Reward-model statistics of the last outer iteration for (task, ε), over seeds.
+#[derive(Debug, Clone)]
+pub struct Accuracy {
+    pub epsilon: f64,
+    pub seeds: usize,
+    pub delivered: (f64, f64),
+    pub true_labels: (f64, f64),
+    pub effective_flip_rate: f64,
+    pub pearson: f64,
+}
+
+pub fn accuracies(records: &[CellRecord], task: &str) -> Vec<Accuracy> {
+    let mut by: BTreeMap<u64, Vec<&CellRecord>> = BTreeMap::new();
+    for r in records.iter().filter(|r| r.spec.task.env_id == task) {
+        by.entry(key(r.spec.epsilon)).or_default().push(r);
+    }
+    let mut out: Vec<Accuracy> = by
+        .into_values()
+        .map(|rs| {
+            let last = |f: fn(&crate::results::OuterCsvRow) -> f64| {
+                rs.iter().filter_map(move |r| r.outer.last().map(f))
+            };
+            Accuracy {
+                epsilon: rs[0].spec.epsilon,
+                seeds: rs.len(),
+                delivered: mean_std(last(|o| o.best_val_accuracy)),
+                true_labels: mean_std(last(|o| o.val_accuracy_true)),
+                effective_flip_rate: mean_std(last(|o| o.effective_flip_rate)).0,
+                pearson: mean_std(last(|o| o.pearson)).0,
+            }
+        })
+        .collect();
+    out.sort_by(|a, b| a.epsilon.total_cmp(&b.epsilon));
+    out
+}
+
+fn fmt_ms((m, s): (f64, f64)) -> String {
+    if m.is_nan() {
+        "—".into()
+    } else {
+        format!("{m:.1} ± {s:.1}")
+    }
+}
+
+/// Writes `results.md` and `results.csv` into `root`; returns their paths.
+pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
+    let records = read_study(root)?;
+    anyhow::ensure!(
+        !records.is_empty(),
+        "{} holds no completed cell",
+        root.display()
+    );
+    let tasks = tasks(&records);
+    let mut epsilons: Vec<f64> = records.iter().map(|r| r.spec.epsilon).collect();
+    epsilons.sort_by(f64::total_cmp);
+    epsilons.dedup();
+    let mut md = String::new();
+    let mut csv = csv::Writer::from_writer(Vec::new());
+    csv.write_record([
+        "task",
+        "series",
+        "epsilon",
+        "seeds",
+        "final_return_mean",
+        "final_return_std",
+        "final_steps",
+    ])?;
+    writeln!(md, "# Results: {}\n", root.display())?;
+    writeln!(
+        md,
+        "Final evaluation return (mean ± std over seeds of the last PPO iteration's \
+         evaluation mean), from the recorded results.\n"
+    )?;
+    let mut header = "| task |".to_string();
+    let mut rule = "|---|".to_string();
+    for e in &epsilons {
+        write!(header, " ε = {e} |")?;
+        rule.push_str("---|");
+    }
+    header.push_str(" PPO with task reward | seeds |");
+    rule.push_str("---|---|");
+    writeln!(md, "{header}\n{rule}")?;
+    for task in &tasks {
+        let cs = curves(&records, task);
+        let mut line = format!("| {task} |");
+        let mut seeds = 0;
+        let mut final_of = |c: &Curve| -> (f64, f64) {
+            let last = c.steps.len() - 1;
+            mean_std(c.seeds.iter().map(|(_, v)| v[last]))
+        };
+        for e in &epsilons {
+            let c = cs.iter().find(|c| c.series == Series::Pbrl { epsilon: *e });
+            let ms = c.map_or((f64::NAN, f64::NAN), &mut final_of);
+            write!(line, " {} |", fmt_ms(ms))?;
+            if let Some(c) = c {
+                seeds = seeds.max(c.seeds.len());
+            }
+        }
+        let b = cs.iter().find(|c| c.series == Series::Baseline);
+        write!(
+            line,
+            " {} | {seeds} |",
+            fmt_ms(b.map_or((f64::NAN, f64::NAN), &mut final_of))
+        )?;
+        writeln!(md, "{line}")?;
+        for c in &cs {
+            let (m, s) = final_of(c);
+            let (series, eps) = match c.series {
+                Series::Pbrl { epsilon } => ("pbrl", epsilon.to_string()),
+                Series::Baseline => ("baseline", String::new()),
+            };
+            csv.write_record([
+                task.as_str(),
+                series,
+                &eps,
+                &c.seeds.len().to_string(),
+                &m.to_string(),
+                &s.to_string(),
+                &c.steps.last().copied().unwrap_or(f64::NAN).to_string(),
+            ])?;
+        }
+    }
+    writeln!(
+        md,
+        "\nReward model in the last outer iteration (mean over seeds): best validation accuracy \
+         against the delivered (corrupted) labels, the paper's Fig. 8, and against the true \
+         labels at the same epoch; effective flip rate of the delivered labels; Pearson \
+         correlation of r̂ with the true reward.\n"
+    )?;
+    writeln!(
+        md,
+        "| task | ε | accuracy (delivered) | accuracy (true) | effective flip rate | Pearson |\n|---|---|---|---|---|---|"
+    )?;
+    for task in &tasks {
+        for a in accuracies(&records, task) {
+            writeln!(
+                md,
+                "| {task} | {} | {:.3} ± {:.3} | {:.3} ± {:.3} | {:.3} | {:.3} |",
+                a.epsilon,
+                a.delivered.0,
+                a.delivered.1,
+                a.true_labels.0,
+                a.true_labels.1,
+                a.effective_flip_rate,
+                a.pearson
+            )?;
+        }
+    }
+    writeln!(
+        md,
+        "\nWall time per cell (mean over the cells of each task; the ε = 0 cells include the \
+         baseline agent):\n\n| task | cells | mean s / cell | of which baseline | backend |\n|---|---|---|---|---|"
+    )?;
+    for task in &tasks {
+        let rs: Vec<&CellRecord> = records
+            .iter()
+            .filter(|r| &r.spec.task.env_id == task)
+            .collect();
+        let wall = mean_std(rs.iter().map(|r| r.meta.wall_secs)).0;
+        let base: Vec<f64> = rs
+            .iter()
+            .filter_map(|r| r.meta.baseline.as_ref().map(|b| b.total()))
+            .collect();
+        let base = if base.is_empty() {
+            "—".to_string()
+        } else {
+            format!("{:.1} s", base.iter().sum::<f64>() / base.len() as f64)
+        };
+        writeln!(
+            md,
+            "| {task} | {} | {wall:.1} | {base} | {} |",
+            rs.len(),
+            rs[0].meta.backend
+        )?;
+    }
+    let md_path = root.join("results.md");
+    let csv_path = root.join("results.csv");
+    write_atomic(&md_path, md.as_bytes())?;
+    write_atomic(&csv_path, &csv.into_inner().map_err(|e| e.into_error())?)?;
+    Ok(vec![md_path, csv_path])
+}

@@ -1,0 +1,323 @@
+//! One results directory per cell, and reading them back.
+//!
+//! ```text
+//! cells/ENV_ID/eps-ε/seed-N/
+//!   config.toml   the resolved CellSpec (written before the cell runs)
+//!   ppo.csv       a row per PPO iteration and agent: evaluation and PPO statistics
+//!   outer.csv     a row per outer iteration: reward-model loss, accuracies, flip rate, correlations
+//!   timing.csv    a row per PPO iteration and agent: wall-clock times and steps per second
+//!   meta.json     backend, device, threads, wall time per phase
+//!   DONE          written last, by an atomic rename: the cell is complete
+//! ```
+//!
+//! `ppo.csv` and `outer.csv` are functions of the configuration, the seed and the backend only,
+//! so the same cell run twice gives byte-identical files; everything measured in seconds is kept
+//! in `timing.csv` and `meta.json`.
+
+use crate::algorithm1::{CellResult, PhaseTimes, run_cell};
+use crate::config::{CellSpec, load_cell, to_toml};
+use anyhow::{Context, Result};
+use pbrl_nn::BackendInfo;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+pub const CONFIG: &str = "config.toml";
+pub const MARKER: &str = "DONE";
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PpoCsvRow {
+    pub agent: String,
+    pub outer: usize,
+    pub iteration: usize,
+    pub steps: usize,
+    pub eval_mean: f64,
+    pub eval_std: f64,
+    pub eval_min: f64,
+    pub eval_max: f64,
+    pub policy_loss: f64,
+    pub value_loss: f64,
+    pub entropy: f64,
+    pub old_approx_kl: f64,
+    pub approx_kl: f64,
+    pub clip_fraction: f64,
+    pub explained_variance: f64,
+    pub learning_rate: f64,
+    pub gradient_steps: usize,
+    /// Training episodes that ended in this iteration's rollout, and their mean true return
+    /// (NaN when none ended).
+    pub train_episodes: usize,
+    pub train_return_mean: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OuterCsvRow {
+    pub outer: usize,
+    pub pairs: usize,
+    pub ties: usize,
+    pub train_pairs: usize,
+    pub val_pairs: usize,
+    /// Loss and accuracies of the last epoch.
+    pub final_loss: f64,
+    pub final_train_accuracy: f64,
+    /// The paper's reward-model accuracy: best validation accuracy against delivered labels.
+    pub best_val_accuracy: f64,
+    /// Against the true labels, at the same epoch.
+    pub val_accuracy_true: f64,
+    pub effective_flip_rate: f64,
+    pub pearson: f64,
+    pub spearman: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TimingCsvRow {
+    pub agent: String,
+    pub iteration: usize,
+    pub sps: f64,
+    pub rollout_secs: f64,
+    pub rollout_env_secs: f64,
+    pub rollout_policy_secs: f64,
+    pub reward_secs: f64,
+    pub update_secs: f64,
+    pub eval_secs: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct OuterTimes {
+    pub pair_collection: f64,
+    pub reward_training: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Meta {
+    pub pbrl_version: String,
+    pub backend: String,
+    pub device: String,
+    pub threads: usize,
+    pub wall_secs: f64,
+    pub pbrl: PhaseTimes,
+    pub baseline: Option<PhaseTimes>,
+    pub outer: Vec<OuterTimes>,
+}
+
+/// Writes `bytes` to `path` through a temporary file and a rename, so that `path` is either
+/// absent or complete.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, bytes).with_context(|| format!("cannot write {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))
+}
+
+pub fn is_done(dir: &Path) -> bool {
+    dir.join(MARKER).is_file()
+}
+
+/// Makes `dir` hold exactly `spec`'s config, clearing what an unfinished earlier run left.
+/// Refuses a completed cell.
+pub fn prepare_cell_dir(dir: &Path, spec: &CellSpec) -> Result<()> {
+    anyhow::ensure!(!is_done(dir), "{} is already complete", dir.display());
+    if dir.exists() {
+        std::fs::remove_dir_all(dir).with_context(|| format!("cannot clear {}", dir.display()))?;
+    }
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    write_atomic(&dir.join(CONFIG), to_toml(spec)?.as_bytes())
+}
+
+fn csv_bytes<T: Serialize>(rows: &[T]) -> Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    for r in rows {
+        w.serialize(r)?;
+    }
+    Ok(w.into_inner().map_err(|e| e.into_error())?)
+}
+
+pub fn ppo_rows(result: &CellResult) -> Vec<PpoCsvRow> {
+    result
+        .ppo
+        .iter()
+        .map(|r| {
+            let n = r.log.episodes.len();
+            let mean = if n == 0 {
+                f64::NAN
+            } else {
+                r.log.episodes.iter().map(|e| e.0).sum::<f64>() / n as f64
+            };
+            PpoCsvRow {
+                agent: r.agent.to_string(),
+                outer: r.outer,
+                iteration: r.iteration,
+                steps: r.steps,
+                eval_mean: r.eval.mean,
+                eval_std: r.eval.std,
+                eval_min: r.eval.min,
+                eval_max: r.eval.max,
+                policy_loss: r.log.policy_loss,
+                value_loss: r.log.value_loss,
+                entropy: r.log.entropy,
+                old_approx_kl: r.log.old_approx_kl,
+                approx_kl: r.log.approx_kl,
+                clip_fraction: r.log.clip_fraction,
+                explained_variance: r.log.explained_variance,
+                learning_rate: r.log.learning_rate,
+                gradient_steps: r.log.gradient_steps,
+                train_episodes: n,
+                train_return_mean: mean,
+            }
+        })
+        .collect()
+}
+
+pub fn outer_rows(result: &CellResult) -> Vec<OuterCsvRow> {
+    result
+        .outer
+        .iter()
+        .map(|o| {
+            let last = o.report.epochs.last();
+            OuterCsvRow {
+                outer: o.outer,
+                pairs: o.pairs,
+                ties: o.ties,
+                train_pairs: o.report.train_pairs,
+                val_pairs: o.report.val_pairs,
+                final_loss: last.map_or(f64::NAN, |e| e.loss),
+                final_train_accuracy: last.map_or(f64::NAN, |e| e.train_accuracy),
+                best_val_accuracy: o.report.best_val_accuracy,
+                val_accuracy_true: o.report.val_accuracy_true,
+                effective_flip_rate: o.report.effective_flip_rate,
+                pearson: o.report.pearson,
+                spearman: o.report.spearman,
+            }
+        })
+        .collect()
+}
+
+fn timing_rows(result: &CellResult) -> Vec<TimingCsvRow> {
+    result
+        .ppo
+        .iter()
+        .map(|r| TimingCsvRow {
+            agent: r.agent.to_string(),
+            iteration: r.iteration,
+            sps: r.log.sps,
+            rollout_secs: r.log.rollout_secs,
+            rollout_env_secs: r.log.rollout_env_secs,
+            rollout_policy_secs: r.log.rollout_policy_secs,
+            reward_secs: r.log.reward_secs,
+            update_secs: r.log.update_secs,
+            eval_secs: r.eval_secs,
+        })
+        .collect()
+}
+
+/// Runs the cell whose `config.toml` is in `dir` and writes its results, the marker last.
+pub fn run_cell_dir(
+    dir: &Path,
+    device: &burn::tensor::Device,
+    backend: &BackendInfo,
+    progress: &mut dyn FnMut(&str),
+) -> Result<()> {
+    let spec = load_cell(&dir.join(CONFIG))?;
+    anyhow::ensure!(!is_done(dir), "{} is already complete", dir.display());
+    for f in ["ppo.csv", "outer.csv", "timing.csv", "meta.json"] {
+        let _ = std::fs::remove_file(dir.join(f));
+    }
+    let t = Instant::now();
+    let result = run_cell(
+        &spec.task,
+        spec.seed,
+        spec.epsilon,
+        &spec.quirks,
+        spec.baseline,
+        device,
+        progress,
+    )
+    .with_context(|| format!("cell {}", dir.display()))?;
+    let meta = Meta {
+        pbrl_version: env!("CARGO_PKG_VERSION").to_string(),
+        backend: backend.backend.clone(),
+        device: backend.device.clone(),
+        threads: backend.threads,
+        wall_secs: t.elapsed().as_secs_f64(),
+        pbrl: result.pbrl_times.clone(),
+        baseline: result.baseline_times.clone(),
+        outer: result
+            .outer
+            .iter()
+            .map(|o| OuterTimes {
+                pair_collection: o.collect_secs,
+                reward_training: o.train_secs,
+            })
+            .collect(),
+    };
+    write_atomic(&dir.join("ppo.csv"), &csv_bytes(&ppo_rows(&result))?)?;
+    write_atomic(&dir.join("outer.csv"), &csv_bytes(&outer_rows(&result))?)?;
+    write_atomic(&dir.join("timing.csv"), &csv_bytes(&timing_rows(&result))?)?;
+    write_atomic(
+        &dir.join("meta.json"),
+        serde_json::to_string_pretty(&meta)?.as_bytes(),
+    )?;
+    write_atomic(&dir.join(MARKER), b"complete\n")
+}
+
+/// A completed cell read back from disk.
+#[derive(Debug, Clone)]
+pub struct CellRecord {
+    pub dir: PathBuf,
+    pub spec: CellSpec,
+    pub ppo: Vec<PpoCsvRow>,
+    pub outer: Vec<OuterCsvRow>,
+    pub meta: Meta,
+}
+
+fn read_csv<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
+    let mut r =
+        csv::Reader::from_path(path).with_context(|| format!("cannot read {}", path.display()))?;
+    r.deserialize()
+        .collect::<Result<Vec<T>, _>>()
+        .with_context(|| format!("{}: malformed row", path.display()))
+}
+
+pub fn read_cell(dir: &Path) -> Result<CellRecord> {
+    let meta_path = dir.join("meta.json");
+    let meta_text = std::fs::read_to_string(&meta_path)
+        .with_context(|| format!("cannot read {}", meta_path.display()))?;
+    Ok(CellRecord {
+        dir: dir.to_path_buf(),
+        spec: load_cell(&dir.join(CONFIG))?,
+        ppo: read_csv(&dir.join("ppo.csv"))?,
+        outer: read_csv(&dir.join("outer.csv"))?,
+        meta: serde_json::from_str(&meta_text)
+            .with_context(|| format!("{}: malformed", meta_path.display()))?,
+    })
+}
+
+/// Every completed cell under `root/cells` (cells without their marker are skipped), in path
+/// order.
+pub fn read_study(root: &Path) -> Result<Vec<CellRecord>> {
+    let cells = root.join("cells");
+    anyhow::ensure!(
+        cells.is_dir(),
+        "{} holds no results (no cells/ directory); run `pbrl sweep` first",
+        root.display()
+    );
+    let mut dirs = Vec::new();
+    let mut stack = vec![cells];
+    while let Some(d) = stack.pop() {
+        if d.join(CONFIG).is_file() {
+            if is_done(&d) {
+                dirs.push(d);
+            }
+            continue;
+        }
+        for entry in
+            std::fs::read_dir(&d).with_context(|| format!("cannot list {}", d.display()))?
+        {
+            let p = entry?.path();
+            if p.is_dir() {
+                stack.push(p);
+            }
+        }
+    }
+    dirs.sort();
+    dirs.iter().map(|d| read_cell(d)).collect()
+}
