@@ -403,3 +403,39 @@ impl<E: Env> Env for RecordEpisodeStatistics<E> {
         s
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::make;
+
+    #[test]
+    fn environments_sharing_statistics_see_one_normaliser() {
+        let dim = 4;
+        let rms = NormalizeObservation::<Box<dyn Env>>::new_shared_rms(dim);
+        let mut train = NormalizeObservation::shared(make("CartPole-v1").unwrap(), rms.clone());
+        let mut frozen = NormalizeObservation::shared(make("CartPole-v1").unwrap(), rms.clone());
+        frozen.set_update(false);
+        let mut own = NormalizeObservation::new(make("CartPole-v1").unwrap());
+        train.reset(Some(1));
+        for _ in 0..20 {
+            train.step(&Action::Discrete(1));
+        }
+        assert_eq!(
+            rms.lock().unwrap().count,
+            1e-4 + 21.0,
+            "the training env updated them"
+        );
+        // The frozen env reads the shared statistics and leaves them alone.
+        let before = train.rms();
+        let (x, _) = frozen.reset(Some(7));
+        assert_eq!(train.rms(), before);
+        let (y, _) = own.reset(Some(7));
+        assert_ne!(x, y, "a normaliser of its own starts from zero");
+        let raw = make("CartPole-v1").unwrap().reset(Some(7)).0;
+        for i in 0..dim {
+            let want = ((raw[i] - before.mean[i]) / (before.var[i] + 1e-8).sqrt()) as f32 as f64;
+            assert_eq!(x[i], want);
+        }
+    }
+}

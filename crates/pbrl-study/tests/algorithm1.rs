@@ -1,6 +1,16 @@
-//! Algorithm 1 on a tiny cell, and the paper's numbers in the task configurations.
+//! Algorithm 1 on a tiny cell, and the paper's numbers in the task configurations (the
+//! presets in code and the files under configs/tasks, which must agree).
 
 use pbrl_study::algorithm1::{Quirks, TaskConfig, run_cell};
+use pbrl_study::config::load_task;
+use std::path::Path;
+
+fn task_file(name: &str) -> TaskConfig {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../configs/tasks")
+        .join(name);
+    load_task(&path).unwrap()
+}
 
 fn tiny(env_id: &str) -> TaskConfig {
     let mut t = TaskConfig::paper(env_id).unwrap();
@@ -18,13 +28,24 @@ fn tiny(env_id: &str) -> TaskConfig {
 
 #[test]
 fn paper_configs_have_the_papers_numbers() {
-    for (id, pairs, lr, ppo_lr) in [
-        ("CartPole-v1", 125, 1e-4, 3e-5),
-        ("Acrobot-v1", 125, 1e-4, 3e-5),
-        ("InvertedPendulum-v4", 250, 3e-5, 1e-5),
-        ("HalfCheetah-v4", 250, 3e-5, 1e-5),
+    for (id, file, pairs, lr, ppo_lr) in [
+        ("CartPole-v1", "cartpole.toml", 125, 1e-4, 3e-5),
+        ("Acrobot-v1", "acrobot.toml", 125, 1e-4, 3e-5),
+        (
+            "InvertedPendulum-v4",
+            "inverted_pendulum.toml",
+            250,
+            3e-5,
+            1e-5,
+        ),
+        ("HalfCheetah-v4", "half_cheetah.toml", 250, 3e-5, 1e-5),
     ] {
-        let t = TaskConfig::paper(id).unwrap();
+        let t = task_file(file);
+        assert_eq!(
+            t,
+            TaskConfig::paper(id).unwrap(),
+            "{file} is the paper's {id}"
+        );
         assert_eq!(
             (t.outer_iterations, t.pairs, t.segment_len, t.eval_episodes),
             (4, pairs, 50, 20),
@@ -51,24 +72,35 @@ fn paper_configs_have_the_papers_numbers() {
             (ppo_lr, 0.02, vec![128, 128])
         );
         assert_eq!(t.reward_model.hidden, vec![256, 256, 256]);
+        assert_eq!(
+            (t.ppo.num_envs, t.ppo.num_minibatches, t.ppo.update_epochs),
+            (1, 32, 10),
+            "{id}: minibatch 64"
+        );
+        assert_eq!((t.ppo.max_grad_norm, t.ppo.adam_epsilon), (0.5, 1e-5));
     }
     use pbrl_reward::OutputScale::*;
+    let scale = |f| task_file(f).reward_model.scale;
+    assert_eq!(scale("cartpole.toml"), Sigmoid { min: 0.0, max: 1.0 });
+    assert_eq!(scale("acrobot.toml"), NegSigmoid);
     assert_eq!(
-        TaskConfig::paper("Acrobot-v1").unwrap().reward_model.scale,
-        NegSigmoid
+        scale("inverted_pendulum.toml"),
+        Sigmoid { min: 0.0, max: 1.0 }
     );
     assert_eq!(
-        TaskConfig::paper("HalfCheetah-v4")
-            .unwrap()
-            .reward_model
-            .scale,
+        scale("half_cheetah.toml"),
         Sigmoid {
             min: -10.0,
             max: 10.0
         }
     );
+    assert_eq!(task_file("cartpole.toml").reward_clip, None);
     assert_eq!(
-        TaskConfig::paper("HalfCheetah-v4").unwrap().reward_clip,
+        task_file("inverted_pendulum.toml").reward_clip,
+        Some((0.0, 1.0))
+    );
+    assert_eq!(
+        task_file("half_cheetah.toml").reward_clip,
         Some((-10.0, 10.0))
     );
     assert!(TaskConfig::paper("Pong-v5").is_none());

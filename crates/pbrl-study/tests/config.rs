@@ -1,0 +1,160 @@
+//! The study files under configs/studies resolve into the paper's grid, and bad TOML is an
+//! error naming the file, the key and the expected type.
+
+use pbrl_reward::TieRule;
+use pbrl_study::algorithm1::Quirks;
+use pbrl_study::config::{Protocol, load_study, load_task};
+use std::path::{Path, PathBuf};
+
+fn configs() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs")
+}
+
+#[test]
+fn the_paper_study_is_the_papers_grid() {
+    let s = load_study(&configs().join("studies/paper.toml")).unwrap();
+    assert_eq!(s.cells.len(), 4 * 4 * 10);
+    assert_eq!(s.cells.iter().filter(|c| c.baseline).count(), 4 * 10);
+    assert!(s.cells.iter().all(|c| c.baseline == (c.epsilon == 0.0)));
+    assert!(s.cells.iter().all(|c| c.quirks == Quirks::paper()));
+    let mut eps: Vec<f64> = s.cells.iter().map(|c| c.epsilon).collect();
+    eps.sort_by(f64::total_cmp);
+    eps.dedup();
+    assert_eq!(eps, vec![0.0, 0.05, 0.2, 0.5]);
+    let mut seeds: Vec<u64> = s.cells.iter().map(|c| c.seed).collect();
+    seeds.sort();
+    seeds.dedup();
+    assert_eq!(seeds, (0..10).collect::<Vec<_>>());
+    // Every cell's directory is distinct.
+    let mut dirs: Vec<_> = s.cells.iter().map(|c| c.rel_dir()).collect();
+    dirs.sort();
+    dirs.dedup();
+    assert_eq!(dirs.len(), s.cells.len());
+    assert_eq!(
+        s.cells[0].rel_dir(),
+        Path::new("CartPole-v1/eps-0/seed-0"),
+        "grid order: task, ε, seed"
+    );
+}
+
+#[test]
+fn clean_and_quick_studies_switch_what_they_say() {
+    let clean = load_study(&configs().join("studies/clean.toml")).unwrap();
+    assert_eq!(clean.cells.len(), 160);
+    assert!(clean.cells.iter().all(|c| c.quirks == Quirks::clean()));
+    assert!(clean.cells.iter().all(|c| c.protocol == Protocol::Clean));
+    for (file, quirks) in [
+        ("quick-paper.toml", Quirks::paper()),
+        ("quick-clean.toml", Quirks::clean()),
+    ] {
+        let q = load_study(&configs().join("studies").join(file)).unwrap();
+        assert_eq!(q.cells.len(), 4 * 4 * 2, "{file}");
+        assert!(q.cells.iter().all(|c| c.quirks == quirks), "{file}");
+        // Reduced budgets, the rest of the paper's configuration kept.
+        let c = &q.cells[0].task;
+        assert!(c.outer_iterations < 4 && c.ppo_iterations < 48 && c.eval_episodes < 20);
+        assert_eq!((c.pairs, c.ppo.num_steps), (125, 2048));
+    }
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pbrl-config-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn cartpole_text() -> String {
+    std::fs::read_to_string(configs().join("tasks/cartpole.toml")).unwrap()
+}
+
+#[test]
+fn bad_task_files_name_the_file_key_and_type() {
+    let d = scratch("task");
+    let err = |text: String| {
+        let p = write(&d, "task.toml", &text);
+        format!("{:#}", load_task(&p).unwrap_err())
+    };
+    let e = err(cartpole_text().replace("pairs = 125", "pairs = 125\npears = 3"));
+    assert!(e.contains("task.toml") && e.contains("pears"), "{e}");
+    assert!(e.contains("unknown field"), "{e}");
+    let e = err(cartpole_text().replace("pairs = 125", "pairs = \"many\""));
+    assert!(e.contains("task.toml") && e.contains("pairs"), "{e}");
+    assert!(e.contains("expected usize") || e.contains("integer"), "{e}");
+    let e = err(cartpole_text().replace("num_steps = 2048", "num_steps = 2048.5"));
+    assert!(e.contains("num_steps") && e.contains("task.toml"), "{e}");
+    let e = err(cartpole_text().replace("learning_rate = 0.00003", "learning_rate = -1.0"));
+    assert!(
+        e.contains("task.toml") && e.contains("learning_rate"),
+        "{e}"
+    );
+    let e = err(cartpole_text().replace("\"CartPole-v1\"", "\"CartPole-v9\""));
+    assert!(
+        e.contains("CartPole-v9") && e.contains("pbrl env list"),
+        "{e}"
+    );
+    let e = err(cartpole_text().replace("kind = \"sigmoid\"", "kind = \"softplus\""));
+    assert!(e.contains("softplus") && e.contains("task.toml"), "{e}");
+    let e = err(cartpole_text().replace("pairs = 125\n", ""));
+    assert!(e.contains("missing field") && e.contains("pairs"), "{e}");
+    let e = format!("{:#}", load_task(&d.join("absent.toml")).unwrap_err());
+    assert!(e.contains("absent.toml"), "{e}");
+}
+
+#[test]
+fn bad_study_files_name_the_file_and_key() {
+    let d = scratch("study");
+    write(&d, "cartpole.toml", &cartpole_text());
+    let study = |body: &str| {
+        let p = write(&d, "study.toml", body);
+        load_study(&p)
+    };
+    let head = "name = \"t\"\nprotocol = \"paper\"\ntasks = [\"cartpole.toml\"]\n";
+    let ok = study(&format!(
+        "{head}epsilons = [0.0, 0.5]\nseeds = [3]\n[quirks]\nties = \"half\"\n"
+    ))
+    .unwrap();
+    assert_eq!(ok.cells.len(), 2);
+    assert_eq!(
+        ok.cells[1].quirks.ties,
+        TieRule::Half,
+        "a quirk switched on its own"
+    );
+    assert!(
+        ok.cells[1].quirks.eval_same_start,
+        "the others keep the protocol's"
+    );
+    let e = |body: String| format!("{:#}", study(&body).unwrap_err());
+    let m = e(format!("{head}epsilons = [0.0]\nseeds = [0]\ncolour = 1\n"));
+    assert!(m.contains("study.toml") && m.contains("colour"), "{m}");
+    let m = e(format!("{head}epsilons = [1.5]\nseeds = [0]\n"));
+    assert!(
+        m.contains("study.toml") && m.contains("epsilons") && m.contains("1.5"),
+        "{m}"
+    );
+    let m = e(format!("{head}epsilons = [0.0]\nseeds = [-1]\n"));
+    assert!(m.contains("study.toml") && m.contains("seeds"), "{m}");
+    let m = e(
+        "name = \"t\"\nprotocol = \"sloppy\"\ntasks = []\nepsilons = [0.0]\nseeds = [0]\n".into(),
+    );
+    assert!(m.contains("protocol") && m.contains("sloppy"), "{m}");
+    let m = e(format!(
+        "{head}epsilons = [0.0]\nseeds = [0]\n[overrides]\nppo_iterations = 0\n"
+    ));
+    assert!(
+        m.contains("overrides") && m.contains("ppo_iterations"),
+        "{m}"
+    );
+    let m = e("name = \"t\"\nprotocol = \"paper\"\ntasks = [\"nope.toml\"]\nepsilons = [0.0]\nseeds = [0]\n".into());
+    assert!(m.contains("nope.toml"), "{m}");
+    let m = e(format!(
+        "{head}epsilons = [0.0]\nseeds = [0]\n[quirks]\nties = \"coin\"\n"
+    ));
+    assert!(m.contains("ties") && m.contains("coin"), "{m}");
+}

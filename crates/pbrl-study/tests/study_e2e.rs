@@ -1,0 +1,272 @@
+//! End to end through the `pbrl` binary on a tiny study (CartPole-v1 and InvertedPendulum-v4):
+//! every result file and figure is written; a sweep stopped mid-way by Ctrl-C resumes without
+//! recomputing its completed cells and ends with results byte-identical to an uninterrupted
+//! sweep; `pbrl run` of one cell twice gives byte-identical CSVs.
+
+use pbrl_study::algorithm1::TaskConfig;
+use pbrl_study::config::to_toml;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+const PBRL: &str = env!("CARGO_BIN_EXE_pbrl");
+
+fn tiny_task(id: &str) -> TaskConfig {
+    let mut t = TaskConfig::paper(id).unwrap();
+    t.outer_iterations = 2;
+    t.ppo_iterations = 2;
+    t.pairs = 8;
+    t.eval_episodes = 2;
+    t.ppo.num_steps = 64;
+    t.ppo.num_minibatches = 4;
+    t.ppo.update_epochs = 2;
+    t.reward_model.hidden = vec![16, 16];
+    t.reward_train.epochs = 2;
+    t
+}
+
+fn setup(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pbrl-e2e-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    for (id, f) in [
+        ("CartPole-v1", "cartpole.toml"),
+        ("InvertedPendulum-v4", "pendulum.toml"),
+    ] {
+        std::fs::write(d.join(f), to_toml(&tiny_task(id)).unwrap()).unwrap();
+    }
+    std::fs::write(
+        d.join("study.toml"),
+        "name = \"tiny\"\nprotocol = \"paper\"\ntasks = [\"cartpole.toml\", \"pendulum.toml\"]\n\
+         epsilons = [0.0, 0.5]\nseeds = [0, 1]\n",
+    )
+    .unwrap();
+    d
+}
+
+fn sweep(d: &Path, out: &str, jobs: &str) -> Command {
+    let mut c = Command::new(PBRL);
+    c.arg("sweep")
+        .arg(d.join("study.toml"))
+        .arg("--out")
+        .arg(d.join(out))
+        .args(["--jobs", jobs]);
+    c
+}
+
+fn run_ok(mut c: Command) -> String {
+    let o = c.output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(o.status.success(), "{c:?} failed:\n{err}");
+    err
+}
+
+const CELLS: [&str; 8] = [
+    "CartPole-v1/eps-0/seed-0",
+    "CartPole-v1/eps-0/seed-1",
+    "CartPole-v1/eps-0.5/seed-0",
+    "CartPole-v1/eps-0.5/seed-1",
+    "InvertedPendulum-v4/eps-0/seed-0",
+    "InvertedPendulum-v4/eps-0/seed-1",
+    "InvertedPendulum-v4/eps-0.5/seed-0",
+    "InvertedPendulum-v4/eps-0.5/seed-1",
+];
+
+fn cell(root: &Path, c: &str) -> PathBuf {
+    root.join("cells").join(c)
+}
+
+fn done(root: &Path) -> Vec<&'static str> {
+    CELLS
+        .iter()
+        .copied()
+        .filter(|c| cell(root, c).join("DONE").is_file())
+        .collect()
+}
+
+fn read(p: &Path) -> Vec<u8> {
+    std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+#[test]
+fn a_tiny_study_runs_resumes_after_ctrl_c_and_reproduces_byte_for_byte() {
+    let d = setup("sweep");
+    // Uninterrupted, two workers, then figures and table.
+    let mut c = sweep(&d, "a", "2");
+    c.arg("--plot");
+    run_ok(c);
+    let a = d.join("a");
+    assert_eq!(done(&a).len(), CELLS.len());
+    for c in CELLS {
+        for f in [
+            "config.toml",
+            "ppo.csv",
+            "outer.csv",
+            "timing.csv",
+            "meta.json",
+            "DONE",
+        ] {
+            assert!(cell(&a, c).join(f).is_file(), "{c}/{f}");
+        }
+    }
+    let ppo = String::from_utf8(read(&cell(&a, CELLS[0]).join("ppo.csv"))).unwrap();
+    // 2 outer × 2 PPO iterations for the PbRL agent and for the baseline (ε = 0), + header.
+    assert_eq!(ppo.lines().count(), 1 + 4 + 4, "{ppo}");
+    assert!(ppo.lines().nth(1).unwrap().starts_with("pbrl,0,1,64,"));
+    let ppo_eps = String::from_utf8(read(&cell(&a, CELLS[2]).join("ppo.csv"))).unwrap();
+    assert_eq!(ppo_eps.lines().count(), 1 + 4, "no baseline at ε > 0");
+    let outer = String::from_utf8(read(&cell(&a, CELLS[2]).join("outer.csv"))).unwrap();
+    assert_eq!(outer.lines().count(), 1 + 2);
+    let meta = String::from_utf8(read(&cell(&a, CELLS[0]).join("meta.json"))).unwrap();
+    for k in [
+        "\"backend\": \"flex\"",
+        "\"threads\": 1",
+        "pair_collection",
+        "reward_training",
+        "rollout",
+        "ppo_update",
+        "evaluation",
+    ] {
+        assert!(meta.contains(k), "meta.json lacks {k}: {meta}");
+    }
+    for f in ["fig1", "fig3", "fig5", "fig8"] {
+        for ext in ["png", "svg"] {
+            let p = a.join("figures").join(format!("{f}.{ext}"));
+            assert!(read(&p).len() > 1000, "{} is missing or empty", p.display());
+        }
+    }
+    let svg = String::from_utf8(read(&a.join("figures/fig1.svg"))).unwrap();
+    assert!(
+        svg.contains("CartPole") && svg.contains("InvertedPendulum") && svg.contains("ε = 0.5")
+    );
+    let md = String::from_utf8(read(&a.join("results.md"))).unwrap();
+    assert!(
+        md.contains("| CartPole-v1 |") && md.contains("PPO with task reward"),
+        "{md}"
+    );
+    let csv = String::from_utf8(read(&a.join("results.csv"))).unwrap();
+    assert_eq!(
+        csv.lines().count(),
+        1 + 2 * 3,
+        "2 tasks × (2 ε + baseline): {csv}"
+    );
+
+    // Interrupted with SIGINT once a cell is complete, one worker at a time.
+    let b = d.join("b");
+    let mut child = sweep(&d, "b", "1")
+        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t = Instant::now();
+    while done(&b).is_empty() {
+        assert!(t.elapsed() < Duration::from_secs(300), "no cell completed");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success(),
+        "an interrupted sweep reports failure"
+    );
+    assert!(
+        err.contains("run the same command again to resume"),
+        "{err}"
+    );
+    let finished = done(&b);
+    assert!(
+        !finished.is_empty() && finished.len() < CELLS.len(),
+        "stopped mid-way: {finished:?}"
+    );
+    let before: Vec<_> = finished
+        .iter()
+        .map(|c| {
+            let m = std::fs::metadata(cell(&b, c).join("DONE")).unwrap();
+            (
+                c,
+                m.modified().unwrap(),
+                read(&cell(&b, c).join("timing.csv")),
+            )
+        })
+        .collect();
+    let err = run_ok(sweep(&d, "b", "2"));
+    assert!(
+        err.contains(&format!("{} already complete", finished.len())),
+        "{err}"
+    );
+    for (c, mtime, timing) in before {
+        let m = std::fs::metadata(cell(&b, c).join("DONE")).unwrap();
+        assert_eq!(m.modified().unwrap(), mtime, "{c} was recomputed");
+        assert_eq!(
+            read(&cell(&b, c).join("timing.csv")),
+            timing,
+            "{c} was recomputed"
+        );
+    }
+    assert_eq!(done(&b).len(), CELLS.len());
+    for c in CELLS {
+        for f in ["ppo.csv", "outer.csv", "config.toml"] {
+            assert_eq!(
+                read(&cell(&a, c).join(f)),
+                read(&cell(&b, c).join(f)),
+                "{c}/{f} differs between the interrupted and the uninterrupted sweep"
+            );
+        }
+    }
+    // A third run has nothing to do.
+    let err = run_ok(sweep(&d, "b", "2"));
+    assert!(err.contains("8 already complete, 0 to run"), "{err}");
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+#[test]
+fn pbrl_run_twice_gives_byte_identical_csvs_and_refuses_a_changed_config() {
+    let d = setup("run");
+    let run = |out: &str| {
+        let mut c = Command::new(PBRL);
+        c.args(["run", "--seed", "5", "--epsilon", "0.2", "--task"])
+            .arg(d.join("pendulum.toml"))
+            .arg("--out")
+            .arg(d.join(out));
+        run_ok(c)
+    };
+    run("x");
+    run("y");
+    let rel = "cells/InvertedPendulum-v4/eps-0.2/seed-5";
+    for f in ["ppo.csv", "outer.csv"] {
+        let x = read(&d.join("x").join(rel).join(f));
+        assert!(!x.is_empty());
+        assert_eq!(x, read(&d.join("y").join(rel).join(f)), "{f}");
+    }
+    let again = run("x");
+    assert!(again.contains("already complete"), "{again}");
+    // A sweep into a directory whose completed cell came from another configuration.
+    let cells = d.join("x/cells/CartPole-v1/eps-0/seed-0");
+    std::fs::create_dir_all(&cells).unwrap();
+    let mut other = tiny_task("CartPole-v1");
+    other.pairs = 9;
+    let spec = pbrl_study::config::CellSpec {
+        study: "tiny".into(),
+        protocol: pbrl_study::config::Protocol::Paper,
+        seed: 0,
+        epsilon: 0.0,
+        baseline: true,
+        quirks: pbrl_study::algorithm1::Quirks::paper(),
+        task: other,
+    };
+    std::fs::write(cells.join("config.toml"), to_toml(&spec).unwrap()).unwrap();
+    std::fs::write(cells.join("DONE"), "complete\n").unwrap();
+    let o = sweep(&d, "x", "1").output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        err.contains("different configuration") && err.contains("seed-0"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&d).unwrap();
+}
