@@ -38,8 +38,30 @@ enum Task {
     /// Regenerate the Gymnasium parity fixtures under assets/gymnasium/fixtures from the pinned
     /// Python packages of assets/gymnasium/requirements.txt (needs python3 with venv and pip).
     Fixtures,
-    /// The whole paper study (not built yet: see the README).
-    Reproduce,
+    /// The paper's study on the CPU: fetch MuJoCo, build `pbrl` in release, run every cell
+    /// (resuming a finished or interrupted run), then write figures 1, 3–8 and the results table
+    /// into one directory, printed at the end.
+    Reproduce(ReproduceArgs),
+}
+
+#[derive(clap::Args, Debug)]
+struct ReproduceArgs {
+    /// `paper`: the full grid (10 seeds, the paper's budgets); `quick`: 2 seeds and reduced
+    /// budgets, a first look in under 15 minutes on 2 cores.
+    #[arg(long, default_value = "paper", value_parser = ["paper", "quick"])]
+    profile: String,
+    /// `paper`: the authors' quirks included; `clean`: every quirk of protocol.md §6 off.
+    #[arg(long, default_value = "paper", value_parser = ["paper", "clean"])]
+    protocol: String,
+    /// Worker processes (default: the number of cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Results directory (default: results/STUDY, e.g. results/paper).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Burn backend: flex (default), ndarray, wgpu, cuda; builds with its feature.
+    #[arg(long)]
+    backend: Option<String>,
 }
 
 fn root() -> PathBuf {
@@ -109,6 +131,46 @@ fn bench(what: &str, args: &[String]) -> Result<()> {
     }
 }
 
+fn reproduce(a: &ReproduceArgs) -> Result<()> {
+    let t = std::time::Instant::now();
+    deps::setup(&root())?;
+    let mut build = cargo();
+    build.args(["build", "--release", "-p", "pbrl-study", "--bin", "pbrl"]);
+    if let Some(b) = a.backend.as_deref().filter(|b| *b != "flex") {
+        build.args(["--features", &format!("pbrl-nn/{b}")]);
+    }
+    run(&mut build)?;
+    let study = match (a.profile.as_str(), a.protocol.as_str()) {
+        ("paper", p) => format!("configs/studies/{p}.toml"),
+        (_, p) => format!("configs/studies/quick-{p}.toml"),
+    };
+    let name = Path::new(&study)
+        .file_stem()
+        .expect("a file name")
+        .to_string_lossy()
+        .to_string();
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("results").join(&name));
+    let mut sweep = Command::new(root().join("target/release/pbrl"));
+    sweep.args(["sweep", &study, "--plot", "--out"]).arg(&out);
+    if let Some(j) = a.jobs {
+        sweep.args(["--jobs", &j.to_string()]);
+    }
+    if let Some(b) = &a.backend {
+        sweep.args(["--backend", b]);
+    }
+    run(&mut sweep)?;
+    let out = if out.is_absolute() { out } else { root().join(out) };
+    eprintln!(
+        "xtask: reproduce ({name}) finished in {:.1} min; figures, results.md and results.csv are in {}",
+        t.elapsed().as_secs_f64() / 60.0,
+        out.display()
+    );
+    Ok(())
+}
+
 fn fixtures() -> Result<()> {
     let venv = root().join("target/fixtures-venv");
     let python = venv.join("bin/python");
@@ -133,10 +195,7 @@ fn main() -> ExitCode {
         Task::Setup => deps::setup(&root()),
         Task::Bench { what, args } => bench(&what, &args),
         Task::Fixtures => fixtures(),
-        Task::Reproduce => Err(anyhow::anyhow!(
-            "`cargo xtask reproduce` is not built yet: the environments exist, the learners and \
-             the study do not (see the README's status section)"
-        )),
+        Task::Reproduce(a) => reproduce(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

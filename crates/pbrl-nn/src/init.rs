@@ -66,3 +66,27 @@ pub fn linear<R: Rng + ?Sized>(
         bias: Some(Param::from_tensor(bias)),
     }
 }
+
+/// torch's default `nn.Linear` initialisation (`kaiming_uniform_(a=√5)` for the weight, the same
+/// bound for the bias): both uniform in ±1/√d_in. CleanRL's SAC networks keep it.
+pub fn torch_default_linear<R: Rng + ?Sized>(
+    d_in: usize,
+    d_out: usize,
+    device: &Device,
+    rng: &mut R,
+) -> Linear {
+    use rand::RngExt;
+    let bound = 1.0 / (d_in as f64).sqrt();
+    let mut draw = |n: usize| -> Vec<f32> {
+        (0..n)
+            .map(|_| rng.random_range(-bound..bound) as f32)
+            .collect()
+    };
+    // Burn's layout [d_in, d_out]; the draws are i.i.d., so the order does not matter.
+    let weight = Tensor::<2>::from_data(TensorData::new(draw(d_in * d_out), [d_in, d_out]), device);
+    let bias = Tensor::<1>::from_data(TensorData::new(draw(d_out), [d_out]), device);
+    Linear {
+        weight: Param::from_tensor(weight),
+        bias: Some(Param::from_tensor(bias)),
+    }
+}

@@ -63,6 +63,26 @@ impl MlpConfig {
     }
 }
 
+impl MlpConfig {
+    /// Builds the network with torch's default `nn.Linear` initialisation instead of the
+    /// orthogonal one (the gains are ignored): CleanRL's SAC.
+    pub fn init_torch_default<R: Rng + ?Sized>(&self, device: &Device, rng: &mut R) -> Mlp {
+        assert!(
+            self.sizes.len() >= 2,
+            "an MLP needs an input and an output size"
+        );
+        let layers = self
+            .sizes
+            .windows(2)
+            .map(|w| init::torch_default_linear(w[0], w[1], device, rng))
+            .collect();
+        Mlp {
+            layers,
+            activation: self.activation,
+        }
+    }
+}
+
 impl Mlp {
     /// `[batch, input] → [batch, output]`; the activation follows every layer but the last.
     pub fn forward(&self, mut x: Tensor<2>) -> Tensor<2> {

@@ -437,3 +437,105 @@ pub fn plot_all(root: &Path) -> Result<Vec<PathBuf>> {
     out.extend(render(&dir, "fig8", (1800, 700), &fig8)?);
     Ok(out)
 }
+
+/// The PPO learning benchmark's thresholds (issue 4), drawn as a reference line.
+const THRESHOLDS: &[(&str, f64)] = &[
+    ("CartPole-v1", 475.0),
+    ("Acrobot-v1", -100.0),
+    ("InvertedPendulum-v4", 900.0),
+    ("HalfCheetah-v4", 1300.0),
+];
+
+/// Points of a binned training curve.
+const BINS: usize = 40;
+
+/// The learning curves of `cargo xtask bench ppo` from its recorded episode files
+/// (`TASK-seedK.csv`: `global_step,episode_return`): per task, the mean training-episode return
+/// in 40 step bins, mean ± std over seeds, with the benchmark's threshold. Writes
+/// `learning_curves.png` and `.svg` into `dir`.
+pub fn plot_learning_curves(dir: &Path) -> Result<Vec<PathBuf>> {
+    load_font()?;
+    let mut runs: std::collections::BTreeMap<String, Vec<Vec<(f64, f64)>>> = Default::default();
+    for entry in std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))? {
+        let p = entry?.path();
+        let name = p.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+        let Some((task, _)) = name.strip_suffix(".csv").and_then(|n| n.rsplit_once("-seed")) else {
+            continue;
+        };
+        let mut r = csv::Reader::from_path(&p).with_context(|| p.display().to_string())?;
+        let rows: Vec<(f64, f64)> = r
+            .deserialize()
+            .collect::<Result<_, _>>()
+            .with_context(|| format!("{}: expected global_step,episode_return rows", p.display()))?;
+        runs.entry(task.to_string()).or_default().push(rows);
+    }
+    anyhow::ensure!(
+        !runs.is_empty(),
+        "{} holds no TASK-seedK.csv episode files (run `cargo xtask bench ppo` first)",
+        dir.display()
+    );
+    let mut order: Vec<&String> = runs.keys().collect();
+    order.sort_by_key(|t| TASK_ORDER.iter().position(|o| o == t).unwrap_or(usize::MAX));
+    let panels = order
+        .iter()
+        .map(|task| {
+            let seeds = &runs[*task];
+            let max_step = seeds
+                .iter()
+                .flat_map(|s| s.iter().map(|e| e.0))
+                .fold(0.0, f64::max);
+            let width = max_step / BINS as f64;
+            let x: Vec<f64> = (0..BINS).map(|b| (b as f64 + 1.0) * width).collect();
+            // Per seed: the mean return of the episodes that ended in each bin, carried
+            // forward over bins where none ended.
+            let binned: Vec<Vec<f64>> = seeds
+                .iter()
+                .map(|eps| {
+                    let mut last = f64::NAN;
+                    (0..BINS)
+                        .map(|b| {
+                            let (lo, hi) = (b as f64 * width, (b as f64 + 1.0) * width);
+                            let v: Vec<f64> = eps
+                                .iter()
+                                .filter(|e| e.0 > lo && e.0 <= hi)
+                                .map(|e| e.1)
+                                .collect();
+                            if !v.is_empty() {
+                                last = v.iter().sum::<f64>() / v.len() as f64;
+                            }
+                            last
+                        })
+                        .collect()
+                })
+                .collect();
+            let y = (0..BINS)
+                .map(|b| crate::report::mean_std(binned.iter().map(|s| s[b]).filter(|v| v.is_finite())))
+                .collect();
+            let mut lines = vec![Line {
+                label: format!("PPO, CleanRL defaults ({} seeds)", seeds.len()),
+                colour: RGBColor(31, 119, 180),
+                x: x.clone(),
+                y,
+            }];
+            if let Some(&(_, th)) = THRESHOLDS.iter().find(|(t, _)| t == task) {
+                lines.push(Line {
+                    label: format!("threshold {th}"),
+                    colour: RGBColor(214, 39, 40),
+                    x: vec![0.0, max_step],
+                    y: vec![(th, 0.0), (th, 0.0)],
+                });
+            }
+            CurvePanel {
+                title: short(task),
+                y_desc: "training episode return".into(),
+                lines,
+            }
+        })
+        .collect();
+    let fig = Figure::Curves {
+        title: Some("PPO learning benchmark on the environment reward".into()),
+        cols: 2,
+        panels,
+    };
+    render(dir, "learning_curves", (1600, 1200), &fig)
+}

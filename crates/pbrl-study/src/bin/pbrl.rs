@@ -33,6 +33,9 @@ enum Command {
     Plot(OutArgs),
     /// Write the results table of a results directory (Markdown and CSV).
     Report(OutArgs),
+    /// Draw the PPO learning benchmark's curves from its episode files
+    /// (`cargo xtask bench ppo` writes them to target/bench/ppo).
+    PlotLearning(OutArgs),
     /// Print the paper's configuration of a task as TOML (what configs/tasks/ holds).
     PaperConfig {
         /// Gymnasium id, e.g. CartPole-v1.
@@ -159,6 +162,11 @@ fn run(cli: Cli) -> Result<()> {
         Command::Sweep(a) => run_sweep(a)?,
         Command::Plot(a) => {
             for f in figures::plot_all(&a.dir)? {
+                writeln!(out, "{}", f.display())?;
+            }
+        }
+        Command::PlotLearning(a) => {
+            for f in figures::plot_learning_curves(&a.dir)? {
                 writeln!(out, "{}", f.display())?;
             }
         }

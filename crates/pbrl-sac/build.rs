@@ -1,0 +1,3 @@
+fn main() {
+    pbrl_build::rpath_mujoco();
+}

@@ -1,0 +1,389 @@
+//! The SAC loop of CleanRL's `sac_continuous_action.py`, one environment step at a time.
+
+use crate::buffer::{Batch, ReplayBuffer};
+use crate::config::{SacConfig, SacConfigError};
+use crate::nets::{Actor, Critics, SoftQ};
+use burn::module::Module;
+use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::tensor::{Device, Tensor, TensorData};
+use pbrl_envs::{Action, Env, EpisodeBatch, Space};
+use pbrl_nn::floats;
+use pbrl_ppo::{EvalStats, RewardSource};
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::Serialize;
+
+/// torch's Adam on one scalar (the entropy coefficient's log α), written out because a
+/// one-element Burn module would cost more than the arithmetic.
+#[derive(Debug, Clone, Default)]
+pub struct ScalarAdam {
+    m: f64,
+    v: f64,
+    t: i32,
+}
+
+impl ScalarAdam {
+    /// One step of `torch.optim.Adam` (β = 0.9, 0.999) on `p` with gradient `g`.
+    pub fn step(&mut self, p: f64, g: f64, lr: f64, eps: f64) -> f64 {
+        let (b1, b2) = (0.9, 0.999);
+        self.t += 1;
+        self.m = b1 * self.m + (1.0 - b1) * g;
+        self.v = b2 * self.v + (1.0 - b2) * g * g;
+        let bc1 = 1.0 - b1.powi(self.t);
+        let bc2 = 1.0 - b2.powi(self.t);
+        p - (lr / bc1) * self.m / ((self.v.sqrt() / bc2.sqrt()) + eps)
+    }
+}
+
+/// `r + γ·(1 − done)·(min(Q1', Q2')(s', a') − α·log π(a'|s'))`, without gradients (CleanRL's
+/// `next_q_value`); every tensor `[batch, 1]`.
+pub fn soft_bellman_target(
+    rewards: Tensor<2>,
+    not_done: Tensor<2>,
+    min_next_q: Tensor<2>,
+    next_log_prob: Tensor<2>,
+    alpha: f64,
+    gamma: f64,
+) -> Tensor<2> {
+    let soft = min_next_q - next_log_prob.mul_scalar(alpha);
+    (rewards + not_done * soft.mul_scalar(gamma)).detach()
+}
+
+/// CleanRL's `alpha_loss = mean(−exp(log α)·(log π + target_entropy))` and its derivative with
+/// respect to log α (equal to the loss itself).
+pub fn alpha_loss(log_alpha: f64, log_probs: &[f32], target_entropy: f64) -> (f64, f64) {
+    let m = log_probs
+        .iter()
+        .map(|&x| f64::from(x) + target_entropy)
+        .sum::<f64>()
+        / log_probs.len() as f64;
+    let loss = -log_alpha.exp() * m;
+    (loss, loss)
+}
+
+/// The losses of one update (CleanRL's logged scalars).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Losses {
+    pub qf1_loss: f64,
+    pub qf2_loss: f64,
+    pub qf1_value: f64,
+    pub qf2_value: f64,
+    /// Of the last policy update so far (NaN before the first).
+    pub actor_loss: f64,
+    pub alpha: f64,
+    pub alpha_loss: f64,
+}
+
+/// What one environment step produced.
+#[derive(Debug, Clone, Default)]
+pub struct StepLog {
+    /// (true return, length) when an episode ended at this step.
+    pub episode: Option<(f64, usize)>,
+    /// When this step trained the networks.
+    pub losses: Option<Losses>,
+}
+
+/// A SAC learner with its training environment.
+pub struct Sac {
+    pub config: SacConfig,
+    /// On the autodiff device.
+    pub actor: Actor,
+    pub critics: Critics,
+    targets: Critics,
+    actor_optim: ModuleOptimizer,
+    q_optim: ModuleOptimizer,
+    pub log_alpha: f64,
+    pub alpha: f64,
+    alpha_optim: ScalarAdam,
+    pub target_entropy: f64,
+    buffer: ReplayBuffer,
+    env: Box<dyn Env>,
+    space: Space,
+    obs: Vec<f64>,
+    obs_dim: usize,
+    act_dim: usize,
+    rng: StdRng,
+    device: Device,
+    /// Steps taken in all.
+    pub global_step: usize,
+    /// Steps since the replay buffer was last emptied: random actions and learning start
+    /// count from here.
+    pub phase_step: usize,
+    last_actor_loss: f64,
+    last_alpha_loss: f64,
+    ep: (f64, usize),
+}
+
+impl std::fmt::Debug for Sac {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Sac")
+            .field("config", &self.config)
+            .field("global_step", &self.global_step)
+            .field("alpha", &self.alpha)
+            .finish_non_exhaustive()
+    }
+}
+
+fn mat(v: Vec<f32>, rows: usize, cols: usize, device: &Device) -> Tensor<2> {
+    Tensor::<2>::from_data(TensorData::new(v, [rows, cols]), device)
+}
+
+fn scalar(t: Tensor<1>) -> f64 {
+    floats(t)[0] as f64
+}
+
+impl Sac {
+    /// A fresh learner on `env` (a continuous-action task), every draw seeded from `seed`;
+    /// the environment is reset with `seed`. `device` is the backend's device.
+    pub fn new(
+        config: SacConfig,
+        mut env: Box<dyn Env>,
+        seed: u64,
+        device: &Device,
+    ) -> Result<Self, SacConfigError> {
+        config.validate()?;
+        let space = env.action_space().clone();
+        let Space::Box(b) = &space else {
+            return Err(SacConfigError::Invalid {
+                field: "env",
+                value: env.id().to_string(),
+                why: "SAC needs a continuous (Box) action space",
+            });
+        };
+        let (low, high) = (b.low.clone(), b.high.clone());
+        let obs_dim = env.observation_space().flat_dim();
+        let act_dim = low.len();
+        let device = device.clone().autodiff();
+        let mut rng = StdRng::seed_from_u64(seed);
+        let h = &config.hidden;
+        let actor = Actor::new(
+            obs_dim,
+            act_dim,
+            h,
+            (config.log_std_min, config.log_std_max),
+            (&low, &high),
+            &device,
+            &mut rng,
+        );
+        let critics = Critics {
+            q1: SoftQ::new(obs_dim, act_dim, h, &device, &mut rng),
+            q2: SoftQ::new(obs_dim, act_dim, h, &device, &mut rng),
+        };
+        let targets = critics.clone().no_grad();
+        let eps = config.adam_epsilon as f32;
+        let actor_optim = pbrl_nn::optim::adam(eps).init();
+        let q_optim = pbrl_nn::optim::adam(eps).init();
+        let (obs, _) = env.reset(Some(seed));
+        let (log_alpha, alpha) = if config.autotune {
+            (0.0, 1.0)
+        } else {
+            (config.alpha.ln(), config.alpha)
+        };
+        Ok(Sac {
+            buffer: ReplayBuffer::new(config.buffer_size, obs_dim, act_dim),
+            config,
+            actor,
+            critics,
+            targets,
+            actor_optim,
+            q_optim,
+            log_alpha,
+            alpha,
+            alpha_optim: ScalarAdam::default(),
+            target_entropy: -(act_dim as f64),
+            env,
+            space,
+            obs,
+            obs_dim,
+            act_dim,
+            rng,
+            device,
+            global_step: 0,
+            phase_step: 0,
+            last_actor_loss: f64::NAN,
+            last_alpha_loss: f64::NAN,
+            ep: (0.0, 0),
+        })
+    }
+
+    /// Empties the replay buffer; the next `learning_starts` steps act at random again
+    /// (appendix E: every outer iteration).
+    pub fn reset_buffer(&mut self) {
+        self.buffer = ReplayBuffer::new(self.config.buffer_size, self.obs_dim, self.act_dim);
+        self.phase_step = 0;
+    }
+
+    /// Resets the training environment with `seed` (the running episode is abandoned).
+    pub fn reset_env(&mut self, seed: u64) {
+        self.obs = self.env.reset(Some(seed)).0;
+        self.ep = (0.0, 0);
+    }
+
+    pub fn buffer_len(&self) -> usize {
+        self.buffer.len()
+    }
+
+    fn noise(&mut self, rows: usize) -> Tensor<2> {
+        let v: Vec<f32> = (0..rows * self.act_dim)
+            .map(|_| StandardNormal.sample(&mut self.rng))
+            .collect();
+        mat(v, rows, self.act_dim, &self.device)
+    }
+
+    /// Actions for a batch of observations (row-major), stochastic or `tanh(mean)`.
+    pub fn act_batch(&mut self, obs: &[f32], deterministic: bool) -> Vec<f32> {
+        let rows = obs.len() / self.obs_dim;
+        let noise = self.noise(rows);
+        let o = mat(obs.to_vec(), rows, self.obs_dim, &self.device);
+        let s = self.actor.sample(o, noise);
+        floats(if deterministic {
+            s.mean_action.detach()
+        } else {
+            s.action.detach()
+        })
+    }
+
+    /// One environment step, and (after `learning_starts`) one SAC update.
+    pub fn step(&mut self, reward: &mut RewardSource<'_>) -> StepLog {
+        let obs32: Vec<f32> = self.obs.iter().map(|&x| x as f32).collect();
+        let action: Vec<f64> = if self.phase_step < self.config.learning_starts {
+            match self.space.sample(&mut self.rng) {
+                Action::Continuous(a) => a,
+                Action::Discrete(_) => unreachable!("checked in new"),
+            }
+        } else {
+            self.act_batch(&obs32, false)
+                .into_iter()
+                .map(f64::from)
+                .collect()
+        };
+        let action = Action::Continuous(action);
+        let step = self.env.step(&action);
+        let r = match reward {
+            RewardSource::Env => step.reward as f32,
+            RewardSource::Learned(f) => f(&obs32, std::slice::from_ref(&action))[0],
+        };
+        let next32: Vec<f32> = step.obs.iter().map(|&x| x as f32).collect();
+        let Action::Continuous(a) = &action else {
+            unreachable!()
+        };
+        let a32: Vec<f32> = a.iter().map(|&x| x as f32).collect();
+        self.buffer.add(&obs32, &next32, &a32, r, step.terminated);
+        self.ep.0 += step.reward;
+        self.ep.1 += 1;
+        let mut log = StepLog::default();
+        if step.terminated || step.truncated {
+            log.episode = Some(self.ep);
+            self.ep = (0.0, 0);
+            self.obs = self.env.reset(None).0;
+        } else {
+            self.obs = step.obs;
+        }
+        if self.phase_step > self.config.learning_starts {
+            log.losses = Some(self.update());
+        }
+        self.phase_step += 1;
+        self.global_step += 1;
+        log
+    }
+
+    fn update(&mut self) -> Losses {
+        let n = self.config.batch_size;
+        let b: Batch = self.buffer.sample(n, &mut self.rng);
+        let dev = self.device.clone();
+        let obs = mat(b.obs, n, self.obs_dim, &dev);
+        let next_obs = mat(b.next_obs, n, self.obs_dim, &dev);
+        let actions = mat(b.actions, n, self.act_dim, &dev);
+        let rewards = mat(b.rewards, n, 1, &dev);
+        let not_done = mat(b.dones, n, 1, &dev).neg().add_scalar(1.0);
+        let gamma = self.config.gamma;
+        // Soft Bellman target, without gradients.
+        let noise = self.noise(n);
+        let next = self.actor.sample(next_obs.clone(), noise);
+        let next_a = next.action.detach();
+        let next_logp = next.log_prob.detach();
+        let min_next = self.targets.min_q(next_obs, next_a);
+        let target = soft_bellman_target(rewards, not_done, min_next, next_logp, self.alpha, gamma);
+        let q1 = self.critics.q1.forward(obs.clone(), actions.clone());
+        let q2 = self.critics.q2.forward(obs.clone(), actions);
+        let l1 = (q1.clone() - target.clone()).powi_scalar(2).mean();
+        let l2 = (q2.clone() - target).powi_scalar(2).mean();
+        let mut losses = Losses {
+            qf1_loss: scalar(l1.clone()),
+            qf2_loss: scalar(l2.clone()),
+            qf1_value: scalar(q1.detach().mean()),
+            qf2_value: scalar(q2.detach().mean()),
+            ..Losses::default()
+        };
+        let q_loss = l1 + l2;
+        let grads = GradientsParams::from_grads(q_loss.backward(), &self.critics);
+        self.critics = self
+            .q_optim
+            .step(self.config.q_lr, self.critics.clone(), grads);
+        let pf = self.config.policy_frequency;
+        if self.phase_step % pf == 0 {
+            // TD3-style delayed update, repeated to compensate for the delay.
+            for _ in 0..pf {
+                let noise = self.noise(n);
+                let s = self.actor.sample(obs.clone(), noise);
+                let min_q = self.critics.min_q(obs.clone(), s.action);
+                let actor_loss = (s.log_prob.mul_scalar(self.alpha) - min_q).mean();
+                self.last_actor_loss = scalar(actor_loss.clone());
+                let grads = GradientsParams::from_grads(actor_loss.backward(), &self.actor);
+                self.actor = self
+                    .actor_optim
+                    .step(self.config.policy_lr, self.actor.clone(), grads);
+                if self.config.autotune {
+                    let noise = self.noise(n);
+                    let logp = floats(self.actor.sample(obs.clone(), noise).log_prob.detach());
+                    let (loss, grad) = alpha_loss(self.log_alpha, &logp, self.target_entropy);
+                    self.last_alpha_loss = loss;
+                    self.log_alpha = self.alpha_optim.step(
+                        self.log_alpha,
+                        grad,
+                        self.config.q_lr,
+                        self.config.adam_epsilon,
+                    );
+                    self.alpha = self.log_alpha.exp();
+                }
+            }
+        }
+        if self.phase_step % self.config.target_network_frequency == 0 {
+            let t = std::mem::replace(&mut self.targets, self.critics.clone().no_grad());
+            self.targets = crate::polyak::polyak(&self.critics, t, self.config.tau).no_grad();
+        }
+        losses.actor_loss = self.last_actor_loss;
+        losses.alpha = self.alpha;
+        losses.alpha_loss = self.last_alpha_loss;
+        losses
+    }
+
+    /// `envs.len()` episodes in lockstep (one batched actor call per step), on the
+    /// environments' own reward.
+    pub fn evaluate(
+        &mut self,
+        envs: Vec<Box<dyn Env>>,
+        seeds: &[Option<u64>],
+        deterministic: bool,
+    ) -> EvalStats {
+        let mut batch = EpisodeBatch::new(envs, seeds);
+        let idle = Action::Continuous(vec![0.0; self.act_dim]);
+        while !batch.all_done() {
+            let active: Vec<usize> = (0..batch.len()).filter(|&i| batch.active()[i]).collect();
+            let obs: Vec<f32> = active
+                .iter()
+                .flat_map(|&i| batch.obs()[i].iter().map(|&x| x as f32))
+                .collect();
+            let acts = self.act_batch(&obs, deterministic);
+            let mut actions = vec![idle.clone(); batch.len()];
+            for (k, &i) in active.iter().enumerate() {
+                let a = &acts[k * self.act_dim..(k + 1) * self.act_dim];
+                actions[i] = Action::Continuous(a.iter().map(|&x| f64::from(x)).collect());
+            }
+            batch.step(&actions);
+        }
+        EvalStats::from_returns(batch.returns().to_vec(), batch.lengths().to_vec())
+    }
+}
+
