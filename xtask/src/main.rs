@@ -26,10 +26,11 @@ enum Task {
     /// Benchmarks: `envs` (environment steps per second), `ppo` (gradient step with stock and
     /// vectorised tanh, acting cost, and the learning benchmark; `--task ID`, `--seeds N`,
     /// `--no-learning`), `reward` (one reward-model training call at the paper's sizes), `cell` (one
-    /// full paper cell; `--task ID`, `--epsilon E`, `--no-baseline`).
+    /// full paper cell; `--task ID`, `--epsilon E`, `--no-baseline`), `sac` (the SAC learning
+    /// benchmark; `--task ID`, `--seeds N`, `--steps N`).
     Bench {
         /// Which benchmark.
-        #[arg(value_parser = ["envs", "ppo", "reward", "cell"])]
+        #[arg(value_parser = ["envs", "ppo", "reward", "cell", "sac"])]
         what: String,
         /// Passed to the benchmark.
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
@@ -42,6 +43,9 @@ enum Task {
     /// (resuming a finished or interrupted run), then write figures 1, 3–8 and the results table
     /// into one directory, printed at the end.
     Reproduce(ReproduceArgs),
+    /// The paper's appendix E (SAC instead of PPO on InvertedPendulum and HalfCheetah), like
+    /// `reproduce`: figure 9 and the results table.
+    AppendixE(ReproduceArgs),
 }
 
 #[derive(clap::Args, Debug)]
@@ -117,7 +121,7 @@ fn bench(what: &str, args: &[String]) -> Result<()> {
         "envs" => run(cargo()
             .args(["bench", "-p", "pbrl-envs", "--bench", "envs", "--"])
             .args(args)),
-        "ppo" | "reward" | "cell" => {
+        "ppo" | "reward" | "cell" | "sac" => {
             let package = if what == "cell" {
                 "pbrl-study".to_string()
             } else {
@@ -131,18 +135,22 @@ fn bench(what: &str, args: &[String]) -> Result<()> {
     }
 }
 
-fn reproduce(a: &ReproduceArgs) -> Result<()> {
+fn reproduce(a: &ReproduceArgs, appendix_e: bool) -> Result<()> {
     let t = std::time::Instant::now();
     deps::setup(&root())?;
     let mut build = cargo();
     build.args(["build", "--release", "-p", "pbrl-study", "--bin", "pbrl"]);
+    // The backend features are pbrl-nn's, the one place a backend is chosen.
     if let Some(b) = a.backend.as_deref().filter(|b| *b != "flex") {
         build.args(["--features", &format!("pbrl-nn/{b}")]);
     }
     run(&mut build)?;
-    let study = match (a.profile.as_str(), a.protocol.as_str()) {
-        ("paper", p) => format!("configs/studies/{p}.toml"),
-        (_, p) => format!("configs/studies/quick-{p}.toml"),
+    let study = match (appendix_e, a.profile.as_str(), a.protocol.as_str()) {
+        (false, "paper", p) => format!("configs/studies/{p}.toml"),
+        (false, _, p) => format!("configs/studies/quick-{p}.toml"),
+        (true, "paper", "paper") => "configs/studies/appendix-e.toml".to_string(),
+        (true, "paper", p) => format!("configs/studies/appendix-e-{p}.toml"),
+        (true, _, p) => format!("configs/studies/appendix-e-quick-{p}.toml"),
     };
     let name = Path::new(&study)
         .file_stem()
@@ -195,7 +203,8 @@ fn main() -> ExitCode {
         Task::Setup => deps::setup(&root()),
         Task::Bench { what, args } => bench(&what, &args),
         Task::Fixtures => fixtures(),
-        Task::Reproduce(a) => reproduce(&a),
+        Task::Reproduce(a) => reproduce(&a, false),
+        Task::AppendixE(a) => reproduce(&a, true),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

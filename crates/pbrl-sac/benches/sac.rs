@@ -1,1 +1,128 @@
-fn main() {}
+//! `cargo xtask bench sac [--task ID] [--seeds N] [--steps N]`: the SAC learning benchmark on the
+//! environment's reward with CleanRL's defaults, and the cost of one SAC update.
+//!
+//! Every 5,000 steps (and at the end) the agent is evaluated on 10 episodes with the
+//! deterministic policy (tanh of the mean), each from its own reset seed. The score is the final
+//! evaluation's mean return, averaged over seeds; the last line per task states it, the
+//! threshold, and pass or fail. Seeds run in parallel threads (one core each). Evaluation curves
+//! are written to `target/bench/sac/<task>-seed<k>.csv` (`step,eval_mean`).
+
+use pbrl_envs::make;
+use pbrl_ppo::RewardSource;
+use pbrl_sac::{Sac, SacConfig};
+use std::io::Write;
+use std::time::Instant;
+
+#[derive(Clone, Copy)]
+struct Task {
+    id: &'static str,
+    steps: usize,
+    threshold: f64,
+}
+
+const TASKS: &[Task] = &[
+    Task {
+        id: "InvertedPendulum-v4",
+        steps: 50_000,
+        threshold: 950.0,
+    },
+    Task {
+        id: "HalfCheetah-v4",
+        steps: 100_000,
+        threshold: 3000.0,
+    },
+];
+
+const EVAL_EVERY: usize = 5_000;
+
+fn learn(t: &Task, steps: usize, seed: u64) -> (f64, f64, f64, f64) {
+    let (device, _) = pbrl_nn::select_device(None).unwrap();
+    let mut sac = Sac::new(SacConfig::cleanrl(), make(t.id).unwrap(), seed, &device).unwrap();
+    let mut curve = Vec::new();
+    let mut eval_secs = 0.0;
+    let start = Instant::now();
+    let mut update_secs = 0.0;
+    let mut updates = 0usize;
+    for k in 1..=steps {
+        let t0 = Instant::now();
+        let log = sac.step(&mut RewardSource::Env);
+        if log.losses.is_some() {
+            update_secs += t0.elapsed().as_secs_f64();
+            updates += 1;
+        }
+        if k % EVAL_EVERY == 0 || k == steps {
+            let t1 = Instant::now();
+            let envs = (0..10).map(|_| make(t.id).unwrap()).collect();
+            let seeds: Vec<Option<u64>> = (0..10).map(|i| Some(1_000_000 + 100 * seed + i)).collect();
+            let stats = sac.evaluate(envs, &seeds, true);
+            curve.push((k, stats.mean));
+            eval_secs += t1.elapsed().as_secs_f64();
+        }
+    }
+    let secs = start.elapsed().as_secs_f64();
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/bench/sac");
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut f = std::fs::File::create(dir.join(format!("{}-seed{seed}.csv", t.id))).unwrap();
+    writeln!(f, "step,eval_mean").unwrap();
+    for (s, m) in &curve {
+        writeln!(f, "{s},{m}").unwrap();
+    }
+    let last = curve.last().unwrap().1;
+    let best = curve.iter().map(|c| c.1).fold(f64::NEG_INFINITY, f64::max);
+    let us_per_update = 1e6 * update_secs / updates.max(1) as f64;
+    eprintln!(
+        "  {} seed {seed}: final evaluation {last:.1} (best {best:.1}), {secs:.0} s ({eval_secs:.0} s evaluating), {us_per_update:.0} µs per training step",
+        t.id
+    );
+    (last, best, secs, us_per_update)
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let value = |flag: &str| {
+        args.iter()
+            .position(|a| a == flag)
+            .and_then(|i| args.get(i + 1))
+            .cloned()
+    };
+    let seeds: u64 = value("--seeds").map_or(3, |s| s.parse().expect("--seeds N"));
+    let task = value("--task");
+    let steps_override: Option<usize> = value("--steps").map(|s| s.parse().expect("--steps N"));
+    let tasks: Vec<&Task> = TASKS
+        .iter()
+        .filter(|t| task.as_deref().is_none_or(|id| id == t.id))
+        .collect();
+    assert!(
+        !tasks.is_empty(),
+        "--task must be one of {:?}",
+        TASKS.iter().map(|t| t.id).collect::<Vec<_>>()
+    );
+    println!("SAC learning benchmark (CleanRL defaults, environment reward, {seeds} seeds, flex)");
+    for t in tasks {
+        let steps = steps_override.unwrap_or(t.steps);
+        let handles: Vec<_> = (0..seeds)
+            .map(|seed| {
+                let t = *t;
+                std::thread::spawn(move || learn(&t, steps, seed))
+            })
+            .collect();
+        let results: Vec<_> = handles.into_iter().map(|h| h.join().unwrap()).collect();
+        let mean = results.iter().map(|r| r.0).sum::<f64>() / results.len() as f64;
+        let per_seed: Vec<String> = results.iter().map(|r| format!("{:.1}", r.0)).collect();
+        let wall: Vec<String> = results.iter().map(|r| format!("{:.0} s", r.2)).collect();
+        let us: Vec<String> = results.iter().map(|r| format!("{:.0}", r.3)).collect();
+        println!(
+            "{:<22} per seed [{}], wall [{}], µs per training step [{}]",
+            t.id,
+            per_seed.join(", "),
+            wall.join(", "),
+            us.join(", ")
+        );
+        println!(
+            "{:<22} final evaluation mean {mean:.1} (threshold {}, {steps} steps × {seeds} seeds): {}",
+            t.id,
+            t.threshold,
+            if mean >= t.threshold { "PASS" } else { "FAIL" }
+        );
+    }
+}

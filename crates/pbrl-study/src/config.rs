@@ -7,6 +7,9 @@
 //! (serde's `deny_unknown_fields` and the `toml` crate's spans).
 
 use crate::algorithm1::{Quirks, TaskConfig};
+use crate::appendix_e::SacCell;
+use pbrl_sac::SacConfig;
+use std::collections::BTreeMap;
 use anyhow::{Context, Result, bail};
 use pbrl_reward::TieRule;
 use serde::{Deserialize, Serialize};
@@ -69,10 +72,57 @@ pub struct StudyFile {
     pub quirks: QuirkOverrides,
     #[serde(default)]
     pub overrides: TaskOverrides,
+    /// `"ppo"` (the main study, default) or `"sac"` (appendix E; needs a `[sac]` table).
+    #[serde(default)]
+    pub learner: Learner,
+    pub sac: Option<SacStudy>,
 }
 
 fn yes() -> bool {
     true
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Learner {
+    #[default]
+    Ppo,
+    Sac,
+}
+
+/// A study's `[sac]` table: the appendix-E settings, with per-task step budgets.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SacStudy {
+    /// SAC's hyper-parameters (default: the paper's appendix values).
+    #[serde(default = "SacConfig::paper")]
+    pub config: SacConfig,
+    pub steps_per_outer: usize,
+    /// Per-task replacements of `steps_per_outer`, by Gymnasium id.
+    #[serde(default)]
+    pub steps_per_outer_by_task: BTreeMap<String, usize>,
+    pub eval_every: usize,
+    pub eval_episodes: usize,
+    #[serde(default)]
+    pub eval_deterministic: bool,
+    pub baseline_steps: usize,
+}
+
+impl SacStudy {
+    fn cell(&self, env_id: &str) -> SacCell {
+        SacCell {
+            config: self.config.clone(),
+            steps_per_outer: self
+                .steps_per_outer_by_task
+                .get(env_id)
+                .copied()
+                .unwrap_or(self.steps_per_outer),
+            eval_every: self.eval_every,
+            eval_episodes: self.eval_episodes,
+            eval_deterministic: self.eval_deterministic,
+            baseline_steps: self.baseline_steps,
+        }
+    }
 }
 
 /// One cell, fully resolved: what `pbrl cell` runs and what its results directory records.
@@ -86,6 +136,10 @@ pub struct CellSpec {
     pub baseline: bool,
     pub quirks: Quirks,
     pub task: TaskConfig,
+    /// Present in appendix-E cells: SAC replaces PPO (`task.ppo` and `task.ppo_iterations`
+    /// are then unused).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sac: Option<SacCell>,
 }
 
 impl CellSpec {
@@ -99,7 +153,17 @@ impl CellSpec {
         if !(0.0..=1.0).contains(&e) {
             bail!("{}: epsilon = {e} is outside [0, 1]", origin.display());
         }
-        validate_task(&self.task).with_context(|| origin.display().to_string())
+        validate_task(&self.task).with_context(|| origin.display().to_string())?;
+        if let Some(sac) = &self.sac {
+            sac.validate().with_context(|| origin.display().to_string())?;
+            anyhow::ensure!(
+                self.task.reward_clip.is_some(),
+                "{}: appendix E (SAC) runs on the MuJoCo tasks only, not {}",
+                origin.display(),
+                self.task.env_id
+            );
+        }
+        Ok(())
     }
 }
 
@@ -194,6 +258,19 @@ pub fn load_study(path: &Path) -> Result<Study> {
     if let Some(v) = q.eval_same_start {
         quirks.eval_same_start = v;
     }
+    let sac = match (file.learner, &file.sac) {
+        (Learner::Ppo, None) => None,
+        (Learner::Sac, Some(s)) => Some(s),
+        (Learner::Ppo, Some(_)) => bail!(
+            "{}: a [sac] table needs learner = \"sac\"",
+            path.display()
+        ),
+        (Learner::Sac, None) => bail!(
+            "{}: learner = \"sac\" needs a [sac] table (steps_per_outer, eval_every, \
+             eval_episodes, baseline_steps)",
+            path.display()
+        ),
+    };
     let mut cells = Vec::new();
     let mut seen = std::collections::BTreeSet::new();
     for rel in &file.tasks {
@@ -205,6 +282,12 @@ pub fn load_study(path: &Path) -> Result<Study> {
         task.eval_episodes = o.eval_episodes.unwrap_or(task.eval_episodes);
         task.ppo.num_steps = o.num_steps.unwrap_or(task.ppo.num_steps);
         validate_task(&task).with_context(|| at("overrides"))?;
+        if let Some(s) = sac {
+            s.cell(&task.env_id).validate().with_context(|| at("sac"))?;
+            if task.reward_clip.is_none() {
+                bail!("{}: appendix E (SAC) runs on the MuJoCo tasks only, not {}", at("tasks"), task.env_id);
+            }
+        }
         if !seen.insert(task.env_id.clone()) {
             bail!("{}: {} is listed twice", at("tasks"), task.env_id);
         }
@@ -218,6 +301,7 @@ pub fn load_study(path: &Path) -> Result<Study> {
                     baseline: file.baseline && epsilon == 0.0,
                     quirks: quirks.clone(),
                     task: task.clone(),
+                    sac: sac.map(|s| s.cell(&task.env_id)),
                 });
             }
         }

@@ -5,7 +5,9 @@
 //! - `fig3`–`fig6`: CartPole, Acrobot, InvertedPendulum, HalfCheetah alone, larger;
 //! - `fig7`: Acrobot, one panel per ε, one curve per seed (the failing seeds);
 //! - `fig8`: reward-model accuracy in the last outer iteration, bars by task × ε, against the
-//!   delivered and against the true labels.
+//!   delivered and against the true labels;
+//! - `fig9` (appendix-E results only, instead of the above): SAC on the two MuJoCo tasks, two
+//!   panels in Fig. 1's style.
 //!
 //! Text is rendered with `ab_glyph` from a system TrueType font ([`load_font`]); no font file
 //! is shipped.
@@ -125,7 +127,7 @@ enum Figure {
     Bars(Vec<BarPanel>),
 }
 
-fn curve_lines(cs: &[Curve]) -> Vec<Line> {
+fn curve_lines(cs: &[Curve], learner: &str) -> Vec<Line> {
     let mut rank = 0;
     cs.iter()
         .map(|c| {
@@ -134,7 +136,7 @@ fn curve_lines(cs: &[Curve]) -> Vec<Line> {
                 rank += 1;
             }
             Line {
-                label: format!("{} ({} seeds)", c.series.name(), c.seeds.len()),
+                label: format!("{} ({} seeds)", c.series.name(learner), c.seeds.len()),
                 colour: col,
                 x: c.steps.clone(),
                 y: c.mean_std(),
@@ -345,7 +347,7 @@ fn task_panel(records: &[CellRecord], task: &str) -> CurvePanel {
     CurvePanel {
         title: short(task),
         y_desc: "evaluation return".into(),
-        lines: curve_lines(&curves(records, task)),
+        lines: curve_lines(&curves(records, task), crate::report::learner(records)),
     }
 }
 
@@ -362,6 +364,16 @@ pub fn plot_all(root: &Path) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let tasks = tasks(&records);
     let mut out = Vec::new();
+    if crate::report::learner(&records) == "SAC" {
+        // Appendix E: Fig. 9, the two MuJoCo tasks side by side, in Fig. 1's style.
+        let fig9 = Figure::Curves {
+            title: Some("SAC on preference data with different error rates".into()),
+            cols: tasks.len().clamp(1, 2),
+            panels: tasks.iter().map(|t| task_panel(&records, t)).collect(),
+        };
+        out.extend(render(&dir, "fig9", (1600, 650), &fig9)?);
+        return Ok(out);
+    }
     let fig1 = Figure::Curves {
         title: Some("PPO on preference data with different error rates".into()),
         cols: if tasks.len() == 1 { 1 } else { 2 },
@@ -383,7 +395,7 @@ pub fn plot_all(root: &Path) -> Result<Vec<PathBuf>> {
             .into_iter()
             .filter(|c| matches!(c.series, Series::Pbrl { .. }))
             .map(|c| CurvePanel {
-                title: format!("Acrobot, {}", c.series.name()),
+                title: format!("Acrobot, {}", c.series.name("PPO")),
                 y_desc: "evaluation return".into(),
                 lines: c
                     .seeds

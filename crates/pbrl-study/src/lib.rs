@@ -2,12 +2,14 @@
 //!
 //! - [`env_cmd`]: `pbrl env list` and `pbrl env rollout`.
 //! - [`algorithm1`]: one cell of the study (Algorithm 1 and the task-reward baseline).
+//! - [`appendix_e`]: one cell of the appendix-E study (SAC instead of PPO).
 //! - [`config`]: task and study TOML files, resolved into cells.
 //! - [`results`]: a cell's results directory (CSVs, timings, completion marker).
 //! - [`sweep`]: all cells of a study in worker processes, resumable.
 //! - [`figures`], [`report`]: the paper's figures and the results table, from results alone.
 
 pub mod algorithm1;
+pub mod appendix_e;
 pub mod config;
 pub mod env_cmd;
 pub mod figures;

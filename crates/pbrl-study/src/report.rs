@@ -23,11 +23,21 @@ pub enum Series {
 }
 
 impl Series {
-    pub fn name(self) -> String {
+    /// `learner`: "PPO" or "SAC" (see [`learner`]).
+    pub fn name(self, learner: &str) -> String {
         match self {
             Series::Pbrl { epsilon } => format!("ε = {epsilon}"),
-            Series::Baseline => "PPO with task reward".into(),
+            Series::Baseline => format!("{learner} with task reward"),
         }
+    }
+}
+
+/// "SAC" when the results are of the appendix-E study, "PPO" otherwise.
+pub fn learner(records: &[CellRecord]) -> &'static str {
+    if records.iter().any(|r| r.spec.sac.is_some()) {
+        "SAC"
+    } else {
+        "PPO"
     }
 }
 
@@ -95,7 +105,7 @@ pub fn curves(records: &[CellRecord], task: &str) -> Vec<Curve> {
             ),
             ("baseline", Series::Baseline, (1, 0)),
         ] {
-            let rows: Vec<_> = r.ppo.iter().filter(|p| p.agent == agent).collect();
+            let rows: Vec<_> = r.evals.iter().filter(|p| p.agent == agent).collect();
             if rows.is_empty() {
                 continue;
             }
@@ -193,8 +203,8 @@ pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
     writeln!(md, "# Results: {}\n", root.display())?;
     writeln!(
         md,
-        "Final evaluation return (mean ± std over seeds of the last PPO iteration's \
-         evaluation mean), from the recorded results.\n"
+        "Final evaluation return (mean ± std over seeds of each agent's last evaluation), \
+         from the recorded results.\n"
     )?;
     let mut header = "| task |".to_string();
     let mut rule = "|---|".to_string();
@@ -202,7 +212,7 @@ pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
         write!(header, " ε = {e} |")?;
         rule.push_str("---|");
     }
-    header.push_str(" PPO with task reward | seeds |");
+    write!(header, " {} with task reward | seeds |", learner(&records))?;
     rule.push_str("---|---|");
     writeln!(md, "{header}\n{rule}")?;
     for task in &tasks {
@@ -256,6 +266,7 @@ pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
         md,
         "| task | ε | accuracy (delivered) | accuracy (true) | effective flip rate | Pearson |\n|---|---|---|---|---|---|"
     )?;
+    let mut pearson_nan = false;
     for task in &tasks {
         for a in accuracies(&records, task) {
             writeln!(
@@ -269,7 +280,18 @@ pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
                 a.effective_flip_rate,
                 a.pearson
             )?;
+            if a.pearson.is_nan() {
+                pearson_nan = true;
+            }
         }
+    }
+    if pearson_nan {
+        writeln!(
+            md,
+            "\nA Pearson correlation of NaN is undefined, not missing: the true reward is \
+             constant on those validation transitions (CartPole and InvertedPendulum pay 1 per \
+             step; Acrobot pays −1 until the goal)."
+        )?;
     }
     writeln!(
         md,

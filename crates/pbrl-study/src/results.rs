@@ -4,6 +4,8 @@
 //! cells/ENV_ID/eps-ε/seed-N/
 //!   config.toml   the resolved CellSpec (written before the cell runs)
 //!   ppo.csv       a row per PPO iteration and agent: evaluation and PPO statistics
+//!   sac.csv       (appendix E, instead of ppo.csv) a row per evaluation and agent: evaluation
+//!                 and SAC statistics of the step before it
 //!   outer.csv     a row per outer iteration: reward-model loss, accuracies, flip rate, correlations
 //!   timing.csv    a row per PPO iteration and agent: wall-clock times and steps per second
 //!   meta.json     backend, device, threads, wall time per phase
@@ -14,7 +16,8 @@
 //! so the same cell run twice gives byte-identical files; everything measured in seconds is kept
 //! in `timing.csv` and `meta.json`.
 
-use crate::algorithm1::{CellResult, PhaseTimes, run_cell};
+use crate::algorithm1::{CellResult, OuterRow, PhaseTimes, run_cell};
+use crate::appendix_e::{SacCellResult, run_sac_cell};
 use crate::config::{CellSpec, load_cell, to_toml};
 use anyhow::{Context, Result};
 use pbrl_nn::BackendInfo;
@@ -67,6 +70,41 @@ pub struct OuterCsvRow {
     pub effective_flip_rate: f64,
     pub pearson: f64,
     pub spearman: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SacCsvRow {
+    pub agent: String,
+    pub outer: usize,
+    pub steps: usize,
+    pub eval_mean: f64,
+    pub eval_std: f64,
+    pub eval_min: f64,
+    pub eval_max: f64,
+    pub qf1_loss: f64,
+    pub qf2_loss: f64,
+    pub qf1_value: f64,
+    pub qf2_value: f64,
+    pub actor_loss: f64,
+    pub alpha: f64,
+    pub alpha_loss: f64,
+    pub train_episodes: usize,
+    pub train_return_mean: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SacTimingCsvRow {
+    pub agent: String,
+    pub steps: usize,
+    pub eval_secs: f64,
+}
+
+/// One point of a learning curve, whatever the learner.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvalPoint {
+    pub agent: String,
+    pub steps: usize,
+    pub eval_mean: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -167,9 +205,44 @@ pub fn ppo_rows(result: &CellResult) -> Vec<PpoCsvRow> {
         .collect()
 }
 
-pub fn outer_rows(result: &CellResult) -> Vec<OuterCsvRow> {
+fn sac_rows(result: &SacCellResult) -> Vec<SacCsvRow> {
     result
-        .outer
+        .rows
+        .iter()
+        .map(|r| {
+            let l = r.losses.clone().unwrap_or(pbrl_sac::Losses {
+                qf1_loss: f64::NAN,
+                qf2_loss: f64::NAN,
+                qf1_value: f64::NAN,
+                qf2_value: f64::NAN,
+                actor_loss: f64::NAN,
+                alpha: f64::NAN,
+                alpha_loss: f64::NAN,
+            });
+            SacCsvRow {
+                agent: r.agent.to_string(),
+                outer: r.outer,
+                steps: r.steps,
+                eval_mean: r.eval.mean,
+                eval_std: r.eval.std,
+                eval_min: r.eval.min,
+                eval_max: r.eval.max,
+                qf1_loss: l.qf1_loss,
+                qf2_loss: l.qf2_loss,
+                qf1_value: l.qf1_value,
+                qf2_value: l.qf2_value,
+                actor_loss: l.actor_loss,
+                alpha: l.alpha,
+                alpha_loss: l.alpha_loss,
+                train_episodes: r.train_episodes,
+                train_return_mean: r.train_return_mean,
+            }
+        })
+        .collect()
+}
+
+pub fn outer_rows(outer: &[OuterRow]) -> Vec<OuterCsvRow> {
+    outer
         .iter()
         .map(|o| {
             let last = o.report.epochs.last();
@@ -218,10 +291,41 @@ pub fn run_cell_dir(
 ) -> Result<()> {
     let spec = load_cell(&dir.join(CONFIG))?;
     anyhow::ensure!(!is_done(dir), "{} is already complete", dir.display());
-    for f in ["ppo.csv", "outer.csv", "timing.csv", "meta.json"] {
+    for f in ["ppo.csv", "sac.csv", "outer.csv", "timing.csv", "meta.json"] {
         let _ = std::fs::remove_file(dir.join(f));
     }
     let t = Instant::now();
+    if let Some(sac) = &spec.sac {
+        let result = run_sac_cell(
+            &spec.task,
+            sac,
+            spec.seed,
+            spec.epsilon,
+            &spec.quirks,
+            spec.baseline,
+            device,
+            progress,
+        )
+        .with_context(|| format!("cell {}", dir.display()))?;
+        let timing: Vec<SacTimingCsvRow> = result
+            .rows
+            .iter()
+            .map(|r| SacTimingCsvRow {
+                agent: r.agent.to_string(),
+                steps: r.steps,
+                eval_secs: r.eval_secs,
+            })
+            .collect();
+        let meta = meta(backend, t, &result.pbrl_times, &result.baseline_times, &result.outer);
+        write_atomic(&dir.join("sac.csv"), &csv_bytes(&sac_rows(&result))?)?;
+        write_atomic(&dir.join("outer.csv"), &csv_bytes(&outer_rows(&result.outer))?)?;
+        write_atomic(&dir.join("timing.csv"), &csv_bytes(&timing)?)?;
+        write_atomic(
+            &dir.join("meta.json"),
+            serde_json::to_string_pretty(&meta)?.as_bytes(),
+        )?;
+        return write_atomic(&dir.join(MARKER), b"complete\n");
+    }
     let result = run_cell(
         &spec.task,
         spec.seed,
@@ -232,25 +336,9 @@ pub fn run_cell_dir(
         progress,
     )
     .with_context(|| format!("cell {}", dir.display()))?;
-    let meta = Meta {
-        pbrl_version: env!("CARGO_PKG_VERSION").to_string(),
-        backend: backend.backend.clone(),
-        device: backend.device.clone(),
-        threads: backend.threads,
-        wall_secs: t.elapsed().as_secs_f64(),
-        pbrl: result.pbrl_times.clone(),
-        baseline: result.baseline_times.clone(),
-        outer: result
-            .outer
-            .iter()
-            .map(|o| OuterTimes {
-                pair_collection: o.collect_secs,
-                reward_training: o.train_secs,
-            })
-            .collect(),
-    };
+    let meta = meta(backend, t, &result.pbrl_times, &result.baseline_times, &result.outer);
     write_atomic(&dir.join("ppo.csv"), &csv_bytes(&ppo_rows(&result))?)?;
-    write_atomic(&dir.join("outer.csv"), &csv_bytes(&outer_rows(&result))?)?;
+    write_atomic(&dir.join("outer.csv"), &csv_bytes(&outer_rows(&result.outer))?)?;
     write_atomic(&dir.join("timing.csv"), &csv_bytes(&timing_rows(&result))?)?;
     write_atomic(
         &dir.join("meta.json"),
@@ -259,12 +347,40 @@ pub fn run_cell_dir(
     write_atomic(&dir.join(MARKER), b"complete\n")
 }
 
+fn meta(
+    backend: &BackendInfo,
+    t: Instant,
+    pbrl: &PhaseTimes,
+    baseline: &Option<PhaseTimes>,
+    outer: &[OuterRow],
+) -> Meta {
+    Meta {
+        pbrl_version: env!("CARGO_PKG_VERSION").to_string(),
+        backend: backend.backend.clone(),
+        device: backend.device.clone(),
+        threads: backend.threads,
+        wall_secs: t.elapsed().as_secs_f64(),
+        pbrl: pbrl.clone(),
+        baseline: baseline.clone(),
+        outer: outer
+            .iter()
+            .map(|o| OuterTimes {
+                pair_collection: o.collect_secs,
+                reward_training: o.train_secs,
+            })
+            .collect(),
+    }
+}
+
 /// A completed cell read back from disk.
 #[derive(Debug, Clone)]
 pub struct CellRecord {
     pub dir: PathBuf,
     pub spec: CellSpec,
+    /// Empty for appendix-E (SAC) cells.
     pub ppo: Vec<PpoCsvRow>,
+    /// The learning curves of the cell's agents, from `ppo.csv` or `sac.csv`.
+    pub evals: Vec<EvalPoint>,
     pub outer: Vec<OuterCsvRow>,
     pub meta: Meta,
 }
@@ -281,10 +397,35 @@ pub fn read_cell(dir: &Path) -> Result<CellRecord> {
     let meta_path = dir.join("meta.json");
     let meta_text = std::fs::read_to_string(&meta_path)
         .with_context(|| format!("cannot read {}", meta_path.display()))?;
+    let spec = load_cell(&dir.join(CONFIG))?;
+    let (ppo, evals) = if spec.sac.is_some() {
+        let rows: Vec<SacCsvRow> = read_csv(&dir.join("sac.csv"))?;
+        let evals = rows
+            .into_iter()
+            .map(|r| EvalPoint {
+                agent: r.agent,
+                steps: r.steps,
+                eval_mean: r.eval_mean,
+            })
+            .collect();
+        (Vec::new(), evals)
+    } else {
+        let rows: Vec<PpoCsvRow> = read_csv(&dir.join("ppo.csv"))?;
+        let evals = rows
+            .iter()
+            .map(|r| EvalPoint {
+                agent: r.agent.clone(),
+                steps: r.steps,
+                eval_mean: r.eval_mean,
+            })
+            .collect();
+        (rows, evals)
+    };
     Ok(CellRecord {
         dir: dir.to_path_buf(),
-        spec: load_cell(&dir.join(CONFIG))?,
-        ppo: read_csv(&dir.join("ppo.csv"))?,
+        spec,
+        ppo,
+        evals,
         outer: read_csv(&dir.join("outer.csv"))?,
         meta: serde_json::from_str(&meta_text)
             .with_context(|| format!("{}: malformed", meta_path.display()))?,

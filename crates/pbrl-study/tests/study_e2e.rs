@@ -258,6 +258,7 @@ fn pbrl_run_twice_gives_byte_identical_csvs_and_refuses_a_changed_config() {
         baseline: true,
         quirks: pbrl_study::algorithm1::Quirks::paper(),
         task: other,
+        sac: None,
     };
     std::fs::write(cells.join("config.toml"), to_toml(&spec).unwrap()).unwrap();
     std::fs::write(cells.join("DONE"), "complete\n").unwrap();

@@ -217,6 +217,7 @@ fn run_one(a: RunArgs) -> Result<()> {
         baseline: a.baseline,
         quirks: protocol.quirks(),
         task,
+        sac: None,
     };
     spec.validate(&a.task)?;
     let dir = a.out.join("cells").join(spec.rel_dir());

@@ -1,0 +1,287 @@
+//! The paper's appendix E: Algorithm 1 with SAC instead of PPO on the MuJoCo tasks
+//! (protocol.md §5, SAC paragraph), for one cell.
+//!
+//! Per outer iteration: pairs (random actions in the first, the SAC agent's stochastic policy
+//! afterwards) → teacher → reward-model training (the model's raw linear output) → a fresh empty
+//! replay buffer and `steps_per_outer` SAC steps on r̂, the first `learning_starts` of them with
+//! uniform random actions, the training environment reset with the run seed. Evaluation every
+//! `eval_every` agent steps: `eval_episodes` episodes on the true reward, each from its own random
+//! reset seed. The ε = 0 cell adds the task-reward SAC baseline: `baseline_steps` steps in one
+//! continuous run (one buffer, one warm-up). No observation normalisation and no clipping
+//! wrappers (§4).
+
+use crate::algorithm1::{OuterRow, PhaseTimes, Quirks, TaskConfig};
+use anyhow::Result;
+use pbrl_envs::{Action, Env, make};
+use pbrl_ppo::{EvalStats, RewardSource};
+use pbrl_reward::model::ActionEncoding;
+use pbrl_reward::{OutputScale, RewardTrainer, TeacherConfig, TrainConfig, collect_pair};
+use pbrl_sac::{Losses, Sac, SacConfig};
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// The SAC settings of one appendix-E cell.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SacCell {
+    pub config: SacConfig,
+    /// SAC steps per outer iteration (the authors' README: 15,000).
+    pub steps_per_outer: usize,
+    /// Agent steps between evaluations.
+    pub eval_every: usize,
+    /// Episodes per evaluation.
+    pub eval_episodes: usize,
+    /// Evaluate with `tanh(mean)` instead of the stochastic policy.
+    pub eval_deterministic: bool,
+    /// Steps of the task-reward baseline, one continuous run.
+    pub baseline_steps: usize,
+}
+
+impl SacCell {
+    /// protocol.md §5: 15,000 steps per outer iteration (5,000 random), evaluation every 500
+    /// steps on 10 episodes, a 58,001-step baseline.
+    pub fn paper() -> Self {
+        SacCell {
+            config: SacConfig::paper(),
+            steps_per_outer: 15_000,
+            eval_every: 500,
+            eval_episodes: 10,
+            eval_deterministic: false,
+            baseline_steps: 58_001,
+        }
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        self.config.validate()?;
+        for (k, v) in [
+            ("steps_per_outer", self.steps_per_outer),
+            ("eval_every", self.eval_every),
+            ("eval_episodes", self.eval_episodes),
+            ("baseline_steps", self.baseline_steps),
+        ] {
+            anyhow::ensure!(v >= 1, "[sac] {k} = 0; it must be at least 1");
+        }
+        Ok(())
+    }
+}
+
+/// One evaluation of one SAC agent, with the training statistics of the step before it.
+#[derive(Debug, Clone, Serialize)]
+pub struct SacRow {
+    pub agent: &'static str,
+    pub outer: usize,
+    pub steps: usize,
+    pub eval: EvalStats,
+    pub losses: Option<Losses>,
+    /// Training episodes that ended since the previous row, and their mean true return.
+    pub train_episodes: usize,
+    pub train_return_mean: f64,
+    pub eval_secs: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct SacCellResult {
+    pub rows: Vec<SacRow>,
+    pub outer: Vec<OuterRow>,
+    pub pbrl_times: PhaseTimes,
+    pub baseline_times: Option<PhaseTimes>,
+}
+
+fn stream(seed: u64, purpose: u64) -> StdRng {
+    StdRng::seed_from_u64(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ purpose)
+}
+
+fn plain_env(task: &TaskConfig) -> Box<dyn Env> {
+    make(&task.env_id).expect("task ids are checked when the config is loaded")
+}
+
+/// Trains `agent` for `steps` steps, evaluating every `eval_every` of its own steps.
+#[allow(clippy::too_many_arguments)]
+fn train(
+    agent: &mut Sac,
+    name: &'static str,
+    outer: usize,
+    steps: usize,
+    cell: &SacCell,
+    task: &TaskConfig,
+    reward: &mut RewardSource<'_>,
+    eval_rng: &mut StdRng,
+    times: &mut PhaseTimes,
+    rows: &mut Vec<SacRow>,
+    progress: &mut dyn FnMut(&str),
+    label: &str,
+) {
+    let mut episodes: Vec<f64> = Vec::new();
+    let mut t = Instant::now();
+    for k in 0..steps {
+        let log = agent.step(reward);
+        if let Some((g, _)) = log.episode {
+            episodes.push(g);
+        }
+        if agent.global_step % cell.eval_every == 0 {
+            let train_secs = t.elapsed().as_secs_f64();
+            if log.losses.is_some() {
+                times.ppo_update += train_secs;
+            } else {
+                times.rollout += train_secs;
+            }
+            progress(&format!("{label}: step {}/{steps}", k + 1));
+            let te = Instant::now();
+            let envs = (0..cell.eval_episodes).map(|_| plain_env(task)).collect();
+            let seeds: Vec<Option<u64>> = (0..cell.eval_episodes)
+                .map(|_| Some(eval_rng.random_range(0..=65534u64)))
+                .collect();
+            let eval = agent.evaluate(envs, &seeds, cell.eval_deterministic);
+            let eval_secs = te.elapsed().as_secs_f64();
+            times.evaluation += eval_secs;
+            let n = episodes.len();
+            rows.push(SacRow {
+                agent: name,
+                outer,
+                steps: agent.global_step,
+                eval,
+                losses: log.losses,
+                train_episodes: n,
+                train_return_mean: if n == 0 {
+                    f64::NAN
+                } else {
+                    episodes.iter().sum::<f64>() / n as f64
+                },
+                eval_secs,
+            });
+            episodes.clear();
+            t = Instant::now();
+        }
+    }
+    times.ppo_update += t.elapsed().as_secs_f64();
+}
+
+/// Runs one appendix-E cell. `task` supplies the pairs, segment length, reward model (its
+/// output is used raw) and reward training; `cell` the SAC side.
+#[allow(clippy::too_many_arguments)]
+pub fn run_sac_cell(
+    task: &TaskConfig,
+    cell: &SacCell,
+    seed: u64,
+    epsilon: f64,
+    quirks: &Quirks,
+    with_baseline: bool,
+    device: &burn::tensor::Device,
+    progress: &mut dyn FnMut(&str),
+) -> Result<SacCellResult> {
+    cell.validate()?;
+    let teacher = TeacherConfig {
+        ties: quirks.ties,
+        ..TeacherConfig::paper(epsilon)
+    };
+    teacher.validate()?;
+    let train_cfg = TrainConfig {
+        mask_padding: quirks.mask_padding,
+        segment_len: task.segment_len,
+        ..task.reward_train.clone()
+    };
+    let mut model_cfg = task.reward_model.clone();
+    model_cfg.scale = OutputScale::Raw;
+    let (mut pair_rng, mut teacher_rng, mut act_rng, mut eval_rng) = (
+        stream(seed, 11),
+        stream(seed, 12),
+        stream(seed, 13),
+        stream(seed, 14),
+    );
+    let mut agent = Sac::new(cell.config.clone(), plain_env(task), seed, device)?;
+    let probe = plain_env(task);
+    let space = probe.action_space().clone();
+    let mut trainer = RewardTrainer::new(
+        &model_cfg,
+        train_cfg,
+        probe.observation_space().flat_dim(),
+        ActionEncoding::from_space(&space),
+        device,
+        seed,
+    )?;
+    let mut result = SacCellResult {
+        rows: Vec::new(),
+        outer: Vec::new(),
+        pbrl_times: PhaseTimes::default(),
+        baseline_times: None,
+    };
+    let d_total = task.outer_iterations;
+    for d in 0..d_total {
+        progress(&format!("outer {}/{d_total}: collecting {} pairs", d + 1, task.pairs));
+        let t = Instant::now();
+        let mut pairs = Vec::with_capacity(task.pairs);
+        for _ in 0..task.pairs {
+            let reset_seed = pair_rng.random_range(0..=65534u64);
+            let mut env = plain_env(task);
+            let mut policy = |obs: &[f64]| -> Action {
+                if d == 0 {
+                    space.sample(&mut act_rng)
+                } else {
+                    let o: Vec<f32> = obs.iter().map(|&x| x as f32).collect();
+                    let a = agent.act_batch(&o, false);
+                    Action::Continuous(a.into_iter().map(f64::from).collect())
+                }
+            };
+            let (a, b) = collect_pair(&mut *env, reset_seed, task.segment_len, &mut policy);
+            if let Some(p) = teacher.label(a, b, &mut teacher_rng) {
+                pairs.push(p);
+            }
+        }
+        let collect_secs = t.elapsed().as_secs_f64();
+        progress(&format!("outer {}/{d_total}: training the reward model", d + 1));
+        let t = Instant::now();
+        let report = trainer.train(&pairs)?;
+        let train_secs = t.elapsed().as_secs_f64();
+        result.pbrl_times.pair_collection += collect_secs;
+        result.pbrl_times.reward_training += train_secs;
+        result.outer.push(OuterRow {
+            outer: d,
+            pairs: pairs.len(),
+            ties: pairs.iter().filter(|p| p.tie).count(),
+            report,
+            collect_secs,
+            train_secs,
+        });
+        agent.reset_buffer();
+        agent.reset_env(seed);
+        let mut reward = |obs: &[f32], actions: &[Action]| trainer.reward(obs, actions);
+        let label = format!("outer {}/{d_total}: SAC", d + 1);
+        train(
+            &mut agent,
+            "pbrl",
+            d,
+            cell.steps_per_outer,
+            cell,
+            task,
+            &mut RewardSource::Learned(&mut reward),
+            &mut eval_rng,
+            &mut result.pbrl_times,
+            &mut result.rows,
+            progress,
+            &label,
+        );
+    }
+    if with_baseline {
+        let mut base = Sac::new(cell.config.clone(), plain_env(task), seed, device)?;
+        let mut base_eval_rng = stream(seed, 15);
+        let mut times = PhaseTimes::default();
+        train(
+            &mut base,
+            "baseline",
+            0,
+            cell.baseline_steps,
+            cell,
+            task,
+            &mut RewardSource::Env,
+            &mut base_eval_rng,
+            &mut times,
+            &mut result.rows,
+            progress,
+            "baseline SAC",
+        );
+        result.baseline_times = Some(times);
+    }
+    Ok(result)
+}
