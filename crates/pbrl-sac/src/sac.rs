@@ -298,9 +298,10 @@ impl Sac {
         let rewards = mat(b.rewards, n, 1, &dev);
         let not_done = mat(b.dones, n, 1, &dev).neg().add_scalar(1.0);
         let gamma = self.config.gamma;
-        // Soft Bellman target, without gradients.
+        // Soft Bellman target, without gradients (an untracked copy of the actor records no
+        // graph).
         let noise = self.noise(n);
-        let next = self.actor.sample(next_obs.clone(), noise);
+        let next = self.actor.clone().no_grad().sample(next_obs.clone(), noise);
         let next_a = next.action.detach();
         let next_logp = next.log_prob.detach();
         let min_next = self.targets.min_q(next_obs, next_a);
@@ -323,11 +324,15 @@ impl Sac {
             .step(self.config.q_lr, self.critics.clone(), grads);
         let pf = self.config.policy_frequency;
         if self.phase_step % pf == 0 {
-            // TD3-style delayed update, repeated to compensate for the delay.
+            // TD3-style delayed update, repeated to compensate for the delay. The critics'
+            // parameters are untracked here: their gradients from the actor loss would be
+            // discarded anyway (CleanRL zeroes them before the next critic step), so only the
+            // gradient with respect to the actions flows back.
+            let frozen = self.critics.clone().no_grad();
             for _ in 0..pf {
                 let noise = self.noise(n);
                 let s = self.actor.sample(obs.clone(), noise);
-                let min_q = self.critics.min_q(obs.clone(), s.action);
+                let min_q = frozen.min_q(obs.clone(), s.action);
                 let actor_loss = (s.log_prob.mul_scalar(self.alpha) - min_q).mean();
                 self.last_actor_loss = scalar(actor_loss.clone());
                 let grads = GradientsParams::from_grads(actor_loss.backward(), &self.actor);
@@ -336,7 +341,8 @@ impl Sac {
                     .step(self.config.policy_lr, self.actor.clone(), grads);
                 if self.config.autotune {
                     let noise = self.noise(n);
-                    let logp = floats(self.actor.sample(obs.clone(), noise).log_prob.detach());
+                    let actor = self.actor.clone().no_grad();
+                    let logp = floats(actor.sample(obs.clone(), noise).log_prob);
                     let (loss, grad) = alpha_loss(self.log_alpha, &logp, self.target_entropy);
                     self.last_alpha_loss = loss;
                     self.log_alpha = self.alpha_optim.step(

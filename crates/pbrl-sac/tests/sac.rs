@@ -155,14 +155,25 @@ fn tiny() -> SacConfig {
     }
 }
 
+fn weights(sac: &Sac) -> (Vec<f32>, Vec<f32>) {
+    (
+        floats(sac.actor.mean.weight.val()),
+        floats(sac.critics.q1.net.layers[0].weight.val()),
+    )
+}
+
 fn run(seed: u64, steps: usize) -> (Vec<String>, f64) {
     let env = make("InvertedPendulum-v4").unwrap();
     let mut sac = Sac::new(tiny(), env, seed, &device()).unwrap();
+    let before = weights(&sac);
     let mut logs = Vec::new();
     for _ in 0..steps {
         let l = sac.step(&mut RewardSource::Env);
         logs.push(format!("{:?} {:?}", l.episode, l.losses));
     }
+    let after = weights(&sac);
+    assert_ne!(before.0, after.0, "the actor learned");
+    assert_ne!(before.1, after.1, "the critics learned");
     (logs, sac.alpha)
 }
 
