@@ -129,7 +129,22 @@ fn bench(what: &str, args: &[String]) -> Result<()> {
             };
             run(cargo()
                 .args(["bench", "-p", &package, "--bench", what, "--"])
-                .args(args))
+                .args(args))?;
+            if what == "ppo" && !args.iter().any(|a| a == "--no-learning") {
+                // The learning curves of the run just made, as a figure beside its CSVs.
+                run(cargo().args([
+                    "run",
+                    "--release",
+                    "-p",
+                    "pbrl-study",
+                    "--bin",
+                    "pbrl",
+                    "--",
+                    "plot-learning",
+                    "target/bench/ppo",
+                ]))?;
+            }
+            Ok(())
         }
         other => bail!("unknown benchmark {other:?}"),
     }
@@ -170,7 +185,11 @@ fn reproduce(a: &ReproduceArgs, appendix_e: bool) -> Result<()> {
         sweep.args(["--backend", b]);
     }
     run(&mut sweep)?;
-    let out = if out.is_absolute() { out } else { root().join(out) };
+    let out = if out.is_absolute() {
+        out
+    } else {
+        root().join(out)
+    };
     eprintln!(
         "xtask: reproduce ({name}) finished in {:.1} min; figures, results.md and results.csv are in {}",
         t.elapsed().as_secs_f64() / 60.0,

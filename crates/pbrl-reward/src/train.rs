@@ -5,6 +5,7 @@
 
 use crate::model::{ActionEncoding, RewardModel};
 use crate::teacher::{LabeledPair, effective_flip_rate};
+use burn::module::Module;
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::activation::log_softmax;
 use burn::tensor::{Device, Tensor, TensorData};
@@ -180,8 +181,11 @@ impl RewardTrainer {
             rows.extend_from_slice(o);
             self.encoding.push(Some(a), &mut rows);
         }
-        let model = self.model.clone();
-        model.predict(rows, self.input_dim(), &self.device)
+        // Off the autodiff graph: a tracked forward that is never backpropagated would leave
+        // its nodes registered on the device's graph, and a learner calling this every step
+        // (SAC) would slow down step after step.
+        let device = self.device.clone().inner();
+        self.model.valid().predict(rows, self.input_dim(), &device)
     }
 
     fn encode(&self, pairs: &[&LabeledPair]) -> Result<Encoded, TrainError> {
@@ -341,8 +345,8 @@ impl RewardTrainer {
             Vec::new()
         } else {
             self.model
-                .clone()
-                .predict(pred_rows, self.input_dim(), &self.device)
+                .valid()
+                .predict(pred_rows, self.input_dim(), &self.device.clone().inner())
                 .into_iter()
                 .map(f64::from)
                 .collect()

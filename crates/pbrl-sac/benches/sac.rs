@@ -50,10 +50,11 @@ fn learn(t: &Task, steps: usize, seed: u64) -> (f64, f64, f64, f64) {
             update_secs += t0.elapsed().as_secs_f64();
             updates += 1;
         }
-        if k % EVAL_EVERY == 0 || k == steps {
+        if k.is_multiple_of(EVAL_EVERY) || k == steps {
             let t1 = Instant::now();
             let envs = (0..10).map(|_| make(t.id).unwrap()).collect();
-            let seeds: Vec<Option<u64>> = (0..10).map(|i| Some(1_000_000 + 100 * seed + i)).collect();
+            let seeds: Vec<Option<u64>> =
+                (0..10).map(|i| Some(1_000_000 + 100 * seed + i)).collect();
             let stats = sac.evaluate(envs, &seeds, true);
             curve.push((k, stats.mean));
             eval_secs += t1.elapsed().as_secs_f64();

@@ -89,8 +89,10 @@ impl ReplayBuffer {
             let i = rng.random_range(0..self.len);
             let (o, a) = (i * self.obs_dim, i * self.act_dim);
             b.obs.extend_from_slice(&self.obs[o..o + self.obs_dim]);
-            b.next_obs.extend_from_slice(&self.next_obs[o..o + self.obs_dim]);
-            b.actions.extend_from_slice(&self.actions[a..a + self.act_dim]);
+            b.next_obs
+                .extend_from_slice(&self.next_obs[o..o + self.obs_dim]);
+            b.actions
+                .extend_from_slice(&self.actions[a..a + self.act_dim]);
             b.rewards.push(self.rewards[i]);
             b.dones.push(self.dones[i]);
         }

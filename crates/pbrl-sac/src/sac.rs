@@ -9,8 +9,8 @@ use burn::tensor::{Device, Tensor, TensorData};
 use pbrl_envs::{Action, Env, EpisodeBatch, Space};
 use pbrl_nn::floats;
 use pbrl_ppo::{EvalStats, RewardSource};
-use rand::rngs::StdRng;
 use rand::SeedableRng;
+use rand::rngs::StdRng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
 
@@ -225,22 +225,30 @@ impl Sac {
     }
 
     fn noise(&mut self, rows: usize) -> Tensor<2> {
+        let device = self.device.clone();
+        self.noise_on(rows, &device)
+    }
+
+    fn noise_on(&mut self, rows: usize, device: &Device) -> Tensor<2> {
         let v: Vec<f32> = (0..rows * self.act_dim)
             .map(|_| StandardNormal.sample(&mut self.rng))
             .collect();
-        mat(v, rows, self.act_dim, &self.device)
+        mat(v, rows, self.act_dim, device)
     }
 
-    /// Actions for a batch of observations (row-major), stochastic or `tanh(mean)`.
+    /// Actions for a batch of observations (row-major), stochastic or `tanh(mean)`. Runs off
+    /// the autodiff graph: a tracked forward that is never backpropagated would leave its nodes
+    /// registered on the device, and acting happens every step.
     pub fn act_batch(&mut self, obs: &[f32], deterministic: bool) -> Vec<f32> {
         let rows = obs.len() / self.obs_dim;
-        let noise = self.noise(rows);
-        let o = mat(obs.to_vec(), rows, self.obs_dim, &self.device);
-        let s = self.actor.sample(o, noise);
+        let inner = self.device.clone().inner();
+        let noise = self.noise_on(rows, &inner);
+        let o = mat(obs.to_vec(), rows, self.obs_dim, &inner);
+        let s = self.actor.valid().sample(o, noise);
         floats(if deterministic {
-            s.mean_action.detach()
+            s.mean_action
         } else {
-            s.action.detach()
+            s.action
         })
     }
 
@@ -323,7 +331,7 @@ impl Sac {
             .q_optim
             .step(self.config.q_lr, self.critics.clone(), grads);
         let pf = self.config.policy_frequency;
-        if self.phase_step % pf == 0 {
+        if self.phase_step.is_multiple_of(pf) {
             // TD3-style delayed update, repeated to compensate for the delay. The critics'
             // parameters are untracked here: their gradients from the actor loss would be
             // discarded anyway (CleanRL zeroes them before the next critic step), so only the
@@ -336,9 +344,9 @@ impl Sac {
                 let actor_loss = (s.log_prob.mul_scalar(self.alpha) - min_q).mean();
                 self.last_actor_loss = scalar(actor_loss.clone());
                 let grads = GradientsParams::from_grads(actor_loss.backward(), &self.actor);
-                self.actor = self
-                    .actor_optim
-                    .step(self.config.policy_lr, self.actor.clone(), grads);
+                self.actor =
+                    self.actor_optim
+                        .step(self.config.policy_lr, self.actor.clone(), grads);
                 if self.config.autotune {
                     let noise = self.noise(n);
                     let actor = self.actor.clone().no_grad();
@@ -355,7 +363,10 @@ impl Sac {
                 }
             }
         }
-        if self.phase_step % self.config.target_network_frequency == 0 {
+        if self
+            .phase_step
+            .is_multiple_of(self.config.target_network_frequency)
+        {
             let t = std::mem::replace(&mut self.targets, self.critics.clone().no_grad());
             self.targets = crate::polyak::polyak(&self.critics, t, self.config.tau).no_grad();
         }
@@ -392,4 +403,3 @@ impl Sac {
         EvalStats::from_returns(batch.returns().to_vec(), batch.lengths().to_vec())
     }
 }
-

@@ -134,7 +134,11 @@ fn entropy_tuning_moves_alpha_towards_the_target_entropy() {
             let (_, g) = alpha_loss(log_alpha, &[log_pi, log_pi + 0.5], target_entropy);
             log_alpha = adam.step(log_alpha, g, 1e-3, 1e-8);
         }
-        assert_eq!(log_alpha > 0.0, grows, "log π = {log_pi}: log α = {log_alpha}");
+        assert_eq!(
+            log_alpha > 0.0,
+            grows,
+            "log π = {log_pi}: log α = {log_alpha}"
+        );
         // Adam's first steps have size lr whatever the gradient's scale.
         assert!((log_alpha.abs() - 1e-2).abs() < 1e-4, "{log_alpha}");
     }
@@ -184,7 +188,10 @@ fn same_seed_same_metrics_and_learning_changes_alpha() {
     assert_eq!(a, b);
     let (c, _) = run(4, 120);
     assert_ne!(a, c);
-    assert!(a[..41].iter().all(|l| l.ends_with("None")), "no update before learning_starts");
+    assert!(
+        a[..41].iter().all(|l| l.ends_with("None")),
+        "no update before learning_starts"
+    );
     assert!(a[41..].iter().all(|l| l.contains("Some(Losses")));
     assert!(alpha != 1.0, "autotuning moved α from its initial 1");
 }
@@ -212,10 +219,18 @@ fn learned_rewards_reach_the_buffer_and_bad_configs_are_refused() {
     };
     let e = Sac::new(bad, make("InvertedPendulum-v4").unwrap(), 0, &device()).unwrap_err();
     assert!(e.to_string().contains("tau"), "{e}");
-    let e = Sac::new(SacConfig::paper(), make("CartPole-v1").unwrap(), 0, &device()).unwrap_err();
+    let e = Sac::new(
+        SacConfig::paper(),
+        make("CartPole-v1").unwrap(),
+        0,
+        &device(),
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("continuous"), "{e}");
     // Evaluation on the true reward in lockstep.
-    let envs = (0..3).map(|_| make("InvertedPendulum-v4").unwrap()).collect();
+    let envs = (0..3)
+        .map(|_| make("InvertedPendulum-v4").unwrap())
+        .collect();
     let stats = sac.evaluate(envs, &[Some(1), Some(2), Some(3)], true);
     assert_eq!(stats.returns.len(), 3);
     assert!(stats.returns.iter().all(|&g| g >= 1.0));

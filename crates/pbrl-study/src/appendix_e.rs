@@ -120,7 +120,7 @@ fn train(
         if let Some((g, _)) = log.episode {
             episodes.push(g);
         }
-        if agent.global_step % cell.eval_every == 0 {
+        if agent.global_step.is_multiple_of(cell.eval_every) {
             let train_secs = t.elapsed().as_secs_f64();
             if log.losses.is_some() {
                 times.ppo_update += train_secs;
@@ -209,7 +209,11 @@ pub fn run_sac_cell(
     };
     let d_total = task.outer_iterations;
     for d in 0..d_total {
-        progress(&format!("outer {}/{d_total}: collecting {} pairs", d + 1, task.pairs));
+        progress(&format!(
+            "outer {}/{d_total}: collecting {} pairs",
+            d + 1,
+            task.pairs
+        ));
         let t = Instant::now();
         let mut pairs = Vec::with_capacity(task.pairs);
         for _ in 0..task.pairs {
@@ -230,7 +234,10 @@ pub fn run_sac_cell(
             }
         }
         let collect_secs = t.elapsed().as_secs_f64();
-        progress(&format!("outer {}/{d_total}: training the reward model", d + 1));
+        progress(&format!(
+            "outer {}/{d_total}: training the reward model",
+            d + 1
+        ));
         let t = Instant::now();
         let report = trainer.train(&pairs)?;
         let train_secs = t.elapsed().as_secs_f64();

@@ -8,11 +8,11 @@
 
 use crate::algorithm1::{Quirks, TaskConfig};
 use crate::appendix_e::SacCell;
-use pbrl_sac::SacConfig;
-use std::collections::BTreeMap;
 use anyhow::{Context, Result, bail};
 use pbrl_reward::TieRule;
+use pbrl_sac::SacConfig;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// `protocol = "paper"` (the authors' run, quirks included) or `"clean"` (every quirk of
@@ -155,7 +155,8 @@ impl CellSpec {
         }
         validate_task(&self.task).with_context(|| origin.display().to_string())?;
         if let Some(sac) = &self.sac {
-            sac.validate().with_context(|| origin.display().to_string())?;
+            sac.validate()
+                .with_context(|| origin.display().to_string())?;
             anyhow::ensure!(
                 self.task.reward_clip.is_some(),
                 "{}: appendix E (SAC) runs on the MuJoCo tasks only, not {}",
@@ -261,10 +262,9 @@ pub fn load_study(path: &Path) -> Result<Study> {
     let sac = match (file.learner, &file.sac) {
         (Learner::Ppo, None) => None,
         (Learner::Sac, Some(s)) => Some(s),
-        (Learner::Ppo, Some(_)) => bail!(
-            "{}: a [sac] table needs learner = \"sac\"",
-            path.display()
-        ),
+        (Learner::Ppo, Some(_)) => {
+            bail!("{}: a [sac] table needs learner = \"sac\"", path.display())
+        }
         (Learner::Sac, None) => bail!(
             "{}: learner = \"sac\" needs a [sac] table (steps_per_outer, eval_every, \
              eval_episodes, baseline_steps)",
@@ -285,7 +285,11 @@ pub fn load_study(path: &Path) -> Result<Study> {
         if let Some(s) = sac {
             s.cell(&task.env_id).validate().with_context(|| at("sac"))?;
             if task.reward_clip.is_none() {
-                bail!("{}: appendix E (SAC) runs on the MuJoCo tasks only, not {}", at("tasks"), task.env_id);
+                bail!(
+                    "{}: appendix E (SAC) runs on the MuJoCo tasks only, not {}",
+                    at("tasks"),
+                    task.env_id
+                );
             }
         }
         if !seen.insert(task.env_id.clone()) {

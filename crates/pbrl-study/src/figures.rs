@@ -182,10 +182,13 @@ fn draw_curves<DB: DrawingBackend>(
         .x_desc("agent steps")
         .y_desc(p.y_desc.as_str())
         .x_label_formatter(&|x| {
-            if *x >= 1000.0 {
-                format!("{:.0}k", x / 1000.0)
-            } else {
+            let k = x / 1000.0;
+            if x.abs() < 1000.0 {
                 format!("{x:.0}")
+            } else if (k - k.round()).abs() < 1e-9 {
+                format!("{k:.0}k")
+            } else {
+                format!("{k:.1}k")
             }
         })
         .label_style(("sans-serif", font))
@@ -471,14 +474,17 @@ pub fn plot_learning_curves(dir: &Path) -> Result<Vec<PathBuf>> {
     for entry in std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))? {
         let p = entry?.path();
         let name = p.file_name().and_then(|n| n.to_str()).unwrap_or_default();
-        let Some((task, _)) = name.strip_suffix(".csv").and_then(|n| n.rsplit_once("-seed")) else {
+        let Some((task, _)) = name
+            .strip_suffix(".csv")
+            .and_then(|n| n.rsplit_once("-seed"))
+        else {
             continue;
         };
         let mut r = csv::Reader::from_path(&p).with_context(|| p.display().to_string())?;
-        let rows: Vec<(f64, f64)> = r
-            .deserialize()
-            .collect::<Result<_, _>>()
-            .with_context(|| format!("{}: expected global_step,episode_return rows", p.display()))?;
+        let rows: Vec<(f64, f64)> =
+            r.deserialize().collect::<Result<_, _>>().with_context(|| {
+                format!("{}: expected global_step,episode_return rows", p.display())
+            })?;
         runs.entry(task.to_string()).or_default().push(rows);
     }
     anyhow::ensure!(
@@ -521,7 +527,9 @@ pub fn plot_learning_curves(dir: &Path) -> Result<Vec<PathBuf>> {
                 })
                 .collect();
             let y = (0..BINS)
-                .map(|b| crate::report::mean_std(binned.iter().map(|s| s[b]).filter(|v| v.is_finite())))
+                .map(|b| {
+                    crate::report::mean_std(binned.iter().map(|s| s[b]).filter(|v| v.is_finite()))
+                })
                 .collect();
             let mut lines = vec![Line {
                 label: format!("PPO, CleanRL defaults ({} seeds)", seeds.len()),

@@ -316,9 +316,18 @@ pub fn run_cell_dir(
                 eval_secs: r.eval_secs,
             })
             .collect();
-        let meta = meta(backend, t, &result.pbrl_times, &result.baseline_times, &result.outer);
+        let meta = meta(
+            backend,
+            t,
+            &result.pbrl_times,
+            &result.baseline_times,
+            &result.outer,
+        );
         write_atomic(&dir.join("sac.csv"), &csv_bytes(&sac_rows(&result))?)?;
-        write_atomic(&dir.join("outer.csv"), &csv_bytes(&outer_rows(&result.outer))?)?;
+        write_atomic(
+            &dir.join("outer.csv"),
+            &csv_bytes(&outer_rows(&result.outer))?,
+        )?;
         write_atomic(&dir.join("timing.csv"), &csv_bytes(&timing)?)?;
         write_atomic(
             &dir.join("meta.json"),
@@ -336,9 +345,18 @@ pub fn run_cell_dir(
         progress,
     )
     .with_context(|| format!("cell {}", dir.display()))?;
-    let meta = meta(backend, t, &result.pbrl_times, &result.baseline_times, &result.outer);
+    let meta = meta(
+        backend,
+        t,
+        &result.pbrl_times,
+        &result.baseline_times,
+        &result.outer,
+    );
     write_atomic(&dir.join("ppo.csv"), &csv_bytes(&ppo_rows(&result))?)?;
-    write_atomic(&dir.join("outer.csv"), &csv_bytes(&outer_rows(&result.outer))?)?;
+    write_atomic(
+        &dir.join("outer.csv"),
+        &csv_bytes(&outer_rows(&result.outer))?,
+    )?;
     write_atomic(&dir.join("timing.csv"), &csv_bytes(&timing_rows(&result))?)?;
     write_atomic(
         &dir.join("meta.json"),

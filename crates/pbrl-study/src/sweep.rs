@@ -143,7 +143,9 @@ pub fn sweep(study: &Study, out: &Path, opts: &SweepOptions) -> Result<SweepSumm
             };
             prepare_cell_dir(&dir, &spec)?;
             let mut cmd = Command::new(&opts.exe);
-            cmd.arg("cell").arg(&dir).arg("--progress-lines");
+            cmd.arg("cell")
+                .arg(&dir)
+                .args(["--progress-lines", "--exit-with-parent"]);
             if let Some(b) = &opts.backend {
                 cmd.args(["--backend", b]);
             }

@@ -158,3 +158,100 @@ fn bad_study_files_name_the_file_and_key() {
     ));
     assert!(m.contains("ties") && m.contains("coin"), "{m}");
 }
+
+#[test]
+fn the_appendix_e_study_is_the_papers_sac_grid() {
+    let s = load_study(&configs().join("studies/appendix-e.toml")).unwrap();
+    assert_eq!(s.cells.len(), 2 * 4 * 3, "2 MuJoCo tasks × 4 ε × 3 seeds");
+    assert_eq!(s.cells.iter().filter(|c| c.baseline).count(), 2 * 3);
+    for c in &s.cells {
+        let sac = c.sac.as_ref().expect("every cell runs SAC");
+        assert_eq!(c.task.outer_iterations, 4);
+        assert_eq!(
+            (c.task.pairs, c.task.reward_train.learning_rate),
+            (250, 3e-5)
+        );
+        assert_eq!(
+            (
+                sac.steps_per_outer,
+                sac.eval_every,
+                sac.eval_episodes,
+                sac.baseline_steps
+            ),
+            (15_000, 500, 10, 58_001)
+        );
+        let k = &sac.config;
+        assert_eq!(k, &pbrl_sac::SacConfig::paper());
+        assert_eq!(
+            (
+                k.buffer_size,
+                k.learning_starts,
+                k.batch_size,
+                k.policy_frequency
+            ),
+            (500_000, 5_000, 256, 4)
+        );
+        assert_eq!(
+            (k.gamma, k.tau, k.policy_lr, k.q_lr),
+            (0.99, 0.005, 3e-4, 1e-3)
+        );
+        assert_eq!(k.hidden, vec![256, 256]);
+    }
+    let q = load_study(&configs().join("studies/appendix-e-quick-paper.toml")).unwrap();
+    assert_eq!(q.cells.len(), 2 * 4 * 2);
+    let clean = load_study(&configs().join("studies/appendix-e-clean.toml")).unwrap();
+    assert!(clean.cells.iter().all(|c| c.quirks == Quirks::clean()));
+}
+
+#[test]
+fn sac_studies_need_their_table_and_mujoco_tasks() {
+    let d = scratch("sac");
+    write(&d, "cartpole.toml", &cartpole_text());
+    let pend = std::fs::read_to_string(configs().join("tasks/inverted_pendulum.toml")).unwrap();
+    write(&d, "pendulum.toml", &pend);
+    let sac_table =
+        "[sac]\nsteps_per_outer = 100\neval_every = 50\neval_episodes = 2\nbaseline_steps = 101\n";
+    let study = |body: &str| {
+        let p = write(&d, "study.toml", body);
+        load_study(&p).map_err(|e| format!("{e:#}"))
+    };
+    let head = "name = \"s\"\nprotocol = \"paper\"\nepsilons = [0.0]\nseeds = [0]\n";
+    let ok = study(&format!(
+        "{head}learner = \"sac\"\ntasks = [\"pendulum.toml\"]\n{sac_table}\
+         [sac.steps_per_outer_by_task]\n\"InvertedPendulum-v4\" = 70\n"
+    ))
+    .unwrap();
+    let cell = ok.cells[0].sac.as_ref().unwrap();
+    assert_eq!(cell.steps_per_outer, 70, "the per-task budget wins");
+    assert_eq!(
+        cell.config,
+        pbrl_sac::SacConfig::paper(),
+        "[sac.config] defaults to the paper's"
+    );
+    let m = study(&format!(
+        "{head}learner = \"sac\"\ntasks = [\"pendulum.toml\"]\n"
+    ))
+    .unwrap_err();
+    assert!(m.contains("[sac]"), "{m}");
+    let m = study(&format!("{head}tasks = [\"pendulum.toml\"]\n{sac_table}")).unwrap_err();
+    assert!(m.contains("learner"), "{m}");
+    let m = study(&format!(
+        "{head}learner = \"sac\"\ntasks = [\"cartpole.toml\"]\n{sac_table}"
+    ))
+    .unwrap_err();
+    assert!(m.contains("MuJoCo") && m.contains("CartPole-v1"), "{m}");
+    let m = study(&format!(
+        "{head}learner = \"sac\"\ntasks = [\"pendulum.toml\"]\n{}",
+        sac_table.replace("eval_every = 50", "eval_every = 0")
+    ))
+    .unwrap_err();
+    assert!(m.contains("eval_every"), "{m}");
+    let m = study(&format!(
+        "{head}learner = \"sac\"\ntasks = [\"pendulum.toml\"]\n{sac_table}[sac.config]\ntau = 0.5\n"
+    ))
+    .unwrap_err();
+    assert!(
+        m.contains("missing field"),
+        "a partial [sac.config] is an error: {m}"
+    );
+}

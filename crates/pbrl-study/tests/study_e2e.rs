@@ -153,7 +153,7 @@ fn a_tiny_study_runs_resumes_after_ctrl_c_and_reproduces_byte_for_byte() {
 
     // Interrupted with SIGINT once a cell is complete, one worker at a time.
     let b = d.join("b");
-    let mut child = sweep(&d, "b", "1")
+    let child = sweep(&d, "b", "1")
         .stderr(Stdio::piped())
         .stdout(Stdio::null())
         .spawn()
@@ -269,5 +269,50 @@ fn pbrl_run_twice_gives_byte_identical_csvs_and_refuses_a_changed_config() {
         err.contains("different configuration") && err.contains("seed-0"),
         "{err}"
     );
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+#[test]
+fn a_tiny_sac_study_writes_its_curves_and_fig9() {
+    let d = setup("sac");
+    std::fs::write(
+        d.join("sac.toml"),
+        "name = \"tiny-sac\"\nprotocol = \"paper\"\nlearner = \"sac\"\n\
+         tasks = [\"pendulum.toml\"]\nepsilons = [0.0, 0.5]\nseeds = [0]\n\
+         [sac]\nsteps_per_outer = 120\neval_every = 40\neval_episodes = 2\nbaseline_steps = 161\n\
+         [sac.config]\nbuffer_size = 1000\ngamma = 0.99\ntau = 0.005\nbatch_size = 16\n\
+         learning_starts = 50\npolicy_lr = 0.0003\nq_lr = 0.001\npolicy_frequency = 4\n\
+         target_network_frequency = 1\nalpha = 0.2\nautotune = true\nhidden = [16, 16]\n\
+         log_std_min = -5.0\nlog_std_max = 2.0\nadam_epsilon = 1e-8\n",
+    )
+    .unwrap();
+    let mut c = Command::new(PBRL);
+    c.arg("sweep")
+        .arg(d.join("sac.toml"))
+        .arg("--out")
+        .arg(d.join("s"))
+        .args(["--jobs", "2", "--plot"]);
+    run_ok(c);
+    let s = d.join("s");
+    let cell0 = s.join("cells/InvertedPendulum-v4/eps-0/seed-0");
+    let sac = String::from_utf8(read(&cell0.join("sac.csv"))).unwrap();
+    // 2 outer × 120 steps evaluated every 40 agent steps, and a 161-step baseline.
+    assert_eq!(
+        sac.lines().filter(|l| l.starts_with("pbrl,")).count(),
+        6,
+        "{sac}"
+    );
+    assert_eq!(
+        sac.lines().filter(|l| l.starts_with("baseline,")).count(),
+        4,
+        "{sac}"
+    );
+    assert!(sac.lines().nth(1).unwrap().starts_with("pbrl,0,40,"));
+    assert!(!cell0.join("ppo.csv").exists());
+    let svg = String::from_utf8(read(&s.join("figures/fig9.svg"))).unwrap();
+    assert!(svg.contains("InvertedPendulum") && svg.contains("SAC with task reward"));
+    assert!(read(&s.join("figures/fig9.png")).len() > 1000);
+    let md = String::from_utf8(read(&s.join("results.md"))).unwrap();
+    assert!(md.contains("SAC with task reward"), "{md}");
     std::fs::remove_dir_all(&d).unwrap();
 }

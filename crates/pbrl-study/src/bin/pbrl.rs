@@ -104,6 +104,9 @@ struct CellArgs {
     /// Report progress as plain lines on stdout (for `pbrl sweep`) instead of a spinner.
     #[arg(long)]
     progress_lines: bool,
+    /// Exit when stdin closes (`pbrl sweep` keeps it open; it closes when the sweep dies).
+    #[arg(long)]
+    exit_with_parent: bool,
     #[arg(long)]
     backend: Option<String>,
 }
@@ -246,15 +249,17 @@ fn run_one(a: RunArgs) -> Result<()> {
 
 fn cell(a: CellArgs) -> Result<()> {
     // The parent keeps our stdin open; when it dies, stop rather than write on as an orphan.
-    std::thread::spawn(|| {
-        let mut sink = [0u8; 64];
-        while let Ok(n) = std::io::Read::read(&mut std::io::stdin(), &mut sink) {
-            if n == 0 {
-                break;
+    if a.exit_with_parent {
+        std::thread::spawn(|| {
+            let mut sink = [0u8; 64];
+            while let Ok(n) = std::io::Read::read(&mut std::io::stdin(), &mut sink) {
+                if n == 0 {
+                    break;
+                }
             }
-        }
-        std::process::exit(3);
-    });
+            std::process::exit(3);
+        });
+    }
     let (device, info) = device(a.backend.as_deref())?;
     if a.progress_lines {
         let mut last = std::time::Instant::now() - std::time::Duration::from_secs(1);
