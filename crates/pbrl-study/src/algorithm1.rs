@@ -218,8 +218,85 @@ pub struct CellResult {
 
 /// Independent streams derived from the cell's seed, one per use, so that adding draws to one
 /// use never shifts another.
-fn stream(seed: u64, purpose: u64) -> StdRng {
+pub(crate) fn stream(seed: u64, purpose: u64) -> StdRng {
     StdRng::seed_from_u64(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ purpose)
+}
+
+/// The teacher of a cell (the paper's, with ε and the tie rule) and its reward training
+/// (the task's, with the padding switch).
+pub(crate) fn teacher_and_training(
+    task: &TaskConfig,
+    epsilon: f64,
+    quirks: &Quirks,
+) -> anyhow::Result<(TeacherConfig, TrainConfig)> {
+    let teacher = TeacherConfig {
+        ties: quirks.ties,
+        ..TeacherConfig::paper(epsilon)
+    };
+    teacher.validate()?;
+    let train = TrainConfig {
+        mask_padding: quirks.mask_padding,
+        segment_len: task.segment_len,
+        ..task.reward_train.clone()
+    };
+    Ok((teacher, train))
+}
+
+/// The generators of one preference round.
+pub(crate) struct PairRngs {
+    pub pairs: StdRng,
+    pub teacher: StdRng,
+}
+
+/// Steps 1–4 of Algorithm 1 for outer iteration `d`: `task.pairs` pairs from fresh
+/// environments (`make_env`) and random reset seeds, acted by `policy`, labelled and corrupted
+/// by `teacher`, then one reward-model training call. Records the phases' wall time.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn preference_round(
+    task: &TaskConfig,
+    d: usize,
+    teacher: &TeacherConfig,
+    trainer: &mut RewardTrainer,
+    rngs: &mut PairRngs,
+    make_env: &dyn Fn() -> Box<dyn Env>,
+    policy: &mut dyn FnMut(&[f64]) -> Action,
+    times: &mut PhaseTimes,
+    progress: &mut dyn FnMut(&str),
+) -> anyhow::Result<OuterRow> {
+    let d_total = task.outer_iterations;
+    progress(&format!(
+        "outer {}/{d_total}: collecting {} pairs",
+        d + 1,
+        task.pairs
+    ));
+    let t = Instant::now();
+    let mut pairs = Vec::with_capacity(task.pairs);
+    for _ in 0..task.pairs {
+        let reset_seed = rngs.pairs.random_range(0..=65534u64);
+        let mut env = make_env();
+        let (a, b) = collect_pair(&mut *env, reset_seed, task.segment_len, &mut *policy);
+        if let Some(p) = teacher.label(a, b, &mut rngs.teacher) {
+            pairs.push(p);
+        }
+    }
+    let collect_secs = t.elapsed().as_secs_f64();
+    progress(&format!(
+        "outer {}/{d_total}: training the reward model",
+        d + 1
+    ));
+    let t = Instant::now();
+    let report = trainer.train(&pairs)?;
+    let train_secs = t.elapsed().as_secs_f64();
+    times.pair_collection += collect_secs;
+    times.reward_training += train_secs;
+    Ok(OuterRow {
+        outer: d,
+        pairs: pairs.len(),
+        ties: pairs.iter().filter(|p| p.tie).count(),
+        report,
+        collect_secs,
+        train_secs,
+    })
 }
 
 /// One agent's observation statistics under the clean §6.3 (`None` under the paper's).
@@ -269,22 +346,12 @@ pub fn run_cell(
     device: &burn::tensor::Device,
     progress: &mut dyn FnMut(&str),
 ) -> anyhow::Result<CellResult> {
-    let teacher = TeacherConfig {
-        ties: quirks.ties,
-        ..TeacherConfig::paper(epsilon)
+    let (teacher, train_cfg) = teacher_and_training(task, epsilon, quirks)?;
+    let mut rngs = PairRngs {
+        pairs: stream(seed, 1),
+        teacher: stream(seed, 2),
     };
-    teacher.validate()?;
-    let train_cfg = TrainConfig {
-        mask_padding: quirks.mask_padding,
-        segment_len: task.segment_len,
-        ..task.reward_train.clone()
-    };
-    let (mut pair_rng, mut teacher_rng, mut act_rng, mut eval_rng) = (
-        stream(seed, 1),
-        stream(seed, 2),
-        stream(seed, 3),
-        stream(seed, 4),
-    );
+    let (mut act_rng, mut eval_rng) = (stream(seed, 3), stream(seed, 4));
     let rms = agent_rms(task, quirks);
     let train_env = task.make_env(rms.as_ref().map(|r| (r, true)));
     let mut ppo = Ppo::new(task.ppo.clone(), vec![train_env], seed, device)?;
@@ -308,50 +375,30 @@ pub fn run_cell(
     };
     let d_total = task.outer_iterations;
     for d in 0..d_total {
-        progress(&format!(
-            "outer {}/{d_total}: collecting {} pairs",
-            d + 1,
-            task.pairs
-        ));
-        let t = Instant::now();
-        let mut pairs = Vec::with_capacity(task.pairs);
-        for _ in 0..task.pairs {
-            let reset_seed = pair_rng.random_range(0..=65534u64);
-            // A fresh environment for every pair; its normaliser is fresh too (paper §6.3) or
-            // the agent's (clean).
-            let mut env = task.make_env(rms.as_ref().map(|r| (r, true)));
-            let host = ppo.host_agent().clone();
-            let mut policy = |obs: &[f64]| -> Action {
-                if d == 0 {
-                    space.sample(&mut act_rng)
-                } else {
-                    let o: Vec<f32> = obs.iter().map(|&x| x as f32).collect();
-                    host.act(&o, false, &mut act_rng).action
-                }
-            };
-            let (a, b) = collect_pair(&mut *env, reset_seed, task.segment_len, &mut policy);
-            if let Some(p) = teacher.label(a, b, &mut teacher_rng) {
-                pairs.push(p);
+        // A fresh environment for every pair; its normaliser is fresh too (paper §6.3) or
+        // the agent's (clean).
+        let make_env = || task.make_env(rms.as_ref().map(|r| (r, true)));
+        let host = ppo.host_agent().clone();
+        let mut policy = |obs: &[f64]| -> Action {
+            if d == 0 {
+                space.sample(&mut act_rng)
+            } else {
+                let o: Vec<f32> = obs.iter().map(|&x| x as f32).collect();
+                host.act(&o, false, &mut act_rng).action
             }
-        }
-        let collect_secs = t.elapsed().as_secs_f64();
-        progress(&format!(
-            "outer {}/{d_total}: training the reward model",
-            d + 1
-        ));
-        let t = Instant::now();
-        let report = trainer.train(&pairs)?;
-        let train_secs = t.elapsed().as_secs_f64();
-        result.pbrl_times.pair_collection += collect_secs;
-        result.pbrl_times.reward_training += train_secs;
-        result.outer.push(OuterRow {
-            outer: d,
-            pairs: pairs.len(),
-            ties: pairs.iter().filter(|p| p.tie).count(),
-            report,
-            collect_secs,
-            train_secs,
-        });
+        };
+        let row = preference_round(
+            task,
+            d,
+            &teacher,
+            &mut trainer,
+            &mut rngs,
+            &make_env,
+            &mut policy,
+            &mut result.pbrl_times,
+            progress,
+        )?;
+        result.outer.push(row);
         // The PbRL agent's training env is reset with the run seed every outer iteration.
         ppo.reset_envs(seed);
         for i in 0..task.ppo_iterations {

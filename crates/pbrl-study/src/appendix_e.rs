@@ -10,15 +10,18 @@
 //! continuous run (one buffer, one warm-up). No observation normalisation and no clipping
 //! wrappers (§4).
 
-use crate::algorithm1::{OuterRow, PhaseTimes, Quirks, TaskConfig};
+use crate::algorithm1::{
+    OuterRow, PairRngs, PhaseTimes, Quirks, TaskConfig, preference_round, stream,
+    teacher_and_training,
+};
 use anyhow::Result;
 use pbrl_envs::{Action, Env, make};
 use pbrl_ppo::{EvalStats, RewardSource};
 use pbrl_reward::model::ActionEncoding;
-use pbrl_reward::{OutputScale, RewardTrainer, TeacherConfig, TrainConfig, collect_pair};
+use pbrl_reward::{OutputScale, RewardTrainer};
 use pbrl_sac::{Losses, Sac, SacConfig};
 use rand::rngs::StdRng;
-use rand::{RngExt, SeedableRng};
+use rand::RngExt;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -87,10 +90,6 @@ pub struct SacCellResult {
     pub outer: Vec<OuterRow>,
     pub pbrl_times: PhaseTimes,
     pub baseline_times: Option<PhaseTimes>,
-}
-
-fn stream(seed: u64, purpose: u64) -> StdRng {
-    StdRng::seed_from_u64(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ purpose)
 }
 
 fn plain_env(task: &TaskConfig) -> Box<dyn Env> {
@@ -172,24 +171,14 @@ pub fn run_sac_cell(
     progress: &mut dyn FnMut(&str),
 ) -> Result<SacCellResult> {
     cell.validate()?;
-    let teacher = TeacherConfig {
-        ties: quirks.ties,
-        ..TeacherConfig::paper(epsilon)
-    };
-    teacher.validate()?;
-    let train_cfg = TrainConfig {
-        mask_padding: quirks.mask_padding,
-        segment_len: task.segment_len,
-        ..task.reward_train.clone()
-    };
+    let (teacher, train_cfg) = teacher_and_training(task, epsilon, quirks)?;
     let mut model_cfg = task.reward_model.clone();
     model_cfg.scale = OutputScale::Raw;
-    let (mut pair_rng, mut teacher_rng, mut act_rng, mut eval_rng) = (
-        stream(seed, 11),
-        stream(seed, 12),
-        stream(seed, 13),
-        stream(seed, 14),
-    );
+    let mut rngs = PairRngs {
+        pairs: stream(seed, 11),
+        teacher: stream(seed, 12),
+    };
+    let (mut act_rng, mut eval_rng) = (stream(seed, 13), stream(seed, 14));
     let mut agent = Sac::new(cell.config.clone(), plain_env(task), seed, device)?;
     let probe = plain_env(task);
     let space = probe.action_space().clone();
@@ -209,48 +198,28 @@ pub fn run_sac_cell(
     };
     let d_total = task.outer_iterations;
     for d in 0..d_total {
-        progress(&format!(
-            "outer {}/{d_total}: collecting {} pairs",
-            d + 1,
-            task.pairs
-        ));
-        let t = Instant::now();
-        let mut pairs = Vec::with_capacity(task.pairs);
-        for _ in 0..task.pairs {
-            let reset_seed = pair_rng.random_range(0..=65534u64);
-            let mut env = plain_env(task);
-            let mut policy = |obs: &[f64]| -> Action {
-                if d == 0 {
-                    space.sample(&mut act_rng)
-                } else {
-                    let o: Vec<f32> = obs.iter().map(|&x| x as f32).collect();
-                    let a = agent.act_batch(&o, false);
-                    Action::Continuous(a.into_iter().map(f64::from).collect())
-                }
-            };
-            let (a, b) = collect_pair(&mut *env, reset_seed, task.segment_len, &mut policy);
-            if let Some(p) = teacher.label(a, b, &mut teacher_rng) {
-                pairs.push(p);
+        let make_env = || plain_env(task);
+        let mut policy = |obs: &[f64]| -> Action {
+            if d == 0 {
+                space.sample(&mut act_rng)
+            } else {
+                let o: Vec<f32> = obs.iter().map(|&x| x as f32).collect();
+                let a = agent.act_batch(&o, false);
+                Action::Continuous(a.into_iter().map(f64::from).collect())
             }
-        }
-        let collect_secs = t.elapsed().as_secs_f64();
-        progress(&format!(
-            "outer {}/{d_total}: training the reward model",
-            d + 1
-        ));
-        let t = Instant::now();
-        let report = trainer.train(&pairs)?;
-        let train_secs = t.elapsed().as_secs_f64();
-        result.pbrl_times.pair_collection += collect_secs;
-        result.pbrl_times.reward_training += train_secs;
-        result.outer.push(OuterRow {
-            outer: d,
-            pairs: pairs.len(),
-            ties: pairs.iter().filter(|p| p.tie).count(),
-            report,
-            collect_secs,
-            train_secs,
-        });
+        };
+        let row = preference_round(
+            task,
+            d,
+            &teacher,
+            &mut trainer,
+            &mut rngs,
+            &make_env,
+            &mut policy,
+            &mut result.pbrl_times,
+            progress,
+        )?;
+        result.outer.push(row);
         agent.reset_buffer();
         agent.reset_env(seed);
         let mut reward = |obs: &[f32], actions: &[Action]| trainer.reward(obs, actions);

@@ -323,17 +323,8 @@ pub fn run_cell_dir(
             &result.baseline_times,
             &result.outer,
         );
-        write_atomic(&dir.join("sac.csv"), &csv_bytes(&sac_rows(&result))?)?;
-        write_atomic(
-            &dir.join("outer.csv"),
-            &csv_bytes(&outer_rows(&result.outer))?,
-        )?;
-        write_atomic(&dir.join("timing.csv"), &csv_bytes(&timing)?)?;
-        write_atomic(
-            &dir.join("meta.json"),
-            serde_json::to_string_pretty(&meta)?.as_bytes(),
-        )?;
-        return write_atomic(&dir.join(MARKER), b"complete\n");
+        let curves = ("sac.csv", csv_bytes(&sac_rows(&result))?);
+        return write_cell(dir, curves, &result.outer, csv_bytes(&timing)?, &meta);
     }
     let result = run_cell(
         &spec.task,
@@ -352,15 +343,30 @@ pub fn run_cell_dir(
         &result.baseline_times,
         &result.outer,
     );
-    write_atomic(&dir.join("ppo.csv"), &csv_bytes(&ppo_rows(&result))?)?;
-    write_atomic(
-        &dir.join("outer.csv"),
-        &csv_bytes(&outer_rows(&result.outer))?,
-    )?;
-    write_atomic(&dir.join("timing.csv"), &csv_bytes(&timing_rows(&result))?)?;
+    let curves = ("ppo.csv", csv_bytes(&ppo_rows(&result))?);
+    write_cell(
+        dir,
+        curves,
+        &result.outer,
+        csv_bytes(&timing_rows(&result))?,
+        &meta,
+    )
+}
+
+/// Writes a finished cell's files, the marker last.
+fn write_cell(
+    dir: &Path,
+    (curves_name, curves): (&str, Vec<u8>),
+    outer: &[OuterRow],
+    timing: Vec<u8>,
+    meta: &Meta,
+) -> Result<()> {
+    write_atomic(&dir.join(curves_name), &curves)?;
+    write_atomic(&dir.join("outer.csv"), &csv_bytes(&outer_rows(outer))?)?;
+    write_atomic(&dir.join("timing.csv"), &timing)?;
     write_atomic(
         &dir.join("meta.json"),
-        serde_json::to_string_pretty(&meta)?.as_bytes(),
+        serde_json::to_string_pretty(meta)?.as_bytes(),
     )?;
     write_atomic(&dir.join(MARKER), b"complete\n")
 }
