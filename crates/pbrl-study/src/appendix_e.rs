@@ -20,8 +20,8 @@ use pbrl_ppo::{EvalStats, RewardSource};
 use pbrl_reward::model::ActionEncoding;
 use pbrl_reward::{OutputScale, RewardTrainer};
 use pbrl_sac::{Losses, Sac, SacConfig};
-use rand::rngs::StdRng;
 use rand::RngExt;
+use rand::rngs::StdRng;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
