@@ -181,7 +181,8 @@ pub struct OuterRow {
     pub train_secs: f64,
 }
 
-/// Wall time of one agent's phases, in seconds.
+/// Wall time of one agent's phases, in seconds. In appendix-E (SAC) cells `rollout` holds the
+/// random warm-up steps and `ppo_update` the training steps (environment step and SAC update).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct PhaseTimes {
     pub pair_collection: f64,
