@@ -17,15 +17,18 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Task {
-    /// Formatting check, clippy with warnings denied, and the whole test suite (what CI runs).
-    /// Fetches MuJoCo first when it is not there yet.
+    /// Formatting check, clippy with warnings denied, the whole test suite with the ndarray and
+    /// wgpu backends compiled in beside flex, and `cargo check --features cuda` (what CI runs).
+    /// Fetches MuJoCo first when it is not there yet. The wgpu test needs a Vulkan driver: on a
+    /// machine without a GPU, Debian's `mesa-vulkan-drivers` (which `.ci/run` installs).
     Test,
     /// Fetch MuJoCo 3.17.0 and Gymnasium's model files into .deps/ (pinned by SHA-256), so that
     /// plain `cargo build`, `cargo test` and `cargo run` work in this checkout.
     Setup,
     /// Benchmarks: `envs` (environment steps per second), `ppo` (gradient step with stock and
     /// vectorised tanh, acting cost, and the learning benchmark; `--task ID`, `--seeds N`,
-    /// `--no-learning`), `reward` (one reward-model training call at the paper's sizes), `cell` (one
+    /// `--no-learning`), `reward` (one reward-model training call at the paper's sizes; both take
+    /// `--backends a,b` and print a table per backend, building with their features), `cell` (one
     /// full paper cell; `--task ID`, `--epsilon E`, `--no-baseline`), `sac` (the SAC learning
     /// benchmark; `--task ID`, `--seeds N`, `--steps N`).
     Bench {
@@ -100,9 +103,15 @@ fn cargo() -> Command {
     Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
 }
 
+/// The backends `cargo xtask test` compiles in besides the default `flex`: the backend-agreement
+/// test (crates/pbrl-study/tests/backends.rs) runs the same cell on each.
+const TEST_FEATURES: &str = "pbrl-study/ndarray,pbrl-study/wgpu";
+
 fn test() -> Result<()> {
     deps::setup(&root())?;
     run(cargo().args(["fmt", "--all", "--", "--check"]))?;
+    // Clippy on the default features: the backend-specific lines are few, and the test build
+    // below compiles them; checking the wgpu stack twice would cost CI minutes.
     run(cargo().args([
         "clippy",
         "--workspace",
@@ -111,8 +120,50 @@ fn test() -> Result<()> {
         "-D",
         "warnings",
     ]))?;
-    run(cargo().args(["test", "--workspace"]))?;
+    run(cargo().args(["test", "--workspace", "--features", TEST_FEATURES]))?;
+    // The CUDA backend compiles without a GPU or a CUDA toolkit. `DOCS_RS=1` keeps a build
+    // script of the CubeCL stack from downloading an LLVM bundle (measured:
+    // ../shared/docs/stack-notes.md); its own target directory keeps that setting away from
+    // the test build's artifacts.
+    run(cargo()
+        .args([
+            "check",
+            "-p",
+            "pbrl-study",
+            "--features",
+            "cuda",
+            "--target-dir",
+            "target/check-cuda",
+        ])
+        .env("DOCS_RS", "1"))?;
     Ok(())
+}
+
+/// `--backends a,b` (or `--backend a`) among a benchmark's arguments: the cargo features that
+/// compile those backends in, and the arguments with `--backend` spelled `--backends`.
+fn bench_features(args: &[String]) -> Result<(Vec<String>, Vec<String>)> {
+    let mut features = Vec::new();
+    let mut out = Vec::new();
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        if a == "--backend" || a == "--backends" {
+            let list = it
+                .next()
+                .with_context(|| format!("{a} needs a value, e.g. {a} flex,wgpu"))?;
+            for name in list.split(',') {
+                match name {
+                    "flex" => {}
+                    "ndarray" | "wgpu" | "cuda" => features.push(format!("pbrl-nn/{name}")),
+                    other => bail!("unknown backend {other:?}; known: flex, ndarray, wgpu, cuda"),
+                }
+            }
+            out.push("--backends".to_string());
+            out.push(list.clone());
+        } else {
+            out.push(a.clone());
+        }
+    }
+    Ok((features, out))
 }
 
 fn bench(what: &str, args: &[String]) -> Result<()> {
@@ -127,9 +178,13 @@ fn bench(what: &str, args: &[String]) -> Result<()> {
             } else {
                 format!("pbrl-{what}")
             };
-            run(cargo()
-                .args(["bench", "-p", &package, "--bench", what, "--"])
-                .args(args))?;
+            let (features, args) = bench_features(args)?;
+            let mut cmd = cargo();
+            cmd.args(["bench", "-p", &package, "--bench", what]);
+            if !features.is_empty() {
+                cmd.args(["--features", &features.join(",")]);
+            }
+            run(cmd.arg("--").args(&args))?;
             if what == "ppo" && !args.iter().any(|a| a == "--no-learning") {
                 // The learning curves of the run just made, as a figure beside its CSVs.
                 run(cargo().args([

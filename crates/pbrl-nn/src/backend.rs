@@ -5,8 +5,8 @@
 //! refuses, with the feature to enable, a backend that was not compiled in.
 
 use burn::tensor::Device;
+use burn_dispatch::DispatchDevice;
 use serde::Serialize;
-use std::sync::atomic::{AtomicBool, Ordering};
 use thiserror::Error;
 
 /// Backends this build can run, in order of preference for the default.
@@ -46,16 +46,58 @@ pub struct BackendInfo {
     pub threads: usize,
 }
 
-/// Whether tensors live in host memory, so that [`crate::tanh`] may compute on them directly.
-static HOST_BACKEND: AtomicBool = AtomicBool::new(true);
+/// Whether `device` (or the device an autodiff device wraps) keeps its tensors in host memory:
+/// a CPU backend, where [`crate::tanh`] computes on them directly and batch-1 inference is cheap.
+pub fn is_host(device: &Device) -> bool {
+    #[allow(unreachable_patterns)]
+    match device.clone().inner().as_dispatch() {
+        #[cfg(feature = "flex")]
+        DispatchDevice::Flex(_) => true,
+        #[cfg(feature = "ndarray")]
+        DispatchDevice::NdArray(_) => true,
+        _ => false,
+    }
+}
 
-pub(crate) fn host_backend() -> bool {
-    HOST_BACKEND.load(Ordering::Relaxed)
+/// Where small-batch work (acting one observation at a time, a learned reward per step) runs
+/// when the networks train on `device`: `device` itself on a CPU backend; on a GPU backend the
+/// first compiled CPU backend, because a batch-1 forward pass there costs a kernel launch and a
+/// device-to-host copy per layer (`docs/benchmarks.md`, "Backends"). `None`: stay on `device`
+/// (no CPU backend compiled in).
+pub fn small_batch_device(device: &Device) -> Option<Device> {
+    if is_host(device) {
+        return None;
+    }
+    #[allow(unreachable_code)]
+    {
+        #[cfg(feature = "flex")]
+        return Some(Device::flex());
+        #[cfg(feature = "ndarray")]
+        #[allow(deprecated)]
+        return Some(Device::ndarray());
+        None
+    }
 }
 
 /// The default backend of this build: the first of [`COMPILED`].
 pub fn default_backend() -> Result<&'static str, BackendError> {
     COMPILED.first().copied().ok_or(BackendError::None)
+}
+
+/// The backends a benchmark measures: those named by `--backends a,b` in `args`, else every
+/// backend compiled in. A name not compiled in is an error saying which feature to enable.
+pub fn bench_backends(args: &[String]) -> Result<Vec<String>, BackendError> {
+    let listed = args
+        .iter()
+        .position(|a| a == "--backends")
+        .and_then(|i| args.get(i + 1));
+    match listed {
+        None => Ok(COMPILED.iter().map(|s| s.to_string()).collect()),
+        Some(list) => list
+            .split(',')
+            .map(|name| select_device(Some(name)).map(|_| name.to_string()))
+            .collect(),
+    }
 }
 
 /// The (non-autodiff) device of backend `name` (`None`: the default), with what to record.
@@ -73,31 +115,41 @@ pub fn select_device(name: Option<&str>) -> Result<(Device, BackendInfo), Backen
             compiled: COMPILED.join(", "),
         });
     }
-    let (device, host) = make_device(name);
-    HOST_BACKEND.store(host, Ordering::Relaxed);
+    let device = make_device(name);
     let info = BackendInfo {
         backend: name.to_string(),
-        device: format!("{device:?}"),
+        device: describe(&device),
         threads: 1,
     };
     Ok((device, info))
 }
 
 #[allow(unreachable_code, unused_variables)]
-fn make_device(name: &str) -> (Device, bool) {
+fn make_device(name: &str) -> Device {
     match name {
         #[cfg(feature = "flex")]
-        "flex" => (Device::flex(), true),
+        "flex" => Device::flex(),
         #[cfg(feature = "ndarray")]
         #[allow(deprecated)]
         // upstream marks ndarray deprecated; the design keeps it selectable
-        "ndarray" => (Device::ndarray(), true),
+        "ndarray" => Device::ndarray(),
         #[cfg(feature = "wgpu")]
-        "wgpu" => (Device::wgpu(burn::tensor::DeviceKind::DefaultDevice), false),
+        "wgpu" => Device::wgpu(burn::tensor::DeviceKind::DefaultDevice),
         #[cfg(feature = "cuda")]
-        "cuda" => (Device::cuda(0), false),
+        "cuda" => Device::cuda(0),
         other => unreachable!("{other} checked against COMPILED"),
     }
+}
+
+/// The device in words: Burn's name for it and, on a GPU backend, the adapter it opened (e.g.
+/// `llvmpipe (LLVM 15.0.6, 256 bits)` for Mesa's software Vulkan driver). Opening the device
+/// happens here, so a missing adapter fails at start, not in the middle of a run.
+pub fn describe(device: &Device) -> String {
+    #[cfg(any(feature = "wgpu", feature = "cuda"))]
+    if let Some(id) = device.identity() {
+        return format!("{device:?} on adapter {:?}", id.name);
+    }
+    format!("{device:?}")
 }
 
 #[cfg(test)]

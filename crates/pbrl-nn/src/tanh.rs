@@ -76,7 +76,7 @@ pub fn tanh_and_grad(xs: &[f32]) -> (Vec<f32>, Vec<f32>) {
 
 /// Element-wise tanh with its gradient (see the module documentation).
 pub fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
-    if !crate::backend::host_backend() || STOCK.load(Ordering::Relaxed) {
+    if STOCK.load(Ordering::Relaxed) || !crate::backend::is_host(&x.device()) {
         return x.tanh();
     }
     let device = x.device();

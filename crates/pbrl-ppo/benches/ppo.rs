@@ -1,10 +1,13 @@
-//! `cargo xtask bench ppo [--task ID] [--seeds N] [--no-learning]`
+//! `cargo xtask bench ppo [--task ID] [--seeds N] [--no-learning] [--backends a,b]`
 //!
+//! For every backend measured (`--backends`, default: every one compiled in), a table of:
 //! 1. The PPO gradient step at the paper's sizes (actor 17-128-128-6 and critic 17-128-128-1,
 //!    minibatch 64), with Burn's stock tanh and with pbrl-nn's vectorised tanh, side by side on
-//!    the same batch (their losses must agree), for every compiled CPU backend.
+//!    the same batch (their losses must agree).
 //! 2. One paper-config rollout of 2048 steps: µs per environment step split into simulator,
 //!    networks and bookkeeping.
+//!
+//! Then, on the first backend measured:
 //! 3. The learning benchmark: CleanRL's default hyper-parameters and step budgets on the
 //!    environment's reward, `--seeds` seeds (3), the mean of the final 10 % of training
 //!    episodes against the threshold. Episode curves are written to
@@ -143,32 +146,36 @@ fn time_gradient_steps(device: &Device, stock: bool, n: usize) -> (f64, f64) {
     (us, first.loss)
 }
 
-fn gradient_step_table() {
-    println!("## PPO gradient step (actor 17-128-128-6, critic 17-128-128-1, minibatch 64)");
+fn gradient_step_table(name: &str, device: &Device) {
+    println!("PPO gradient step (actor 17-128-128-6, critic 17-128-128-1, minibatch 64)");
     println!(
         "{:<10} {:>16} {:>16} {:>9} {:>22}",
         "backend", "stock tanh µs", "pbrl tanh µs", "speed-up", "loss stock / pbrl"
     );
-    for &name in pbrl_nn::backend::COMPILED
-        .iter()
-        .filter(|b| matches!(**b, "flex" | "ndarray"))
-    {
-        let (device, _) = pbrl_nn::select_device(Some(name)).expect("compiled");
-        let (stock, l_stock) = time_gradient_steps(&device, true, 300);
-        let (ours, l_ours) = time_gradient_steps(&device, false, 300);
-        let same = (l_stock - l_ours).abs() <= 1e-5 * l_stock.abs().max(1.0);
-        println!(
-            "{name:<10} {stock:>16.0} {ours:>16.0} {:>8.1}× {:>10.6} / {:<10.6} {}",
-            stock / ours,
-            l_stock,
-            l_ours,
-            if same { "same loss" } else { "LOSSES DIFFER" }
-        );
-    }
+    // A GPU backend runs Burn's own tanh on the device either way (pbrl's is host code).
+    let host = pbrl_nn::backend::is_host(device);
+    let (stock, l_stock) = time_gradient_steps(device, true, 300);
+    let (ours, l_ours) = time_gradient_steps(device, false, 300);
+    let same = (l_stock - l_ours).abs() <= 1e-5 * l_stock.abs().max(1.0);
+    println!(
+        "{name:<10} {stock:>16.0} {ours:>16.0} {:>8.1}× {:>10.6} / {:<10.6} {}{}",
+        stock / ours,
+        l_stock,
+        l_ours,
+        if same { "same loss" } else { "LOSSES DIFFER" },
+        if host {
+            ""
+        } else {
+            " (GPU: Burn's tanh in both)"
+        }
+    );
 }
 
 fn acting_split(device: &Device) {
-    println!("\n## Acting: µs per environment step of a paper-config rollout (2048 steps)");
+    println!(
+        "\nActing: µs per environment step of a paper-config rollout (2048 steps; the networks \
+         run on the host in plain Rust whatever the backend)"
+    );
     println!(
         "{:<22} {:>10} {:>10} {:>12} {:>10}",
         "task", "simulator", "networks", "bookkeeping", "total"
@@ -253,17 +260,25 @@ fn main() {
             TASKS.iter().map(|t| t.id).collect::<Vec<_>>()
         );
     }
-    let (device, info) = pbrl_nn::select_device(None).unwrap();
-    println!(
-        "backend {} ({}), {} thread(s) per learner",
-        info.backend, info.device, info.threads
-    );
-    gradient_step_table();
-    acting_split(&device);
+    let backends = pbrl_nn::backend::bench_backends(&args).unwrap_or_else(|e| panic!("{e}"));
+    for name in &backends {
+        let (device, info) = pbrl_nn::select_device(Some(name)).expect("checked");
+        println!(
+            "## backend {} ({}), {} thread(s) per learner",
+            info.backend, info.device, info.threads
+        );
+        gradient_step_table(name, &device);
+        acting_split(&device);
+        println!();
+    }
     if args.iter().any(|a| a == "--no-learning") {
         return;
     }
-    println!("\n## Learning benchmark (CleanRL defaults, environment reward, {seeds} seeds)");
+    let (device, info) = pbrl_nn::select_device(Some(&backends[0])).expect("checked");
+    println!(
+        "## Learning benchmark (CleanRL defaults, environment reward, {seeds} seeds, backend {})",
+        info.backend
+    );
     for t in TASKS
         .iter()
         .filter(|t| only.as_deref().is_none_or(|id| id == t.id))

@@ -1,6 +1,6 @@
 //! `cargo xtask bench reward`: wall time of one reward-model training call at the paper's sizes
 //! (3 × 256 tanh, 9 epochs, batch 32, segments padded to 50), on pairs of uniformly random
-//! 50-step segments, for every compiled CPU backend.
+//! 50-step segments: a table per backend (`--backends a,b`, default: every one compiled in).
 
 use pbrl_envs::{Action, make};
 use pbrl_reward::model::ActionEncoding;
@@ -12,15 +12,15 @@ use rand::rngs::StdRng;
 use std::time::Instant;
 
 fn main() {
-    println!(
-        "{:<10} {:<22} {:>6} {:>14} {:>14}",
-        "backend", "task", "pairs", "train call s", "best val acc"
-    );
-    for &backend in pbrl_nn::backend::COMPILED
-        .iter()
-        .filter(|b| matches!(**b, "flex" | "ndarray"))
-    {
-        let (device, _) = pbrl_nn::select_device(Some(backend)).expect("compiled");
+    let args: Vec<String> = std::env::args().collect();
+    let backends = pbrl_nn::backend::bench_backends(&args).unwrap_or_else(|e| panic!("{e}"));
+    for backend in &backends {
+        let (device, info) = pbrl_nn::select_device(Some(backend)).expect("checked");
+        println!("## backend {} ({})", info.backend, info.device);
+        println!(
+            "{:<10} {:<22} {:>6} {:>14} {:>14}",
+            "backend", "task", "pairs", "train call s", "best val acc"
+        );
         for (id, pairs, lr, scale) in [
             (
                 "CartPole-v1",

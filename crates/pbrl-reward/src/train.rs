@@ -13,6 +13,7 @@ use pbrl_nn::floats;
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
+use std::sync::OnceLock;
 use thiserror::Error;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -119,7 +120,13 @@ pub struct RewardTrainer {
     optim: ModuleOptimizer,
     device: Device,
     rng: StdRng,
+    /// On a GPU backend, a CPU copy of the model for [`RewardTrainer::reward`] on a few rows
+    /// (SAC asks for one reward per step), made when first needed after each training call.
+    small_batch: OnceLock<RewardModel>,
 }
+
+/// [`RewardTrainer::reward`] on at most this many rows runs on the small-batch device.
+const SMALL_BATCH_ROWS: usize = 64;
 
 impl std::fmt::Debug for RewardTrainer {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -161,6 +168,7 @@ impl RewardTrainer {
             optim,
             device,
             rng,
+            small_batch: OnceLock::new(),
         })
     }
 
@@ -185,6 +193,14 @@ impl RewardTrainer {
         // its nodes registered on the device's graph, and a learner calling this every step
         // (SAC) would slow down step after step.
         let device = self.device.clone().inner();
+        if actions.len() <= SMALL_BATCH_ROWS
+            && let Some(host) = pbrl_nn::backend::small_batch_device(&device)
+        {
+            let model = self
+                .small_batch
+                .get_or_init(|| self.model.valid().to_device(&host));
+            return model.clone().predict(rows, self.input_dim(), &host);
+        }
         self.model.valid().predict(rows, self.input_dim(), &device)
     }
 
@@ -313,6 +329,7 @@ impl RewardTrainer {
                 self.model = self
                     .optim
                     .step(self.config.learning_rate, self.model.clone(), grads);
+                self.small_batch = OnceLock::new();
             }
             epochs.push(EpochStats {
                 loss: loss_sum / batches as f64,

@@ -105,6 +105,10 @@ pub struct Sac {
     act_dim: usize,
     rng: StdRng,
     device: Device,
+    /// On a GPU backend: a CPU copy of the actor for acting one observation at a time, made
+    /// when first needed after each actor update (`pbrl_nn::backend::small_batch_device`).
+    acting: Option<Actor>,
+    acting_device: Option<Device>,
     /// Steps taken in all.
     pub global_step: usize,
     /// Steps since the replay buffer was last emptied: random actions and learning start
@@ -198,6 +202,8 @@ impl Sac {
             obs_dim,
             act_dim,
             rng,
+            acting: None,
+            acting_device: pbrl_nn::backend::small_batch_device(&device),
             device,
             global_step: 0,
             phase_step: 0,
@@ -241,10 +247,19 @@ impl Sac {
     /// registered on the device, and acting happens every step.
     pub fn act_batch(&mut self, obs: &[f32], deterministic: bool) -> Vec<f32> {
         let rows = obs.len() / self.obs_dim;
-        let inner = self.device.clone().inner();
+        let (actor, inner) = match &self.acting_device {
+            Some(host) => {
+                let actor = self
+                    .acting
+                    .get_or_insert_with(|| self.actor.valid().to_device(host))
+                    .clone();
+                (actor, host.clone())
+            }
+            None => (self.actor.valid(), self.device.clone().inner()),
+        };
         let noise = self.noise_on(rows, &inner);
         let o = mat(obs.to_vec(), rows, self.obs_dim, &inner);
-        let s = self.actor.valid().sample(o, noise);
+        let s = actor.sample(o, noise);
         floats(if deterministic {
             s.mean_action
         } else {
@@ -347,6 +362,7 @@ impl Sac {
                 self.actor =
                     self.actor_optim
                         .step(self.config.policy_lr, self.actor.clone(), grads);
+                self.acting = None;
                 if self.config.autotune {
                     let noise = self.noise(n);
                     let actor = self.actor.clone().no_grad();

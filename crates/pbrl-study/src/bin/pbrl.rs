@@ -289,8 +289,9 @@ fn run_sweep(a: SweepArgs) -> Result<()> {
         Some(j) => j,
         None => std::thread::available_parallelism().map_or(1, |n| n.get()),
     };
-    // Fail here, not in every worker, when the backend is not compiled in.
-    pbrl_nn::select_device(a.backend.as_deref())?;
+    // Fail here, not in every worker, when the backend is not compiled in or its adapter is
+    // missing; say which one the workers will use.
+    device(a.backend.as_deref())?;
     sweep::install_interrupt_handler()?;
     let opts = sweep::SweepOptions {
         jobs,
