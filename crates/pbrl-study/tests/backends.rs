@@ -18,7 +18,9 @@
 //! - After that, float32 rounding differences (a different summation order in a matmul) move
 //!   the weights by ~1e-7, and a sampled action eventually flips; trajectories then differ.
 //!   Returns are compared as the mean evaluation return over the whole run, within 15 % of the
-//!   flex value (measured differences on this cell: see `docs/benchmarks.md`, "Backends").
+//!   flex value: room for that divergence on other drivers and CPUs. Measured on the project's
+//!   machine (llvmpipe): every iteration's evaluation return identical on the three backends,
+//!   reward-model losses 0.886272 / 0.886272 / 0.886273 (`docs/benchmarks.md`, "Backends").
 
 use pbrl_study::algorithm1::TaskConfig;
 use pbrl_study::config::to_toml;
