@@ -100,6 +100,15 @@ pub fn bench_backends(args: &[String]) -> Result<Vec<String>, BackendError> {
     }
 }
 
+/// The device of a benchmark that runs on one backend: the first of [`bench_backends`].
+pub fn bench_device(args: &[String]) -> Result<(Device, BackendInfo), BackendError> {
+    let first = bench_backends(args)?
+        .into_iter()
+        .next()
+        .ok_or(BackendError::None)?;
+    select_device(Some(&first))
+}
+
 /// The (non-autodiff) device of backend `name` (`None`: the default), with what to record.
 pub fn select_device(name: Option<&str>) -> Result<(Device, BackendInfo), BackendError> {
     let name = match name {

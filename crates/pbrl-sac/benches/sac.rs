@@ -1,4 +1,4 @@
-//! `cargo xtask bench sac [--task ID] [--seeds N] [--steps N]`: the SAC learning benchmark on the
+//! `cargo xtask bench sac [--task ID] [--seeds N] [--steps N] [--backend NAME]`: the SAC learning benchmark on the
 //! environment's reward with CleanRL's defaults, and the cost of one SAC update.
 //!
 //! Every 5,000 steps (and at the end) the agent is evaluated on 10 episodes with the
@@ -35,9 +35,8 @@ const TASKS: &[Task] = &[
 
 const EVAL_EVERY: usize = 5_000;
 
-fn learn(t: &Task, steps: usize, seed: u64) -> (f64, f64, f64, f64) {
-    let (device, _) = pbrl_nn::select_device(None).unwrap();
-    let mut sac = Sac::new(SacConfig::cleanrl(), make(t.id).unwrap(), seed, &device).unwrap();
+fn learn(t: &Task, steps: usize, seed: u64, device: &burn::tensor::Device) -> (f64, f64, f64, f64) {
+    let mut sac = Sac::new(SacConfig::cleanrl(), make(t.id).unwrap(), seed, device).unwrap();
     let mut curve = Vec::new();
     let mut eval_secs = 0.0;
     let start = Instant::now();
@@ -98,13 +97,18 @@ fn main() {
         "--task must be one of {:?}",
         TASKS.iter().map(|t| t.id).collect::<Vec<_>>()
     );
-    println!("SAC learning benchmark (CleanRL defaults, environment reward, {seeds} seeds, flex)");
+    let (device, info) = pbrl_nn::backend::bench_device(&args).unwrap_or_else(|e| panic!("{e}"));
+    println!(
+        "SAC learning benchmark (CleanRL defaults, environment reward, {seeds} seeds, {} on {})",
+        info.backend, info.device
+    );
     for t in tasks {
         let steps = steps_override.unwrap_or(t.steps);
         let handles: Vec<_> = (0..seeds)
             .map(|seed| {
                 let t = *t;
-                std::thread::spawn(move || learn(&t, steps, seed))
+                let device = device.clone();
+                std::thread::spawn(move || learn(&t, steps, seed, &device))
             })
             .collect();
         let results: Vec<_> = handles.into_iter().map(|h| h.join().unwrap()).collect();

@@ -1,4 +1,4 @@
-//! `cargo xtask bench cell [--task ID] [--epsilon E] [--no-baseline]`: the wall time of one full
+//! `cargo xtask bench cell [--task ID] [--epsilon E] [--no-baseline] [--backend NAME]`: the wall time of one full
 //! paper cell (Algorithm 1 with the paper's numbers, seed 0), to project the study's cost.
 
 use pbrl_study::algorithm1::{Quirks, TaskConfig, run_cell};
@@ -19,7 +19,7 @@ fn main() {
     let baseline = !args.iter().any(|a| a == "--no-baseline");
     let task =
         TaskConfig::paper(&id).unwrap_or_else(|| panic!("--task {id}: not a task of the paper"));
-    let (device, info) = pbrl_nn::select_device(None).unwrap();
+    let (device, info) = pbrl_nn::backend::bench_device(&args).unwrap_or_else(|e| panic!("{e}"));
     let start = Instant::now();
     let mut last = String::new();
     let result = run_cell(
