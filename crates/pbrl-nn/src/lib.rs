@@ -8,10 +8,12 @@
 //!   one element at a time and recompute it in the backward pass).
 //! - [`clip`]: gradient clipping by the global norm over all parameters (torch's
 //!   `clip_grad_norm_`; Burn's own clipping is per tensor).
+//! - [`host_adam`]: clipping and Adam in one host-side pass over the parameters (CPU backends).
 //! - [`optim`]: Adam with ε = 1e-5 and linear learning-rate annealing (CleanRL's).
 
 pub mod backend;
 pub mod clip;
+pub mod host_adam;
 pub mod init;
 pub mod mlp;
 pub mod optim;

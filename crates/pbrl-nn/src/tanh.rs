@@ -7,9 +7,9 @@
 //! few float32 ulp) evaluated on the host in a loop the compiler vectorises, and the gradient
 //! `1 − tanh²` is attached without recomputation:
 //!
-//! `y = t + (x − detach(x)) · g`, with `t = tanh(x)` and `g = 1 − t²` both constants.
+//! `y = x · g + c`, with `t = tanh(x)`, `g = 1 − t²` and `c = t − x · g` constants.
 //!
-//! Forward, `x − detach(x)` is exactly 0 for finite `x`, so `y = t`; backward, `dy/dx = g`.
+//! Forward, `y = t` to within one float32 rounding; backward, `dy/dx = g`.
 //! On a GPU backend tensors do not live in host memory and Burn's own tanh is used.
 
 use burn::tensor::{Tensor, TensorData};
@@ -82,13 +82,22 @@ pub fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
     let device = x.device();
     let shape = x.shape();
     let values = crate::floats(x.clone());
-    let (t, g) = tanh_and_grad(&values);
-    let t = Tensor::<D>::from_data(TensorData::new(t, shape.clone()), &device);
+    let (t_host, g) = tanh_and_grad(&values);
     if !x.is_tracked() {
-        return t;
+        return Tensor::<D>::from_data(TensorData::new(t_host, shape), &device);
     }
-    let g = Tensor::<D>::from_data(TensorData::new(g, shape), &device);
-    t + (x.clone() - x.detach()) * g
+    // y = x·g + (t − x·g): forward, the same x·g rounded the same way on both sides, so y is t
+    // to within one rounding (exactly t where x·g and t are within a factor 2 of each other);
+    // backward, dy/dx = g. Two tracked operations, where `t + (x − detach(x))·g` takes three.
+    let c: Vec<f32> = values
+        .iter()
+        .zip(&t_host)
+        .zip(&g)
+        .map(|((&x, &t), &g)| t - x * g)
+        .collect();
+    let g = Tensor::<D>::from_data(TensorData::new(g, shape.clone()), &device);
+    let c = Tensor::<D>::from_data(TensorData::new(c, shape), &device);
+    x * g + c
 }
 
 #[cfg(test)]

@@ -162,3 +162,63 @@ fn global_norm_clipping_matches_a_direct_computation() {
     assert_eq!(again, before);
     let _ = mlp.num_params();
 }
+
+/// Every parameter of an MLP, concatenated in layer order (weight, then bias).
+fn all_params(mlp: &pbrl_nn::Mlp) -> Vec<f32> {
+    let mut all = Vec::new();
+    for l in &mlp.layers {
+        all.extend(pbrl_nn::floats(l.weight.val()));
+        all.extend(pbrl_nn::floats(l.bias.as_ref().unwrap().val()));
+    }
+    all
+}
+
+#[test]
+fn host_adam_follows_burns_adam_after_global_norm_clipping() {
+    let (device, _) = select_device(None).unwrap();
+    let ad = device.autodiff();
+    let mut rng = StdRng::seed_from_u64(4);
+    let mlp = MlpConfig::new(vec![6, 32, 32, 3]).init(&ad, &mut rng);
+    let x = Tensor::<2>::from_data(
+        TensorData::new((0..48).map(|i| (i as f32 * 0.37).sin() * 3.0).collect(), [8, 6]),
+        &ad,
+    );
+    let loss = |m: &pbrl_nn::Mlp| m.forward(x.clone()).powi_scalar(2).sum();
+    // Three settings: clipping active (a small max norm), clipping inactive, no clipping.
+    for max_norm in [Some(0.05), Some(1e6), None] {
+        let (mut a, mut b) = (mlp.clone(), mlp.clone());
+        let mut burn_adam = pbrl_nn::optim::adam(1e-5).init();
+        let mut host = pbrl_nn::host_adam::HostAdam::new(1e-5);
+        for step in 0..5 {
+            let lr = 1e-2 / (step + 1) as f64;
+            let mut ga = GradientsParams::from_grads(loss(&a).backward(), &a);
+            let norm_a = match max_norm {
+                Some(m) => clip_grad_norm(&a, &mut ga, m),
+                None => f64::NAN,
+            };
+            a = burn_adam.step(lr, a, ga);
+            let gb = GradientsParams::from_grads(loss(&b).backward(), &b);
+            let (nb, norm_b) = host.step(lr, b, gb, max_norm);
+            b = nb;
+            if max_norm.is_some() {
+                assert!((norm_a - norm_b).abs() <= 1e-6 * norm_a, "norms {norm_a} {norm_b}");
+            }
+            let (pa, pb) = (all_params(&a), all_params(&b));
+            let worst = pa
+                .iter()
+                .zip(&pb)
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0f32, f32::max);
+            assert!(worst < 2e-6, "max_norm {max_norm:?} step {step}: |Δθ| {worst}");
+        }
+        // The steps moved the parameters (the comparison is not of two idle optimisers).
+        let moved = all_params(&mlp)
+            .iter()
+            .zip(&all_params(&b))
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0f32, f32::max);
+        assert!(moved > 1e-3, "max_norm {max_norm:?}: moved {moved}");
+        // Still trainable: the updated parameters require gradients.
+        assert!(b.layers[0].weight.val().is_require_grad());
+    }
+}

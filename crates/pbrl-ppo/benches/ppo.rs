@@ -118,7 +118,7 @@ fn time_gradient_steps(device: &Device, stock: bool, n: usize) -> (f64, f64) {
         returns: vec1(&mut rng, -1.0, 1.0),
         old_values: vec1(&mut rng, -0.1, 0.1),
     };
-    let mut optim = pbrl_nn::optim::adam(1e-5).init();
+    let mut optim = pbrl_nn::host_adam::Optimizer::adam(1e-5, &ad);
     // The loss on the initial weights, for the equality check.
     let (a, first) = gradient_step(
         agent.clone(),

@@ -6,7 +6,8 @@ use crate::gae::gae;
 use crate::loss::{Targets, normalize_advantages, ppo_loss};
 use crate::rollout::{RewardSource, Rollout};
 use burn::module::Module;
-use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::optim::GradientsParams;
+use pbrl_nn::host_adam::Optimizer;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use pbrl_envs::{Env, SyncVectorEnv};
 use pbrl_nn::floats;
@@ -50,7 +51,7 @@ pub struct Ppo {
     /// On the autodiff device.
     pub agent: Agent,
     host: HostAgent,
-    optim: ModuleOptimizer,
+    optim: Optimizer,
     envs: SyncVectorEnv<Box<dyn Env>>,
     spec: ActionSpec,
     obs_dim: usize,
@@ -109,7 +110,7 @@ impl Ppo {
             &mut rng,
         );
         let host = HostAgent::from_agent(&agent, spec);
-        let optim = pbrl_nn::optim::adam(config.adam_epsilon as f32).init();
+        let optim = Optimizer::adam(config.adam_epsilon as f32, &device);
         let n = config.num_envs;
         let mut ppo = Ppo {
             config,
@@ -406,7 +407,7 @@ pub struct StepStats {
 /// One gradient step on one minibatch: loss, backward, global-norm clipping, Adam step.
 pub fn gradient_step(
     agent: Agent,
-    optim: &mut ModuleOptimizer,
+    optim: &mut Optimizer,
     obs: Tensor<2>,
     actions: &ActionBatch,
     targets: &Targets,
@@ -421,9 +422,8 @@ pub fn gradient_step(
         entropy: scalar(parts.entropy.clone()),
         logratio: floats(parts.logratio.clone()),
     };
-    let mut grads = GradientsParams::from_grads(parts.loss.backward(), &agent);
-    pbrl_nn::clip_grad_norm(&agent, &mut grads, cfg.max_grad_norm);
-    (optim.step(lr, agent, grads), stats)
+    let grads = GradientsParams::from_grads(parts.loss.backward(), &agent);
+    (optim.step(lr, agent, grads, Some(cfg.max_grad_norm)).0, stats)
 }
 
 fn scalar(t: Tensor<1>) -> f64 {

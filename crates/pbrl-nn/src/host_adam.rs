@@ -1,0 +1,196 @@
+//! Global-norm clipping and Adam in one pass over the parameters, computed on the host.
+//!
+//! The same arithmetic as [`crate::clip_grad_norm`] followed by Burn's `Adam` (torch's
+//! `clip_grad_norm_` + `optim.Adam`), for CPU backends. Written by hand because Burn's optimiser
+//! issues about ten tensor operations per parameter tensor and step, each with its own dispatch
+//! overhead, and the clipping two more passes: at PPO's sizes (12 small tensors) that was ≈ 310
+//! µs of a ≈ 1280 µs gradient step, for ≈ 40k multiply-adds of work. Here each tensor is read
+//! once, updated in a loop the compiler vectorises, and written back once.
+//!
+//! Only for host backends ([`crate::backend::is_host`]): on a GPU the parameters would cross
+//! the bus every step; [`Optimizer`] falls back to Burn's Adam there.
+
+use burn::module::{Module, ModuleMapper, ModuleVisitor, Param, ParamId};
+use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::tensor::{Tensor, TensorData};
+use std::collections::HashMap;
+
+/// Adam's moments of one parameter tensor.
+#[derive(Debug, Clone)]
+struct Moments {
+    m: Vec<f32>,
+    v: Vec<f32>,
+}
+
+/// Adam (β = 0.9, 0.999, no weight decay) with ε and global-norm clipping, on the host.
+#[derive(Debug, Clone)]
+pub struct HostAdam {
+    epsilon: f32,
+    beta1: f32,
+    beta2: f32,
+    time: i32,
+    moments: HashMap<ParamId, Moments>,
+}
+
+struct Gather<'a> {
+    grads: &'a GradientsParams,
+    host: HashMap<ParamId, Vec<f32>>,
+    sum_sq: f64,
+}
+
+impl ModuleVisitor for Gather<'_> {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        if let Some(g) = self.grads.get::<D>(param.id) {
+            let v = crate::floats(g);
+            self.sum_sq += v.iter().map(|&x| f64::from(x) * f64::from(x)).sum::<f64>();
+            self.host.insert(param.id, v);
+        }
+    }
+}
+
+struct Update<'a> {
+    adam: &'a mut HostAdam,
+    grads: HashMap<ParamId, Vec<f32>>,
+    coef: f32,
+    lr: f32,
+}
+
+/// One parameter's Adam update, in place (Burn's formulation: the bias corrections folded into
+/// one factor and into ε).
+#[inline(never)]
+fn adam_update(p: &mut [f32], g: &[f32], mo: &mut Moments, k: [f32; 6]) {
+    let [coef, b1, b2, combined, eps, lr] = k;
+    for (((p, &g), m), v) in p.iter_mut().zip(g).zip(&mut mo.m).zip(&mut mo.v) {
+        let g = g * coef;
+        *m = *m * b1 + g * (1.0 - b1);
+        *v = *v * b2 + g * g * (1.0 - b2);
+        *p -= (*m * combined / (v.sqrt() + eps)) * lr;
+    }
+}
+
+impl ModuleMapper for Update<'_> {
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        let Some(g) = self.grads.remove(&param.id) else {
+            return param;
+        };
+        let (id, tensor, mapper) = param.consume();
+        let device = tensor.device();
+        let shape = tensor.shape();
+        let require_grad = tensor.is_require_grad();
+        let mut p = crate::floats(tensor);
+        let a = &mut *self.adam;
+        let mo = a.moments.entry(id).or_insert_with(|| Moments {
+            m: vec![0.0; p.len()],
+            v: vec![0.0; p.len()],
+        });
+        let bc2_sqrt = (1.0 - a.beta2.powi(a.time)).sqrt();
+        let combined = bc2_sqrt / (1.0 - a.beta1.powi(a.time));
+        adam_update(
+            &mut p,
+            &g,
+            mo,
+            [
+                self.coef,
+                a.beta1,
+                a.beta2,
+                combined,
+                a.epsilon * bc2_sqrt,
+                self.lr,
+            ],
+        );
+        let mut t = Tensor::<D>::from_data(TensorData::new(p, shape), &device);
+        if require_grad {
+            t = t.require_grad();
+        }
+        Param::from_mapped_value(id, t, mapper)
+    }
+}
+
+impl HostAdam {
+    pub fn new(epsilon: f32) -> Self {
+        HostAdam {
+            epsilon,
+            beta1: 0.9,
+            beta2: 0.999,
+            time: 0,
+            moments: HashMap::new(),
+        }
+    }
+
+    /// Clips `grads` to a global norm of `max_norm` (none when `None`) and takes one Adam step
+    /// with learning rate `lr`; returns the module and the norm before clipping.
+    pub fn step<M: Module>(
+        &mut self,
+        lr: f64,
+        module: M,
+        grads: GradientsParams,
+        max_norm: Option<f64>,
+    ) -> (M, f64) {
+        let mut gather = Gather {
+            grads: &grads,
+            host: HashMap::new(),
+            sum_sq: 0.0,
+        };
+        module.visit(&mut gather);
+        let norm = gather.sum_sq.sqrt();
+        let coef = match max_norm {
+            Some(max) if max / (norm + 1e-6) < 1.0 => (max / (norm + 1e-6)) as f32,
+            _ => 1.0,
+        };
+        self.time += 1;
+        let mut update = Update {
+            grads: gather.host,
+            adam: self,
+            coef,
+            lr: lr as f32,
+        };
+        (module.map(&mut update), norm)
+    }
+}
+
+/// Clipping and Adam for a learner: [`HostAdam`] on a CPU backend, Burn's Adam after
+/// [`crate::clip_grad_norm`] on a GPU one.
+pub enum Optimizer {
+    Host(HostAdam),
+    Burn(ModuleOptimizer),
+}
+
+impl std::fmt::Debug for Optimizer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Optimizer::Host(_) => "Optimizer::Host",
+            Optimizer::Burn(_) => "Optimizer::Burn",
+        })
+    }
+}
+
+impl Optimizer {
+    /// Adam with `epsilon` for a module on `device`.
+    pub fn adam(epsilon: f32, device: &burn::tensor::Device) -> Self {
+        if crate::backend::is_host(device) {
+            Optimizer::Host(HostAdam::new(epsilon))
+        } else {
+            Optimizer::Burn(crate::optim::adam(epsilon).init())
+        }
+    }
+
+    /// See [`HostAdam::step`].
+    pub fn step<M: Module>(
+        &mut self,
+        lr: f64,
+        module: M,
+        mut grads: GradientsParams,
+        max_norm: Option<f64>,
+    ) -> (M, f64) {
+        match self {
+            Optimizer::Host(a) => a.step(lr, module, grads, max_norm),
+            Optimizer::Burn(o) => {
+                let norm = match max_norm {
+                    Some(max) => crate::clip_grad_norm(&module, &mut grads, max),
+                    None => f64::NAN,
+                };
+                (o.step(lr, module, grads), norm)
+            }
+        }
+    }
+}
