@@ -123,18 +123,11 @@ fn test() -> Result<()> {
     run(cargo().args(["test", "--workspace", "--features", TEST_FEATURES]))?;
     // The CUDA backend compiles without a GPU or a CUDA toolkit. `DOCS_RS=1` keeps a build
     // script of the CubeCL stack from downloading an LLVM bundle (measured:
-    // ../shared/docs/stack-notes.md); its own target directory keeps that setting away from
-    // the test build's artifacts.
+    // ../shared/docs/stack-notes.md). Last, and in the shared target directory: it reuses the
+    // clippy run's checked dependencies, and the build scripts that read `DOCS_RS` (mujoco-rs's
+    // among them) rerun at the next build instead of disturbing this one.
     run(cargo()
-        .args([
-            "check",
-            "-p",
-            "pbrl-study",
-            "--features",
-            "cuda",
-            "--target-dir",
-            "target/check-cuda",
-        ])
+        .args(["check", "-p", "pbrl-study", "--features", "cuda"])
         .env("DOCS_RS", "1"))?;
     Ok(())
 }

@@ -180,7 +180,10 @@ fn host_adam_follows_burns_adam_after_global_norm_clipping() {
     let mut rng = StdRng::seed_from_u64(4);
     let mlp = MlpConfig::new(vec![6, 32, 32, 3]).init(&ad, &mut rng);
     let x = Tensor::<2>::from_data(
-        TensorData::new((0..48).map(|i| (i as f32 * 0.37).sin() * 3.0).collect(), [8, 6]),
+        TensorData::new(
+            (0..48).map(|i| (i as f32 * 0.37).sin() * 3.0).collect(),
+            [8, 6],
+        ),
         &ad,
     );
     let loss = |m: &pbrl_nn::Mlp| m.forward(x.clone()).powi_scalar(2).sum();
@@ -201,7 +204,10 @@ fn host_adam_follows_burns_adam_after_global_norm_clipping() {
             let (nb, norm_b) = host.step(lr, b, gb, max_norm);
             b = nb;
             if max_norm.is_some() {
-                assert!((norm_a - norm_b).abs() <= 1e-6 * norm_a, "norms {norm_a} {norm_b}");
+                assert!(
+                    (norm_a - norm_b).abs() <= 1e-6 * norm_a,
+                    "norms {norm_a} {norm_b}"
+                );
             }
             let (pa, pb) = (all_params(&a), all_params(&b));
             let worst = pa
@@ -209,7 +215,10 @@ fn host_adam_follows_burns_adam_after_global_norm_clipping() {
                 .zip(&pb)
                 .map(|(x, y)| (x - y).abs())
                 .fold(0.0f32, f32::max);
-            assert!(worst < 2e-6, "max_norm {max_norm:?} step {step}: |Δθ| {worst}");
+            assert!(
+                worst < 2e-6,
+                "max_norm {max_norm:?} step {step}: |Δθ| {worst}"
+            );
         }
         // The steps moved the parameters (the comparison is not of two idle optimisers).
         let moved = all_params(&mlp)

@@ -7,10 +7,10 @@ use crate::loss::{Targets, normalize_advantages, ppo_loss};
 use crate::rollout::{RewardSource, Rollout};
 use burn::module::Module;
 use burn::optim::GradientsParams;
-use pbrl_nn::host_adam::Optimizer;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use pbrl_envs::{Env, SyncVectorEnv};
 use pbrl_nn::floats;
+use pbrl_nn::host_adam::Optimizer;
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde::Serialize;
@@ -423,7 +423,10 @@ pub fn gradient_step(
         logratio: floats(parts.logratio.clone()),
     };
     let grads = GradientsParams::from_grads(parts.loss.backward(), &agent);
-    (optim.step(lr, agent, grads, Some(cfg.max_grad_norm)).0, stats)
+    (
+        optim.step(lr, agent, grads, Some(cfg.max_grad_norm)).0,
+        stats,
+    )
 }
 
 fn scalar(t: Tensor<1>) -> f64 {
