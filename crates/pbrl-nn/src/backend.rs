@@ -35,6 +35,11 @@ pub enum BackendError {
     NotCompiled { name: String, compiled: String },
     #[error("no Burn backend is compiled in; enable one of the features flex, ndarray, wgpu, cuda")]
     None,
+    #[error(
+        "backend {name:?} is compiled in but its device cannot be opened: {why} (for wgpu \
+         without a GPU, install a software Vulkan driver, e.g. Debian's mesa-vulkan-drivers)"
+    )]
+    Unavailable { name: String, why: String },
 }
 
 /// What a run records about where its networks ran.
@@ -125,9 +130,22 @@ pub fn select_device(name: Option<&str>) -> Result<(Device, BackendInfo), Backen
         });
     }
     let device = make_device(name);
+    // Opening a GPU device that is not there panics inside Burn; turn that into an error
+    // naming the backend (the panic's own message is printed by the panic hook first).
+    let described = std::panic::catch_unwind(|| describe(&device)).map_err(|e| {
+        let why = e
+            .downcast_ref::<String>()
+            .cloned()
+            .or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string()))
+            .unwrap_or_else(|| "the backend panicked".to_string());
+        BackendError::Unavailable {
+            name: name.to_string(),
+            why,
+        }
+    })?;
     let info = BackendInfo {
         backend: name.to_string(),
-        device: describe(&device),
+        device: described,
         threads: 1,
     };
     Ok((device, info))
