@@ -110,25 +110,26 @@ const TEST_FEATURES: &str = "pbrl-study/ndarray,pbrl-study/wgpu";
 fn test() -> Result<()> {
     deps::setup(&root())?;
     run(cargo().args(["fmt", "--all", "--", "--check"]))?;
-    // Clippy on the default features: the backend-specific lines are few, and the test build
-    // below compiles them; checking the wgpu stack twice would cost CI minutes.
-    run(cargo().args([
-        "clippy",
-        "--workspace",
-        "--all-targets",
-        "--",
-        "-D",
-        "warnings",
-    ]))?;
-    run(cargo().args(["test", "--workspace", "--features", TEST_FEATURES]))?;
-    // The CUDA backend compiles without a GPU or a CUDA toolkit. `DOCS_RS=1` keeps a build
-    // script of the CubeCL stack from downloading an LLVM bundle (measured:
-    // ../shared/docs/stack-notes.md). Last, and in the shared target directory: it reuses the
-    // clippy run's checked dependencies, and the build scripts that read `DOCS_RS` (mujoco-rs's
-    // among them) rerun at the next build instead of disturbing this one.
+    // Clippy with the `cuda` feature: it type-checks the CUDA backend, which compiles without a
+    // GPU or a CUDA toolkit (a `cargo check --features cuda` and more), and lints the
+    // CUDA-specific lines. `DOCS_RS=1` keeps a build script of the CubeCL stack from
+    // downloading an LLVM bundle (measured: ../shared/docs/stack-notes.md); the build scripts
+    // that read it (mujoco-rs's among them) rerun for the test build below, which compiles
+    // everything afresh anyway. The wgpu and ndarray lines are few, and the test build
+    // compiles them; checking their stacks here too would cost CI minutes.
     run(cargo()
-        .args(["check", "-p", "pbrl-study", "--features", "cuda"])
+        .args([
+            "clippy",
+            "--workspace",
+            "--all-targets",
+            "--features",
+            "pbrl-study/cuda",
+            "--",
+            "-D",
+            "warnings",
+        ])
         .env("DOCS_RS", "1"))?;
+    run(cargo().args(["test", "--workspace", "--features", TEST_FEATURES]))?;
     Ok(())
 }
 

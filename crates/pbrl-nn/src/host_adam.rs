@@ -42,7 +42,7 @@ impl ModuleVisitor for Gather<'_> {
     fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
         if let Some(g) = self.grads.get::<D>(param.id) {
             let v = crate::floats(g);
-            self.sum_sq += v.iter().map(|&x| f64::from(x) * f64::from(x)).sum::<f64>();
+            self.sum_sq += sum_of_squares(&v);
             self.host.insert(param.id, v);
         }
     }
@@ -55,17 +55,42 @@ struct Update<'a> {
     lr: f32,
 }
 
+/// `Σ x²` in sixteen float32 lanes summed in float64 at the end (a plain float64 sum is one
+/// long dependency chain: ≈ 50 µs of a PPO step's ≈ 40k gradients).
+fn sum_of_squares(xs: &[f32]) -> f64 {
+    let chunks = xs.chunks_exact(16);
+    let tail = chunks.remainder();
+    // The accumulators are the closure's own (returned, not captured), so they stay in
+    // registers.
+    let acc = pulp::Arch::new().dispatch(|| {
+        let mut acc = [0f32; 16];
+        for c in chunks {
+            for (a, &x) in acc.iter_mut().zip(c) {
+                *a += x * x;
+            }
+        }
+        acc
+    });
+    acc.iter().map(|&a| f64::from(a)).sum::<f64>()
+        + tail
+            .iter()
+            .map(|&x| f64::from(x) * f64::from(x))
+            .sum::<f64>()
+}
+
 /// One parameter's Adam update, in place (Burn's formulation: the bias corrections folded into
-/// one factor and into ε).
-#[inline(never)]
+/// one factor and into ε). Compiled for AVX2 where the CPU has it: the same operations in wider
+/// registers, so the same bits (Rust never fuses a multiply and an add on its own).
 fn adam_update(p: &mut [f32], g: &[f32], mo: &mut Moments, k: [f32; 6]) {
     let [coef, b1, b2, combined, eps, lr] = k;
-    for (((p, &g), m), v) in p.iter_mut().zip(g).zip(&mut mo.m).zip(&mut mo.v) {
-        let g = g * coef;
-        *m = *m * b1 + g * (1.0 - b1);
-        *v = *v * b2 + g * g * (1.0 - b2);
-        *p -= (*m * combined / (v.sqrt() + eps)) * lr;
-    }
+    pulp::Arch::new().dispatch(|| {
+        for (((p, &g), m), v) in p.iter_mut().zip(g).zip(&mut mo.m).zip(&mut mo.v) {
+            let g = g * coef;
+            *m = *m * b1 + g * (1.0 - b1);
+            *v = *v * b2 + g * g * (1.0 - b2);
+            *p -= (*m * combined / (v.sqrt() + eps)) * lr;
+        }
+    })
 }
 
 impl ModuleMapper for Update<'_> {

@@ -62,16 +62,27 @@ pub fn tanh_f32(x: f32) -> f32 {
 /// `x ← tanh(x)` element-wise, in a loop the compiler vectorises.
 #[inline(never)]
 pub fn tanh_in_place(xs: &mut [f32]) {
-    for x in xs.iter_mut() {
-        *x = tanh_f32(*x);
-    }
+    // Compiled for AVX2 where the CPU has it: the same operations in wider registers give the
+    // same bits (Rust never fuses a multiply and an add on its own).
+    pulp::Arch::new().dispatch(|| {
+        for x in xs.iter_mut() {
+            *x = tanh_f32(*x);
+        }
+    })
 }
 
-/// `tanh` and `1 − tanh²` of every element, in two vectors.
-pub fn tanh_and_grad(xs: &[f32]) -> (Vec<f32>, Vec<f32>) {
-    let t: Vec<f32> = xs.iter().map(|&x| tanh_f32(x)).collect();
-    let g: Vec<f32> = t.iter().map(|&v| 1.0 - v * v).collect();
-    (t, g)
+/// `g = 1 − tanh²(x)` and `c = tanh(x) − x·g` of every element (see the module documentation);
+/// `c` is written over `xs`.
+pub fn tanh_slope_offset(xs: &mut [f32]) -> Vec<f32> {
+    // Collected, not filled in: no zeroing pass over fresh memory. As in `tanh_in_place`.
+    pulp::Arch::new().dispatch(|| {
+        let t: Vec<f32> = xs.iter().map(|&x| tanh_f32(x)).collect();
+        let g: Vec<f32> = t.iter().map(|&t| 1.0 - t * t).collect();
+        for ((x, &t), &g) in xs.iter_mut().zip(&t).zip(&g) {
+            *x = t - *x * g;
+        }
+        g
+    })
 }
 
 /// Element-wise tanh with its gradient (see the module documentation).
@@ -81,22 +92,17 @@ pub fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
     }
     let device = x.device();
     let shape = x.shape();
-    let values = crate::floats(x.clone());
-    let (t_host, g) = tanh_and_grad(&values);
+    let mut values = crate::floats(x.clone());
     if !x.is_tracked() {
-        return Tensor::<D>::from_data(TensorData::new(t_host, shape), &device);
+        tanh_in_place(&mut values);
+        return Tensor::<D>::from_data(TensorData::new(values, shape), &device);
     }
     // y = x·g + (t − x·g): forward, the same x·g rounded the same way on both sides, so y is t
     // to within one rounding (exactly t where x·g and t are within a factor 2 of each other);
     // backward, dy/dx = g. Two tracked operations, where `t + (x − detach(x))·g` takes three.
-    let c: Vec<f32> = values
-        .iter()
-        .zip(&t_host)
-        .zip(&g)
-        .map(|((&x, &t), &g)| t - x * g)
-        .collect();
+    let g = tanh_slope_offset(&mut values);
     let g = Tensor::<D>::from_data(TensorData::new(g, shape.clone()), &device);
-    let c = Tensor::<D>::from_data(TensorData::new(c, shape), &device);
+    let c = Tensor::<D>::from_data(TensorData::new(values, shape), &device);
     x * g + c
 }
 

@@ -19,14 +19,18 @@ use pbrl_envs::wrappers::{
     RecordEpisodeStatistics,
 };
 use pbrl_envs::{Env, make};
-use pbrl_ppo::agent::{ActionBatch, ActionSpec, Agent};
+use pbrl_ppo::agent::{ActionSpec, Agent};
 use pbrl_ppo::loss::Targets;
-use pbrl_ppo::ppo::gradient_step;
+use pbrl_ppo::ppo::{gradient_step, loss_gradients};
 use pbrl_ppo::{Ppo, PpoConfig, RewardSource};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use std::io::Write;
 use std::time::Instant;
+
+/// mimalloc, as `pbrl` itself uses (see the workspace's Cargo.toml).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 struct Task {
     id: &'static str,
@@ -77,48 +81,32 @@ fn cleanrl_env(id: &str, continuous: bool, gamma: f64) -> Box<dyn Env> {
     ))
 }
 
-fn time_gradient_steps(device: &Device, stock: bool, n: usize) -> (f64, f64) {
-    pbrl_nn::tanh::use_stock_tanh(stock);
+/// The paper-size agent and one random minibatch, on `device` with autodiff.
+fn fixture(device: &Device) -> (Agent, Tensor<2>, Vec<f32>, Targets, PpoConfig) {
     let ad = device.clone().autodiff();
     let cfg = PpoConfig::paper(true);
     let spec = ActionSpec::Continuous { dim: 6 };
     let mut rng = StdRng::seed_from_u64(0);
-    let mut agent = Agent::new(17, spec, &cfg.hidden, 0.01, 0.1, 0.0, &ad, &mut rng);
+    let agent = Agent::new(17, spec, &cfg.hidden, 0.01, 0.1, 0.0, &ad, &mut rng);
     let m = cfg.minibatch_size();
-    let obs = Tensor::<2>::from_data(
-        TensorData::new(
-            (0..m * 17)
-                .map(|_| rng.random_range(-2.0f32..2.0))
-                .collect::<Vec<_>>(),
-            [m, 17],
-        ),
-        &ad,
-    );
-    let actions = ActionBatch::Continuous(Tensor::<2>::from_data(
-        TensorData::new(
-            (0..m * 6)
-                .map(|_| rng.random_range(-1.0f32..1.0))
-                .collect::<Vec<_>>(),
-            [m, 6],
-        ),
-        &ad,
-    ));
-    let vec1 = |rng: &mut StdRng, lo: f32, hi: f32| {
-        Tensor::<1>::from_data(
-            TensorData::new(
-                (0..m).map(|_| rng.random_range(lo..hi)).collect::<Vec<_>>(),
-                [m],
-            ),
-            &ad,
-        )
+    let mut uniform = |n: usize, lo: f32, hi: f32| -> Vec<f32> {
+        (0..n).map(|_| rng.random_range(lo..hi)).collect()
     };
+    let obs = Tensor::<2>::from_data(TensorData::new(uniform(m * 17, -2.0, 2.0), [m, 17]), &ad);
+    let actions = uniform(m * 6, -1.0, 1.0);
     let targets = Targets {
-        old_logprob: vec1(&mut rng, -9.0, -7.0),
-        advantages: vec1(&mut rng, -1.0, 1.0),
-        returns: vec1(&mut rng, -1.0, 1.0),
-        old_values: vec1(&mut rng, -0.1, 0.1),
+        old_logprob: uniform(m, -9.0, -7.0),
+        advantages: uniform(m, -1.0, 1.0),
+        returns: uniform(m, -1.0, 1.0),
+        old_values: uniform(m, -0.1, 0.1),
     };
-    let mut optim = pbrl_nn::host_adam::Optimizer::adam(1e-5, &ad);
+    (agent, obs, actions, targets, cfg)
+}
+
+fn time_gradient_steps(device: &Device, stock: bool, n: usize) -> (f64, f64) {
+    pbrl_nn::tanh::use_stock_tanh(stock);
+    let (mut agent, obs, actions, targets, cfg) = fixture(device);
+    let mut optim = pbrl_nn::host_adam::Optimizer::adam(1e-5, &device.clone().autodiff());
     // The loss on the initial weights, for the equality check.
     let (a, first) = gradient_step(
         agent.clone(),
@@ -144,6 +132,28 @@ fn time_gradient_steps(device: &Device, stock: bool, n: usize) -> (f64, f64) {
     let us = start.elapsed().as_secs_f64() * 1e6 / n as f64;
     pbrl_nn::tanh::use_stock_tanh(false);
     (us, first.loss)
+}
+
+/// µs per half of the gradient step with pbrl's tanh: loss and gradients (forward and
+/// backward), then clipping and Adam.
+fn gradient_step_split(device: &Device, n: usize) -> [f64; 2] {
+    let (mut agent, obs, actions, targets, cfg) = fixture(device);
+    let mut optim = pbrl_nn::host_adam::Optimizer::adam(1e-5, &device.clone().autodiff());
+    let mut t = [0f64; 2];
+    for i in 0..n + 20 {
+        let t0 = Instant::now();
+        let (_, grads) = loss_gradients(&agent, obs.clone(), &actions, &targets, &cfg);
+        let t1 = Instant::now();
+        agent = optim
+            .step(cfg.learning_rate, agent, grads, Some(cfg.max_grad_norm))
+            .0;
+        let t2 = Instant::now();
+        if i >= 20 {
+            t[0] += (t1 - t0).as_secs_f64();
+            t[1] += (t2 - t1).as_secs_f64();
+        }
+    }
+    t.map(|s| s * 1e6 / n as f64)
 }
 
 fn gradient_step_table(name: &str, device: &Device) {
@@ -261,6 +271,16 @@ fn main() {
         );
     }
     let backends = pbrl_nn::backend::bench_backends(&args).unwrap_or_else(|e| panic!("{e}"));
+    // `--profile-step N`: only N gradient steps with pbrl's tanh, for a profiler.
+    if let Some(n) = value("--profile-step") {
+        let n: usize = n.parse().expect("--profile-step N");
+        let (device, _) = pbrl_nn::select_device(Some(&backends[0])).expect("checked");
+        let (us, _) = time_gradient_steps(&device, false, n);
+        println!("{n} PPO gradient steps with pbrl's tanh: {us:.0} µs each");
+        let [g, o] = gradient_step_split(&device, n);
+        println!("split: loss and gradients {g:.0} µs, clipping and Adam {o:.0} µs");
+        return;
+    }
     for name in &backends {
         let (device, info) = pbrl_nn::select_device(Some(name)).expect("checked");
         println!(

@@ -6,7 +6,7 @@
 
 use burn::module::{Module, Param};
 use burn::tensor::activation::log_softmax;
-use burn::tensor::{Device, Int, Tensor};
+use burn::tensor::{Device, Int, Tensor, TensorData};
 use pbrl_envs::{Action, Space};
 use pbrl_nn::{Activation, Mlp, MlpConfig, floats};
 use rand::{Rng, RngExt};
@@ -70,7 +70,42 @@ pub enum ActionBatch {
     Continuous(Tensor<2>),
 }
 
+impl ActionBatch {
+    /// A batch from actions stored row by row as floats (`width` per row, an index as a float
+    /// for discrete actions).
+    pub fn from_floats(spec: ActionSpec, actions: &[f32], device: &Device) -> Self {
+        let width = spec.action_width();
+        let m = actions.len() / width;
+        match spec {
+            ActionSpec::Discrete { .. } => ActionBatch::Discrete(Tensor::<1, Int>::from_data(
+                TensorData::new(actions.iter().map(|&a| a as i64).collect::<Vec<_>>(), [m]),
+                device,
+            )),
+            ActionSpec::Continuous { .. } => ActionBatch::Continuous(Tensor::<2>::from_data(
+                TensorData::new(actions.to_vec(), [m, width]),
+                device,
+            )),
+        }
+    }
+}
+
 impl Agent {
+    /// What the actor outputs: a Gaussian's means when there is a log-std, logits otherwise.
+    pub fn spec(&self) -> ActionSpec {
+        let outputs = self
+            .actor
+            .layers
+            .last()
+            .expect("the actor has layers")
+            .weight
+            .val()
+            .dims()[1];
+        match self.log_std {
+            Some(_) => ActionSpec::Continuous { dim: outputs },
+            None => ActionSpec::Discrete { n: outputs },
+        }
+    }
+
     /// Actor `obs → hidden… → outputs` (output gain `actor_gain`), critic `obs → hidden… → 1`.
     #[allow(clippy::too_many_arguments)] // CleanRL's Agent constructor, one argument per knob
     pub fn new<R: Rng + ?Sized>(

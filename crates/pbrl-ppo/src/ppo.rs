@@ -3,7 +3,7 @@
 use crate::agent::{ActionBatch, ActionSpec, Agent, HostAgent};
 use crate::config::{ConfigError, PpoConfig};
 use crate::gae::gae;
-use crate::loss::{Targets, normalize_advantages, ppo_loss};
+use crate::loss::{Targets, host_loss_head, normalize_advantages, ppo_loss};
 use crate::rollout::{RewardSource, Rollout};
 use burn::module::Module;
 use burn::optim::GradientsParams;
@@ -302,38 +302,20 @@ impl Ppo {
                     d,
                 );
                 let mb_obs = obs.clone().select(0, idx);
-                let actions = match self.spec {
-                    ActionSpec::Discrete { .. } => {
-                        ActionBatch::Discrete(Tensor::<1, Int>::from_data(
-                            TensorData::new(
-                                mb.iter().map(|&i| act_f[i] as i64).collect::<Vec<_>>(),
-                                [m],
-                            ),
-                            d,
-                        ))
-                    }
-                    ActionSpec::Continuous { .. } => {
-                        let v: Vec<f32> = mb
-                            .iter()
-                            .flat_map(|&i| act_f[i * width..(i + 1) * width].to_vec())
-                            .collect();
-                        ActionBatch::Continuous(Tensor::<2>::from_data(
-                            TensorData::new(v, [m, width]),
-                            d,
-                        ))
-                    }
-                };
                 let pick = |v: &[f32]| mb.iter().map(|&i| v[i]).collect::<Vec<f32>>();
+                let actions: Vec<f32> = mb
+                    .iter()
+                    .flat_map(|&i| act_f[i * width..(i + 1) * width].iter().copied())
+                    .collect();
                 let mut adv = pick(advantages);
                 if cfg.norm_adv {
                     adv = normalize_advantages(&adv);
                 }
-                let vec1 = |v: Vec<f32>| Tensor::<1>::from_data(TensorData::new(v, [m]), d);
                 let targets = Targets {
-                    old_logprob: vec1(pick(&r.logprobs)),
-                    advantages: vec1(adv),
-                    returns: vec1(pick(returns)),
-                    old_values: vec1(pick(&r.values)),
+                    old_logprob: pick(&r.logprobs),
+                    advantages: adv,
+                    returns: pick(returns),
+                    old_values: pick(&r.values),
                 };
                 let (agent, step) = gradient_step(
                     self.agent.clone(),
@@ -405,28 +387,88 @@ pub struct StepStats {
 }
 
 /// One gradient step on one minibatch: loss, backward, global-norm clipping, Adam step.
+///
+/// `actions` holds the minibatch's actions row by row (an index as a float for discrete
+/// actions). On a CPU backend the loss and its gradient with respect to the networks' outputs
+/// come from [`host_loss_head`] and are back-propagated through the networks as the surrogate
+/// `Σ outputs · ∂L/∂outputs` (same gradient, a handful of tensor operations instead of the
+/// loss's thirty); on a GPU backend the loss is [`ppo_loss`] in tensor operations.
 pub fn gradient_step(
     agent: Agent,
     optim: &mut Optimizer,
     obs: Tensor<2>,
-    actions: &ActionBatch,
+    actions: &[f32],
     targets: &Targets,
     cfg: &PpoConfig,
     lr: f64,
 ) -> (Agent, StepStats) {
-    let parts = ppo_loss(agent.evaluate(obs, actions), targets, cfg);
-    let stats = StepStats {
-        loss: scalar(parts.loss.clone()),
-        policy_loss: scalar(parts.pg_loss.clone()),
-        value_loss: scalar(parts.v_loss.clone()),
-        entropy: scalar(parts.entropy.clone()),
-        logratio: floats(parts.logratio.clone()),
-    };
-    let grads = GradientsParams::from_grads(parts.loss.backward(), &agent);
+    let (stats, grads) = loss_gradients(&agent, obs, actions, targets, cfg);
     (
         optim.step(lr, agent, grads, Some(cfg.max_grad_norm)).0,
         stats,
     )
+}
+
+/// The loss's scalars and its gradients with respect to the agent's parameters: the forward
+/// and backward halves of [`gradient_step`].
+pub fn loss_gradients(
+    agent: &Agent,
+    obs: Tensor<2>,
+    actions: &[f32],
+    targets: &Targets,
+    cfg: &PpoConfig,
+) -> (StepStats, GradientsParams) {
+    let device = obs.device();
+    let spec = agent.spec();
+    if pbrl_nn::backend::is_host(&device) {
+        let out = agent.actor.forward(obs.clone());
+        let value = agent.critic.forward(obs);
+        let [m, k] = out.dims();
+        let log_std = agent.log_std.as_ref().map(|p| floats(p.val()));
+        let head = host_loss_head(
+            spec,
+            &floats(out.clone()),
+            &floats(value.clone()),
+            log_std.as_deref(),
+            actions,
+            targets,
+            cfg,
+        );
+        let constant = |v: Vec<f32>, shape: Vec<usize>| {
+            Tensor::<2>::from_data(TensorData::new(v, shape), &device)
+        };
+        let mut surrogate = (out * constant(head.d_out, vec![m, k])).sum()
+            + (value * constant(head.d_value, vec![m, 1])).sum();
+        if let Some(p) = &agent.log_std {
+            let d = Tensor::<1>::from_data(TensorData::new(head.d_log_std, [k]), &device);
+            surrogate = surrogate + (p.val() * d).sum();
+        }
+        let stats = StepStats {
+            loss: head.loss,
+            policy_loss: head.pg_loss,
+            value_loss: head.v_loss,
+            entropy: head.entropy,
+            logratio: head.logratio,
+        };
+        (
+            stats,
+            GradientsParams::from_grads(surrogate.backward(), agent),
+        )
+    } else {
+        let batch = ActionBatch::from_floats(spec, actions, &device);
+        let parts = ppo_loss(agent.evaluate(obs, &batch), targets, cfg);
+        let stats = StepStats {
+            loss: scalar(parts.loss.clone()),
+            policy_loss: scalar(parts.pg_loss.clone()),
+            value_loss: scalar(parts.v_loss.clone()),
+            entropy: scalar(parts.entropy.clone()),
+            logratio: floats(parts.logratio.clone()),
+        };
+        (
+            stats,
+            GradientsParams::from_grads(parts.loss.backward(), agent),
+        )
+    }
 }
 
 fn scalar(t: Tensor<1>) -> f64 {

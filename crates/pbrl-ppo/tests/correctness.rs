@@ -7,6 +7,7 @@ use pbrl_envs::{Env, make};
 use pbrl_ppo::agent::{ActionBatch, ActionSpec, Agent, HostAgent, LN_SQRT_2PI};
 use pbrl_ppo::gae::gae;
 use pbrl_ppo::loss::{Targets, normalize_advantages, ppo_loss};
+use pbrl_ppo::ppo::loss_gradients;
 use pbrl_ppo::{Ppo, PpoConfig, RewardSource};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
@@ -237,67 +238,113 @@ fn gae_matches_a_hand_computation_with_terminations_and_truncations() {
 }
 
 /// The gradient of the full PPO loss (clipped surrogate with some ratios outside the clip
-/// range, clipped value loss, entropy) against central finite differences.
+/// range, clipped value loss, entropy) against central finite differences, both ways it is
+/// computed: Burn's autodiff through [`ppo_loss`] (what a GPU backend runs), and the host loss
+/// head back-propagated through the networks ([`loss_gradients`] on a CPU backend). The two
+/// must also agree with each other on every parameter, and on the loss's scalars.
 #[test]
 fn ppo_loss_gradients_match_finite_differences() {
     let d = device();
     let ad = d.clone().autodiff();
-    for spec in [
-        ActionSpec::Discrete { n: 3 },
-        ActionSpec::Continuous { dim: 2 },
+    for (spec, clip_vloss) in [
+        (ActionSpec::Discrete { n: 3 }, true),
+        (ActionSpec::Continuous { dim: 2 }, true),
+        (ActionSpec::Continuous { dim: 2 }, false),
     ] {
         let a = agent(spec, 4, -0.2, &ad);
         let mut rng = StdRng::seed_from_u64(5);
         let b = 16;
         let obs = Tensor::<2>::from_data(TensorData::new(random_obs(&mut rng, b, 4), [b, 4]), &ad);
-        let actions = match spec {
-            ActionSpec::Discrete { n } => ActionBatch::Discrete(Tensor::<1, Int>::from_data(
-                TensorData::new((0..b).map(|i| (i % n) as i64).collect::<Vec<_>>(), [b]),
-                &ad,
-            )),
-            ActionSpec::Continuous { dim } => ActionBatch::Continuous(Tensor::<2>::from_data(
-                TensorData::new(
-                    (0..b * dim)
-                        .map(|_| rng.random_range(-1.0f32..1.0))
-                        .collect::<Vec<_>>(),
-                    [b, dim],
-                ),
-                &ad,
-            )),
+        let action_floats: Vec<f32> = match spec {
+            ActionSpec::Discrete { n } => (0..b).map(|i| (i % n) as f32).collect(),
+            ActionSpec::Continuous { dim } => (0..b * dim)
+                .map(|_| rng.random_range(-1.0f32..1.0))
+                .collect(),
         };
+        let actions = ActionBatch::from_floats(spec, &action_floats, &ad);
         let ev = a.evaluate(obs.clone(), &actions);
         let lp0 = floats(ev.logprob.clone());
         let v0 = floats(ev.value.clone());
-        let vec1 = |v: Vec<f32>| Tensor::<1>::from_data(TensorData::new(v, [b]), &ad);
         let targets = Targets {
-            // Offsets of ±0.5 put some ratios beyond 1 ± 0.2.
-            old_logprob: vec1(
-                lp0.iter()
-                    .map(|&x| x + rng.random_range(-0.5f32..0.5))
-                    .collect(),
-            ),
-            advantages: vec1(normalize_advantages(
+            // Offsets of ±0.5 put some ratios beyond 1 ± 0.2, and some values beyond the
+            // value clip.
+            old_logprob: lp0
+                .iter()
+                .map(|&x| x + rng.random_range(-0.5f32..0.5))
+                .collect(),
+            advantages: normalize_advantages(
                 &(0..b)
                     .map(|_| rng.random_range(-1.0f32..1.0))
                     .collect::<Vec<_>>(),
-            )),
-            returns: vec1((0..b).map(|_| rng.random_range(-1.0f32..1.0)).collect()),
-            old_values: vec1(
-                v0.iter()
-                    .map(|&x| x + rng.random_range(-0.5f32..0.5))
-                    .collect(),
             ),
+            returns: (0..b).map(|_| rng.random_range(-1.0f32..1.0)).collect(),
+            old_values: v0
+                .iter()
+                .map(|&x| x + rng.random_range(-0.5f32..0.5))
+                .collect(),
         };
         let cfg = PpoConfig {
             ent_coef: 0.05,
+            clip_vloss,
             ..PpoConfig::cleanrl_discrete()
         };
         let loss_of = |agent: &Agent| -> f64 {
             floats(ppo_loss(agent.evaluate(obs.clone(), &actions), &targets, &cfg).loss)[0] as f64
         };
         let parts = ppo_loss(ev, &targets, &cfg);
-        let grads = parts.loss.backward();
-        // Check entries of the actor's first and last weights and the critic's first weight.
+        let grads = parts.loss.clone().backward();
+        let (host_stats, host_grads) =
+            loss_gradients(&a, obs.clone(), &action_floats, &targets, &cfg);
+        // The host head's scalars are the tensor loss's.
+        let close = |x: f64, y: f64| (x - y).abs() <= 1e-5 * (1.0 + y.abs());
+        for (what, host, burn) in [
+            ("loss", host_stats.loss, floats(parts.loss)[0]),
+            ("pg_loss", host_stats.policy_loss, floats(parts.pg_loss)[0]),
+            ("v_loss", host_stats.value_loss, floats(parts.v_loss)[0]),
+            ("entropy", host_stats.entropy, floats(parts.entropy)[0]),
+        ] {
+            assert!(
+                close(host, burn as f64),
+                "{spec:?} {what}: host {host} vs tensors {burn}"
+            );
+        }
+        for (h, t) in host_stats.logratio.iter().zip(floats(parts.logratio)) {
+            assert!(close(*h as f64, t as f64), "log-ratio {h} vs {t}");
+        }
+        // Every parameter's gradient, host head against tensor loss.
+        let compare = |name: &str, burn: Vec<f32>, host: Vec<f32>| {
+            assert_eq!(burn.len(), host.len(), "{name}");
+            let scale = burn.iter().fold(0f32, |m, g| m.max(g.abs())) as f64;
+            for (i, (b, h)) in burn.iter().zip(&host).enumerate() {
+                assert!(
+                    (*b as f64 - *h as f64).abs() <= 1e-5 * (1.0 + scale),
+                    "{spec:?} {name}[{i}]: tensor loss {b} vs host head {h}"
+                );
+            }
+        };
+        for (i, l) in a.actor.layers.iter().chain(&a.critic.layers).enumerate() {
+            let w = l.weight.val();
+            compare(
+                &format!("layer {i} weight"),
+                floats(w.grad(&grads).expect("gradient")),
+                floats(host_grads.get::<2>(l.weight.id).expect("gradient")),
+            );
+            let bias = l.bias.as_ref().expect("bias");
+            compare(
+                &format!("layer {i} bias"),
+                floats(bias.val().grad(&grads).expect("gradient")),
+                floats(host_grads.get::<1>(bias.id).expect("gradient")),
+            );
+        }
+        if let Some(ls) = &a.log_std {
+            compare(
+                "log_std",
+                floats(ls.val().grad(&grads).expect("gradient")),
+                floats(host_grads.get::<1>(ls.id).expect("gradient")),
+            );
+        }
+        // Entries of the actor's first and last weights and the critic's first weight against
+        // finite differences.
         let layers: [(&str, WeightOf); 3] = [
             ("actor.0", |a| &mut a.actor.layers[0].weight),
             ("actor.2", |a| &mut a.actor.layers[2].weight),
@@ -308,6 +355,7 @@ fn ppo_loss_gradients_match_finite_differences() {
             let mut probe = a.clone();
             let p = get(&mut probe).val();
             let g = floats(p.grad(&grads).expect("gradient"));
+            let g_host = floats(host_grads.get::<2>(get(&mut probe).id).expect("gradient"));
             let base = floats(p.clone().inner());
             let shape = p.dims();
             for idx in [0usize, 5, 11] {
@@ -322,11 +370,12 @@ fn ppo_loss_gradients_match_finite_differences() {
                 };
                 let fd = (at(h) - at(-h)) / (2.0 * h as f64);
                 let tol = 2e-3 + 2e-2 * fd.abs();
-                assert!(
-                    (g[idx] as f64 - fd).abs() < tol,
-                    "{spec:?} {name}[{idx}]: autodiff {} vs fd {fd}",
-                    g[idx]
-                );
+                for (how, g) in [("autodiff", g[idx]), ("host head", g_host[idx])] {
+                    assert!(
+                        (g as f64 - fd).abs() < tol,
+                        "{spec:?} {name}[{idx}]: {how} {g} vs fd {fd}"
+                    );
+                }
                 checked += usize::from(fd.abs() > 1e-4);
             }
         }

@@ -11,6 +11,10 @@ use rand::SeedableRng;
 use rand::rngs::StdRng;
 use std::time::Instant;
 
+/// mimalloc, as `pbrl` itself uses (see the workspace's Cargo.toml).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let backends = pbrl_nn::backend::bench_backends(&args).unwrap_or_else(|e| panic!("{e}"));

@@ -13,6 +13,10 @@ use pbrl_sac::{Sac, SacConfig};
 use std::io::Write;
 use std::time::Instant;
 
+/// mimalloc, as `pbrl` itself uses (see the workspace's Cargo.toml).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[derive(Clone, Copy)]
 struct Task {
     id: &'static str,

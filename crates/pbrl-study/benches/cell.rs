@@ -4,6 +4,10 @@
 use pbrl_study::algorithm1::{Quirks, TaskConfig, run_cell};
 use std::time::Instant;
 
+/// mimalloc, as `pbrl` itself uses (see the workspace's Cargo.toml).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let value = |flag: &str| {
