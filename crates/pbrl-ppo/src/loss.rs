@@ -213,11 +213,9 @@ pub fn host_loss_head(
     // Value loss.
     let mut v_sum = 0f64;
     let mut d_value = Vec::with_capacity(m);
-    for i in 0..m {
-        let (v, r) = (value[i], t.returns[i]);
+    for ((&v, &r), &old) in value.iter().zip(&t.returns).zip(&t.old_values) {
         let u = (v - r) * (v - r);
         let (term, dv) = if cfg.clip_vloss {
-            let old = t.old_values[i];
             let dv = v - old;
             let clipped = old + dv.clamp(-c, c);
             let cl = (clipped - r) * (clipped - r);
