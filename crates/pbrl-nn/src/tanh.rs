@@ -74,15 +74,17 @@ pub fn tanh_in_place(xs: &mut [f32]) {
 /// `g = 1 − tanh²(x)` and `c = tanh(x) − x·g` of every element (see the module documentation);
 /// `c` is written over `xs`.
 pub fn tanh_slope_offset(xs: &mut [f32]) -> Vec<f32> {
-    // Collected, not filled in: no zeroing pass over fresh memory. As in `tanh_in_place`.
+    let mut g = vec![0f32; xs.len()];
+    // One loop over slices, inlined into the AVX2 code as in `tanh_in_place` (an iterator's
+    // `collect` would be a call compiled for the baseline CPU).
     pulp::Arch::new().dispatch(|| {
-        let t: Vec<f32> = xs.iter().map(|&x| tanh_f32(x)).collect();
-        let g: Vec<f32> = t.iter().map(|&t| 1.0 - t * t).collect();
-        for ((x, &t), &g) in xs.iter_mut().zip(&t).zip(&g) {
-            *x = t - *x * g;
+        for (x, g) in xs.iter_mut().zip(g.iter_mut()) {
+            let t = tanh_f32(*x);
+            *g = 1.0 - t * t;
+            *x = t - *x * *g;
         }
-        g
-    })
+    });
+    g
 }
 
 /// Element-wise tanh with its gradient (see the module documentation).
