@@ -1,4 +1,4 @@
-//! `cargo xtask bench ppo [--task ID] [--seeds N] [--no-learning] [--backends a,b]`
+//! `cargo xtask bench ppo [--task ID] [--seeds N] [--no-learning] [--backends a,b] [--profile-step N]`
 //!
 //! For every backend measured (`--backends`, default: every one compiled in), a table of:
 //! 1. The PPO gradient step at the paper's sizes (actor 17-128-128-6 and critic 17-128-128-1,
@@ -12,6 +12,10 @@
 //!    environment's reward, `--seeds` seeds (3), the mean of the final 10 % of training
 //!    episodes against the threshold. Episode curves are written to
 //!    `target/bench/ppo/<task>-seed<k>.csv`.
+//!
+//! `--profile-step N` instead runs only N gradient steps with pbrl-nn's tanh on the first
+//! backend and prints their cost, split into loss-and-gradients and clipping-and-Adam: a
+//! workload to put under a profiler.
 
 use burn::tensor::{Device, Tensor, TensorData};
 use pbrl_envs::wrappers::{
