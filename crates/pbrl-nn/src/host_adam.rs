@@ -32,15 +32,16 @@ pub struct HostAdam {
     moments: HashMap<ParamId, Moments>,
 }
 
-struct Gather<'a> {
-    grads: &'a GradientsParams,
+struct Gather {
+    /// Emptied as the gradients are read, so that each is moved out rather than copied.
+    grads: GradientsParams,
     host: HashMap<ParamId, Vec<f32>>,
     sum_sq: f64,
 }
 
-impl ModuleVisitor for Gather<'_> {
+impl ModuleVisitor for Gather {
     fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-        if let Some(g) = self.grads.get::<D>(param.id) {
+        if let Some(g) = self.grads.remove::<D>(param.id) {
             let v = crate::floats(g);
             self.sum_sq += sum_of_squares(&v);
             self.host.insert(param.id, v);
@@ -152,7 +153,7 @@ impl HostAdam {
         max_norm: Option<f64>,
     ) -> (M, f64) {
         let mut gather = Gather {
-            grads: &grads,
+            grads,
             host: HashMap::new(),
             sum_sq: 0.0,
         };

@@ -10,6 +10,7 @@
 //!   `clip_grad_norm_`; Burn's own clipping is per tensor).
 //! - [`host_adam`]: clipping and Adam in one host-side pass over the parameters (CPU backends).
 //! - [`optim`]: Adam with ε = 1e-5 and linear learning-rate annealing (CleanRL's).
+//! - [`seed`]: back-propagating a gradient computed on the host (`Σ y · ∂L/∂y` as one operation).
 
 pub mod backend;
 pub mod clip;
@@ -17,6 +18,7 @@ pub mod host_adam;
 pub mod init;
 pub mod mlp;
 pub mod optim;
+pub mod seed;
 pub mod tanh;
 
 pub use backend::{BackendInfo, select_device};

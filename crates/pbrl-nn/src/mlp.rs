@@ -2,6 +2,15 @@
 //! every model (`config.init(device)`), with CleanRL's orthogonal initialisation.
 
 use crate::init;
+#[cfg(feature = "flex")]
+use burn::backend::Flex;
+#[cfg(feature = "ndarray")]
+use burn::backend::NdArray;
+use burn::backend::autodiff::Autodiff;
+use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
+use burn::backend::ops::ModuleOps;
+use burn::backend::tensor::FloatTensor;
+use burn::backend::{Backend, Dispatch, backend_extension};
 use burn::config::Config;
 use burn::module::Module;
 use burn::nn::Linear;
@@ -87,8 +96,16 @@ impl Mlp {
     /// `[batch, input] → [batch, output]`; the activation follows every layer but the last.
     pub fn forward(&self, mut x: Tensor<2>) -> Tensor<2> {
         let n = self.layers.len();
+        let host = crate::backend::is_host(&x.device());
         for (i, layer) in self.layers.iter().enumerate() {
-            x = layer.forward(x);
+            x = match &layer.bias {
+                Some(bias) if host => Tensor::from_dispatch(<Dispatch as HostLinear>::pbrl_linear(
+                    x.into_dispatch(),
+                    layer.weight.val().into_dispatch(),
+                    bias.val().into_dispatch(),
+                )),
+                _ => layer.forward(x),
+            };
             if i + 1 < n {
                 x = match self.activation {
                     Activation::Tanh => crate::tanh::tanh(x),
@@ -99,3 +116,27 @@ impl Mlp {
         x
     }
 }
+
+/// A linear layer with bias as one operation on the host backends: the backend's own `linear`,
+/// which on an autodiff device is Burn's single differentiable `linear` (its backward computes
+/// the input, weight and bias gradients in one step). Burn 0.22's dispatch layer does not route
+/// `linear` yet (a TODO in `burn-dispatch`), so `Linear::forward` records a matmul and a
+/// broadcast add as two operations; this extension (Burn's backend-extension API) routes it.
+/// [`Mlp::forward`] uses it where [`crate::backend::is_host`] holds, `Linear::forward` elsewhere.
+#[backend_extension(Flex: cfg(feature = "flex"), NdArray: cfg(feature = "ndarray"), Autodiff)]
+pub trait HostLinear: Backend {
+    /// `x · weight + bias` (`x` `[batch, in]`, `weight` `[in, out]`, `bias` `[out]`).
+    fn pbrl_linear(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+    ) -> FloatTensor<Self> {
+        <Self as ModuleOps<Self>>::linear(x, weight, Some(bias))
+    }
+}
+
+#[cfg(feature = "flex")]
+impl HostLinear for Flex {}
+#[cfg(feature = "ndarray")]
+impl HostLinear for NdArray {}
+impl<B: Backend, C: CheckpointStrategy> HostLinear for Autodiff<B, C> {}

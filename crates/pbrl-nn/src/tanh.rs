@@ -5,14 +5,26 @@
 //! gradient step (`../shared/docs/stack-notes.md`). Here the value is a rational approximation
 //! (Eigen's `ptanh_float`, odd degree-13 numerator over even degree-6 denominator, accurate to a
 //! few float32 ulp) evaluated on the host in a loop the compiler vectorises, and the gradient
-//! `1 − tanh²` is attached without recomputation:
+//! comes from the saved output, without recomputation: `dy/dx = 1 − t²`.
 //!
-//! `y = x · g + c`, with `t = tanh(x)`, `g = 1 − t²` and `c = t − x · g` constants.
-//!
-//! Forward, `y = t` to within one float32 rounding; backward, `dy/dx = g`.
+//! On the host backends (flex, ndarray) the tanh is one custom operation of Burn's
+//! backend-extension API ([`HostTanh`]): one node on the autodiff graph, which keeps its output
+//! `t` for the backward pass, and computes in its input's buffer (and its backward pass in the
+//! incoming gradient's) when nothing else holds it.
 //! On a GPU backend tensors do not live in host memory and Burn's own tanh is used.
 
-use burn::tensor::{Tensor, TensorData};
+#[cfg(feature = "flex")]
+use burn::backend::Flex;
+#[cfg(feature = "ndarray")]
+use burn::backend::NdArray;
+use burn::backend::autodiff::Autodiff;
+use burn::backend::autodiff::checkpoint::base::Checkpointer;
+use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
+use burn::backend::autodiff::grads::Gradients;
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::tensor::FloatTensor;
+use burn::backend::{Backend, Dispatch, TensorMetadata, backend_extension};
+use burn::tensor::{Tensor, TensorData, read_sync};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 static STOCK: AtomicBool = AtomicBool::new(false);
@@ -71,41 +83,102 @@ pub fn tanh_in_place(xs: &mut [f32]) {
     })
 }
 
-/// `g = 1 − tanh²(x)` and `c = tanh(x) − x·g` of every element (see the module documentation);
-/// `c` is written over `xs`.
-pub fn tanh_slope_offset(xs: &mut [f32]) -> Vec<f32> {
-    let mut g = vec![0f32; xs.len()];
-    // One loop over slices, inlined into the AVX2 code as in `tanh_in_place` (an iterator's
-    // `collect` would be a call compiled for the baseline CPU).
-    pulp::Arch::new().dispatch(|| {
-        for (x, g) in xs.iter_mut().zip(g.iter_mut()) {
-            let t = tanh_f32(*x);
-            *g = 1.0 - t * t;
-            *x = t - *x * *g;
-        }
-    });
-    g
-}
-
 /// Element-wise tanh with its gradient (see the module documentation).
 pub fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
     if STOCK.load(Ordering::Relaxed) || !crate::backend::is_host(&x.device()) {
         return x.tanh();
     }
-    let device = x.device();
-    let shape = x.shape();
-    let mut values = crate::floats(x.clone());
-    if !x.is_tracked() {
-        tanh_in_place(&mut values);
-        return Tensor::<D>::from_data(TensorData::new(values, shape), &device);
+    Tensor::from_dispatch(<Dispatch as HostTanh>::pbrl_tanh(x.into_dispatch()))
+}
+
+/// The tanh as one custom operation of Burn's backend-extension API (one node on the autodiff
+/// graph, its output saved for the backward pass), on the host backends only; [`tanh`] calls it
+/// where [`crate::backend::is_host`] holds and Burn's own tanh elsewhere.
+#[backend_extension(Flex: cfg(feature = "flex"), NdArray: cfg(feature = "ndarray"), Autodiff)]
+pub trait HostTanh: Backend {
+    /// `tanh(x)` by [`tanh_f32`], computed in `x`'s buffer when nothing else holds it.
+    fn pbrl_tanh(x: FloatTensor<Self>) -> FloatTensor<Self> {
+        map_in_place::<Self>(x, tanh_in_place)
     }
-    // y = x·g + (t − x·g): forward, the same x·g rounded the same way on both sides, so y is t
-    // to within one rounding (exactly t where x·g and t are within a factor 2 of each other);
-    // backward, dy/dx = g. Two tracked operations, where `t + (x − detach(x))·g` takes three.
-    let g = tanh_slope_offset(&mut values);
-    let g = Tensor::<D>::from_data(TensorData::new(g, shape.clone()), &device);
-    let c = Tensor::<D>::from_data(TensorData::new(values, shape), &device);
-    x * g + c
+
+    /// `grad · (1 − t²)`, the backward pass of [`HostTanh::pbrl_tanh`] from its output `t`,
+    /// computed in `grad`'s buffer when nothing else holds it.
+    fn pbrl_tanh_backward(grad: FloatTensor<Self>, t: FloatTensor<Self>) -> FloatTensor<Self> {
+        let t = values::<Self>(t);
+        let t = t.as_slice::<f32>().expect("a float32 tensor");
+        map_in_place::<Self>(grad, |g| tanh_backward_in_place(g, t))
+    }
+}
+
+#[cfg(feature = "flex")]
+impl HostTanh for Flex {}
+#[cfg(feature = "ndarray")]
+impl HostTanh for NdArray {}
+
+impl<B: Backend + HostTanh, C: CheckpointStrategy> HostTanh for Autodiff<B, C> {
+    fn pbrl_tanh(x: FloatTensor<Self>) -> FloatTensor<Self> {
+        #[derive(Debug)]
+        struct TanhBackward;
+
+        impl<B: Backend + HostTanh> Backward<B, 1> for TanhBackward {
+            /// The forward output `t`.
+            type State = FloatTensor<B>;
+
+            fn backward(
+                self,
+                ops: Ops<Self::State, 1>,
+                grads: &mut Gradients,
+                _checkpointer: &mut Checkpointer,
+            ) {
+                let [parent] = ops.parents;
+                let grad = grads.consume::<B>(&ops.node);
+                if let Some(node) = parent {
+                    grads.register::<B>(node.id, B::pbrl_tanh_backward(grad, ops.state));
+                }
+            }
+        }
+
+        match TanhBackward
+            .prepare::<C>([x.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => {
+                let t = B::pbrl_tanh(x.into_primitive());
+                prep.finish(t.clone(), t)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(B::pbrl_tanh(x.into_primitive())),
+        }
+    }
+}
+
+/// A host tensor's data (without a copy when the tensor is the buffer's only holder).
+fn values<B: Backend>(t: FloatTensor<B>) -> TensorData {
+    read_sync(B::float_into_data(t))
+        .expect("a host tensor reads back")
+        .convert::<f32>()
+}
+
+/// `f` applied to the tensor's values in place, as a tensor on the same device.
+fn map_in_place<B: Backend>(t: FloatTensor<B>, f: impl FnOnce(&mut [f32])) -> FloatTensor<B> {
+    let device = t.device();
+    let mut data = values::<B>(t);
+    f(data.as_mut_slice::<f32>().expect("a float32 tensor"));
+    B::float_from_data(data, &device)
+}
+
+/// `g ← g · (1 − t²)` element-wise (AVX2 where the CPU has it, as [`tanh_in_place`]).
+fn tanh_backward_in_place(g: &mut [f32], t: &[f32]) {
+    assert_eq!(
+        g.len(),
+        t.len(),
+        "tanh backward: gradient and output differ in size"
+    );
+    pulp::Arch::new().dispatch(|| {
+        for (g, &t) in g.iter_mut().zip(t) {
+            *g *= 1.0 - t * t;
+        }
+    })
 }
 
 #[cfg(test)]

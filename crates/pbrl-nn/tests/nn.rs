@@ -231,3 +231,86 @@ fn host_adam_follows_burns_adam_after_global_norm_clipping() {
         assert!(b.layers[0].weight.val().is_require_grad());
     }
 }
+
+#[test]
+fn host_tanh_leaves_a_shared_input_untouched() {
+    // The custom tanh computes in its input's buffer when nothing else holds it; here the
+    // input is also used afterwards, so it must be copied, and both uses must see their values.
+    let (device, _) = select_device(None).unwrap();
+    let ad = device.clone().autodiff();
+    let xs: Vec<f32> = (0..12).map(|i| i as f32 * 0.4 - 2.0).collect();
+    let x = Tensor::<2>::from_data(TensorData::new(xs.clone(), [3, 4]), &ad).require_grad();
+    let y = pbrl_nn::tanh::tanh(x.clone());
+    let z = y.clone() * 3.0 + x.clone();
+    assert_eq!(vec2(x.clone()), xs, "the input changed under the tanh");
+    let zs = vec2(z.clone());
+    let grads = z.sum().backward();
+    let g = vec2(x.grad(&grads).unwrap());
+    for (((&x, &y), &z), &g) in xs.iter().zip(&vec2(y)).zip(&zs).zip(&g) {
+        let t = f64::from(x).tanh();
+        assert!((f64::from(y) - t).abs() < 1e-6, "tanh({x}) = {y}");
+        assert!((f64::from(z) - (3.0 * t + f64::from(x))).abs() < 1e-5);
+        assert!(
+            (f64::from(g) - (3.0 * (1.0 - t * t) + 1.0)).abs() < 1e-5,
+            "d/dx at {x}: {g}"
+        );
+    }
+    // Untracked (inference) on the plain device: the same values.
+    let plain = Tensor::<2>::from_data(TensorData::new(xs.clone(), [3, 4]), &device);
+    let kept = plain.clone();
+    let yp = vec2(pbrl_nn::tanh::tanh(plain));
+    assert_eq!(vec2(kept), xs);
+    for (&x, &y) in xs.iter().zip(&yp) {
+        assert!((f64::from(y) - f64::from(x).tanh()).abs() < 1e-6);
+    }
+}
+
+#[test]
+fn mlp_forward_and_gradients_match_burns_linear_layers() {
+    // `Mlp::forward` routes each layer through one `linear` operation on a CPU backend; the
+    // outputs and every gradient must be those of Burn's own `Linear::forward`.
+    let (device, _) = select_device(None).unwrap();
+    let ad = device.autodiff();
+    // torch-default init: non-zero biases.
+    let mlp =
+        MlpConfig::new(vec![5, 16, 16, 3]).init_torch_default(&ad, &mut StdRng::seed_from_u64(4));
+    let xs: Vec<f32> = (0..35).map(|i| (i as f32 * 0.37).sin()).collect();
+    let x = || Tensor::<2>::from_data(TensorData::new(xs.clone(), [7, 5]), &ad).require_grad();
+    let weights: Vec<f32> = (0..21).map(|i| (i as f32 * 0.61).cos()).collect();
+    let w = Tensor::<2>::from_data(TensorData::new(weights, [7, 3]), &ad);
+
+    let x1 = x();
+    let out1 = mlp.forward(x1.clone());
+    let g1 = (out1.clone() * w.clone()).sum().backward();
+
+    let x2 = x();
+    let mut h = x2.clone();
+    for (i, layer) in mlp.layers.iter().enumerate() {
+        h = layer.forward(h);
+        if i + 1 < mlp.layers.len() {
+            h = pbrl_nn::tanh::tanh(h);
+        }
+    }
+    let g2 = (h.clone() * w).sum().backward();
+
+    let close = |a: &[f32], b: &[f32], what: &str| {
+        assert_eq!(a.len(), b.len());
+        for (i, (x, y)) in a.iter().zip(b).enumerate() {
+            assert!(
+                (x - y).abs() <= 1e-6 * (1.0 + y.abs()),
+                "{what}[{i}]: {x} vs {y}"
+            );
+        }
+    };
+    close(&vec2(out1), &vec2(h), "output");
+    close(
+        &vec2(x1.grad(&g1).unwrap()),
+        &vec2(x2.grad(&g2).unwrap()),
+        "input gradient",
+    );
+    close(
+        &all_grads(&mlp, &GradientsParams::from_grads(g1, &mlp)),
+        &all_grads(&mlp, &GradientsParams::from_grads(g2, &mlp)),
+        "parameter gradient",
+    );
+}

@@ -11,6 +11,7 @@ use burn::tensor::{Device, Int, Tensor, TensorData};
 use pbrl_envs::{Env, SyncVectorEnv};
 use pbrl_nn::floats;
 use pbrl_nn::host_adam::Optimizer;
+use pbrl_nn::seed::dot_constant;
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde::Serialize;
@@ -423,7 +424,6 @@ pub fn loss_gradients(
     if pbrl_nn::backend::is_host(&device) {
         let out = agent.actor.forward(obs.clone());
         let value = agent.critic.forward(obs);
-        let [m, k] = out.dims();
         let log_std = agent.log_std.as_ref().map(|p| floats(p.val()));
         let head = host_loss_head(
             spec,
@@ -434,14 +434,9 @@ pub fn loss_gradients(
             targets,
             cfg,
         );
-        let constant = |v: Vec<f32>, shape: Vec<usize>| {
-            Tensor::<2>::from_data(TensorData::new(v, shape), &device)
-        };
-        let mut surrogate = (out * constant(head.d_out, vec![m, k])).sum()
-            + (value * constant(head.d_value, vec![m, 1])).sum();
+        let mut surrogate = dot_constant(out, head.d_out) + dot_constant(value, head.d_value);
         if let Some(p) = &agent.log_std {
-            let d = Tensor::<1>::from_data(TensorData::new(head.d_log_std, [k]), &device);
-            surrogate = surrogate + (p.val() * d).sum();
+            surrogate = surrogate + dot_constant(p.val(), head.d_log_std);
         }
         let stats = StepStats {
             loss: head.loss,
