@@ -290,6 +290,9 @@ impl Ppo {
         let mut inds: Vec<usize> = (0..b).collect();
         let mut log = IterationLog::default();
         let mut clipfracs = Vec::new();
+        // The agent is held here and moved through the steps, so that after the first step no
+        // other copy shares its parameters and the optimiser updates them in place.
+        let mut agent = self.agent.clone();
         'epochs: for _ in 0..cfg.update_epochs {
             // Fisher–Yates, as np.random.shuffle.
             for i in (1..b).rev() {
@@ -318,16 +321,9 @@ impl Ppo {
                     returns: pick(returns),
                     old_values: pick(&r.values),
                 };
-                let (agent, step) = gradient_step(
-                    self.agent.clone(),
-                    &mut self.optim,
-                    mb_obs,
-                    &actions,
-                    &targets,
-                    &cfg,
-                    lr,
-                );
-                self.agent = agent;
+                let (next, step) =
+                    gradient_step(agent, &mut self.optim, mb_obs, &actions, &targets, &cfg, lr);
+                agent = next;
                 let (mut kl_old, mut kl, mut clipped) = (0.0, 0.0, 0usize);
                 for &lr_ in &step.logratio {
                     let ratio = (lr_ as f64).exp();
@@ -350,6 +346,7 @@ impl Ppo {
             }
         }
         log.clip_fraction = clipfracs.iter().sum::<f64>() / clipfracs.len().max(1) as f64;
+        self.agent = agent;
         self.host = HostAgent::from_agent(&self.agent, self.spec);
         log
     }
