@@ -6,6 +6,7 @@
 //! with its own backward step; [`dot_constant`] is one node whose backward step hands the
 //! constant back as the gradient.
 
+use crate::tanh::values;
 #[cfg(feature = "flex")]
 use burn::backend::Flex;
 #[cfg(feature = "ndarray")]
@@ -17,7 +18,7 @@ use burn::backend::autodiff::grads::Gradients;
 use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Backend, Dispatch, TensorMetadata, backend_extension};
-use burn::tensor::{Tensor, TensorData, read_sync};
+use burn::tensor::{Tensor, TensorData};
 
 /// `Σ x · d` as a one-element tensor, differentiable in `x` (`∂/∂x = d`), for a constant `d` of
 /// `x`'s size in row-major order. One operation on a CPU backend; a product and a sum on a GPU.
@@ -45,9 +46,7 @@ pub trait HostDot: Backend {
     /// `Σ x · d` (summed in float64), shape `[1]`.
     fn pbrl_dot_constant(x: FloatTensor<Self>, d: Vec<f32>) -> FloatTensor<Self> {
         let device = x.device();
-        let data = read_sync(Self::float_into_data(x))
-            .expect("a host tensor reads back")
-            .convert::<f32>();
+        let data = values::<Self>(x);
         let xs = data.as_slice::<f32>().expect("a float32 tensor");
         let dot: f64 = xs
             .iter()
@@ -82,9 +81,7 @@ impl<B: Backend + HostDot, C: CheckpointStrategy> HostDot for Autodiff<B, C> {
                 let grad = grads.consume::<B>(&ops.node);
                 let Some(node) = parent else { return };
                 let device = grad.device();
-                let s = read_sync(B::float_into_data(grad))
-                    .expect("a host tensor reads back")
-                    .convert::<f32>()
+                let s = values::<B>(grad)
                     .as_slice::<f32>()
                     .expect("a float32 tensor")[0];
                 let (mut d, shape) = ops.state;

@@ -152,8 +152,9 @@ impl<B: Backend + HostTanh, C: CheckpointStrategy> HostTanh for Autodiff<B, C> {
     }
 }
 
-/// A host tensor's data (without a copy when the tensor is the buffer's only holder).
-fn values<B: Backend>(t: FloatTensor<B>) -> TensorData {
+/// A host tensor's data as float32 (without a copy when the tensor is its buffer's only holder):
+/// how the custom operations of [`HostTanh`] and [`crate::seed::HostDot`] read their inputs.
+pub(crate) fn values<B: Backend>(t: FloatTensor<B>) -> TensorData {
     read_sync(B::float_into_data(t))
         .expect("a host tensor reads back")
         .convert::<f32>()

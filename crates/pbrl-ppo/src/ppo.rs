@@ -389,8 +389,9 @@ pub struct StepStats {
 /// `actions` holds the minibatch's actions row by row (an index as a float for discrete
 /// actions). On a CPU backend the loss and its gradient with respect to the networks' outputs
 /// come from [`host_loss_head`] and are back-propagated through the networks as the surrogate
-/// `Σ outputs · ∂L/∂outputs` (same gradient, a handful of tensor operations instead of the
-/// loss's thirty); on a GPU backend the loss is [`ppo_loss`] in tensor operations.
+/// `Σ outputs · ∂L/∂outputs` (same gradient; [`pbrl_nn::seed::dot_constant`], one operation per
+/// output instead of the loss's thirty); on a GPU backend the loss is [`ppo_loss`] in tensor
+/// operations.
 pub fn gradient_step(
     agent: Agent,
     optim: &mut Optimizer,
