@@ -1,5 +1,8 @@
 //! A multi-layer perceptron built from a serialisable config, the way Burn's examples build
 //! every model (`config.init(device)`), with CleanRL's orthogonal initialisation.
+// Upstream marks burn-ndarray deprecated; the design keeps it a selectable backend, and its
+// custom-operation impls here name it.
+#![cfg_attr(feature = "ndarray", allow(deprecated))]
 
 use crate::init;
 #[cfg(feature = "flex")]

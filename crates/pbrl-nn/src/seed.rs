@@ -5,6 +5,9 @@
 //! that is a constant tensor, a product and a sum per output, each a node of the autodiff graph
 //! with its own backward step; [`dot_constant`] is one node whose backward step hands the
 //! constant back as the gradient.
+// Upstream marks burn-ndarray deprecated; the design keeps it a selectable backend, and its
+// custom-operation impls here name it.
+#![cfg_attr(feature = "ndarray", allow(deprecated))]
 
 use crate::tanh::values;
 #[cfg(feature = "flex")]

@@ -12,6 +12,9 @@
 //! `t` for the backward pass, and computes in its input's buffer (and its backward pass in the
 //! incoming gradient's) when nothing else holds it.
 //! On a GPU backend tensors do not live in host memory and Burn's own tanh is used.
+// Upstream marks burn-ndarray deprecated; the design keeps it a selectable backend, and its
+// custom-operation impls here name it.
+#![cfg_attr(feature = "ndarray", allow(deprecated))]
 
 #[cfg(feature = "flex")]
 use burn::backend::Flex;
