@@ -31,5 +31,15 @@ pub fn floats<const D: usize>(t: burn::tensor::Tensor<D>) -> Vec<f32> {
         .try_into_vec::<f32>()
         .expect("a float tensor converts to f32")
 }
+/// A host backend tensor's data as float32, without a copy when the tensor is its buffer's only
+/// holder: how the custom operations ([`tanh::HostTanh`], [`seed::HostDot`]) read their inputs,
+/// as [`floats`] reads a `Tensor`.
+pub(crate) fn values<B: burn::backend::Backend>(
+    t: burn::backend::tensor::FloatTensor<B>,
+) -> burn::tensor::TensorData {
+    burn::tensor::read_sync(B::float_into_data(t))
+        .expect("a host tensor reads back")
+        .convert::<f32>()
+}
 pub use clip::clip_grad_norm;
 pub use mlp::{Activation, Mlp, MlpConfig};

@@ -9,7 +9,7 @@
 // custom-operation impls here name it.
 #![cfg_attr(feature = "ndarray", allow(deprecated))]
 
-use crate::tanh::values;
+use crate::values;
 #[cfg(feature = "flex")]
 use burn::backend::Flex;
 #[cfg(feature = "ndarray")]

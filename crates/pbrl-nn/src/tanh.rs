@@ -16,6 +16,7 @@
 // custom-operation impls here name it.
 #![cfg_attr(feature = "ndarray", allow(deprecated))]
 
+use crate::values;
 #[cfg(feature = "flex")]
 use burn::backend::Flex;
 #[cfg(feature = "ndarray")]
@@ -27,7 +28,7 @@ use burn::backend::autodiff::grads::Gradients;
 use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Backend, Dispatch, TensorMetadata, backend_extension};
-use burn::tensor::{Tensor, TensorData, read_sync};
+use burn::tensor::Tensor;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 static STOCK: AtomicBool = AtomicBool::new(false);
@@ -153,14 +154,6 @@ impl<B: Backend + HostTanh, C: CheckpointStrategy> HostTanh for Autodiff<B, C> {
             OpsKind::UnTracked(prep) => prep.finish(B::pbrl_tanh(x.into_primitive())),
         }
     }
-}
-
-/// A host tensor's data as float32 (without a copy when the tensor is its buffer's only holder):
-/// how the custom operations of [`HostTanh`] and [`crate::seed::HostDot`] read their inputs.
-pub(crate) fn values<B: Backend>(t: FloatTensor<B>) -> TensorData {
-    read_sync(B::float_into_data(t))
-        .expect("a host tensor reads back")
-        .convert::<f32>()
 }
 
 /// `f` applied to the tensor's values in place, as a tensor on the same device.
