@@ -7,7 +7,7 @@ use serde::Serialize;
 use std::fmt;
 
 /// Element type of a `Box` space, as Gymnasium reports it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum DType {
     Float32,

@@ -10,8 +10,9 @@ use crate::spaces::{Action, BoxSpace, DType, Space};
 use std::sync::{Arc, Mutex};
 
 /// `gymnasium.wrappers.utils.RunningMeanStd` fed one sample at a time (Chan et al.'s parallel
-/// update with a batch of one), in Gymnasium's operation order.
-#[derive(Debug, Clone, PartialEq)]
+/// update with a batch of one), in Gymnasium's operation order. Serialisable (the study saves
+/// a training environment's statistics between cells); JSON round-trips every f64 exactly.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RunningMeanStd {
     pub mean: Vec<f64>,
     pub var: Vec<f64>,

@@ -200,6 +200,7 @@ fn acting_split(device: &Device) {
             cfg.clone(),
             vec![cleanrl_env(t.id, t.continuous, 0.99)],
             0,
+            StdRng::seed_from_u64(0),
             device,
         )
         .unwrap();
@@ -229,7 +230,7 @@ fn learn(t: &Task, seed: u64, device: &Device) -> (f64, usize, f64) {
     let envs = (0..cfg.num_envs)
         .map(|_| cleanrl_env(t.id, t.continuous, cfg.gamma))
         .collect();
-    let mut ppo = Ppo::new(cfg.clone(), envs, seed, device).unwrap();
+    let mut ppo = Ppo::new(cfg.clone(), envs, seed, StdRng::seed_from_u64(seed), device).unwrap();
     let iterations = t.steps / cfg.batch_size();
     let mut episodes: Vec<(usize, f64)> = Vec::new();
     let start = Instant::now();

@@ -120,6 +120,16 @@ impl PpoConfig {
         }
     }
 
+    /// The learning rate of iteration `k` (1-based) of `total`: CleanRL's linear annealing
+    /// when `anneal_lr`, else `learning_rate` throughout.
+    pub fn learning_rate_at(&self, k: usize, total: usize) -> f64 {
+        if self.anneal_lr {
+            pbrl_nn::optim::annealed_lr(self.learning_rate, k, total)
+        } else {
+            self.learning_rate
+        }
+    }
+
     pub fn batch_size(&self) -> usize {
         self.num_envs * self.num_steps
     }

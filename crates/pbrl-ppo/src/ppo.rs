@@ -12,8 +12,8 @@ use pbrl_envs::{Env, SyncVectorEnv};
 use pbrl_nn::floats;
 use pbrl_nn::host_adam::Optimizer;
 use pbrl_nn::seed::dot_constant;
+use rand::RngExt;
 use rand::rngs::StdRng;
-use rand::{RngExt, SeedableRng};
 use serde::Serialize;
 use std::path::Path;
 use std::time::Instant;
@@ -75,13 +75,15 @@ impl std::fmt::Debug for Ppo {
 }
 
 impl Ppo {
-    /// A fresh agent for `envs` (one per `config.num_envs`), every random draw seeded from
-    /// `seed`; the environments are reset with `seed` (env i with `seed + i`). `device` is the
+    /// A fresh agent for `envs` (one per `config.num_envs`): its weights, actions and
+    /// minibatch shuffles are drawn from `rng`, the caller's stream for this agent; the
+    /// environments are reset with `reset_seed` (env i with `reset_seed + i`). `device` is the
     /// backend's device (an autodiff copy is made here).
     pub fn new(
         config: PpoConfig,
         envs: Vec<Box<dyn Env>>,
-        seed: u64,
+        reset_seed: u64,
+        mut rng: StdRng,
         device: &Device,
     ) -> Result<Self, ConfigError> {
         config.validate()?;
@@ -99,7 +101,6 @@ impl Ppo {
         let spec = ActionSpec::from_space(envs.single_action_space());
         let obs_dim = envs.single_observation_space().flat_dim();
         let device = device.clone().autodiff();
-        let mut rng = StdRng::seed_from_u64(seed);
         let agent = Agent::new(
             obs_dim,
             spec,
@@ -128,8 +129,23 @@ impl Ppo {
             device,
             global_step: 0,
         };
-        ppo.reset_envs(seed);
+        ppo.reset_envs(reset_seed);
         Ok(ppo)
+    }
+
+    /// Swaps training environments with `other`, each with its running state (the next
+    /// observation, done flags, episode sums): `other` continues exactly where this agent's
+    /// environments stood, and the reverse. The authors' study trains several agents of a seed
+    /// on one environment object this way (protocol §6.6).
+    pub fn exchange_envs(&mut self, other: &mut Ppo) {
+        assert!(
+            self.obs_dim == other.obs_dim && self.config.num_envs == other.config.num_envs,
+            "exchange_envs: agents of different tasks or num_envs"
+        );
+        std::mem::swap(&mut self.envs, &mut other.envs);
+        std::mem::swap(&mut self.next_obs, &mut other.next_obs);
+        std::mem::swap(&mut self.next_done, &mut other.next_done);
+        std::mem::swap(&mut self.ep_acc, &mut other.ep_acc);
     }
 
     /// Resets every training environment (env i with `seed + i`), as at the start of a run.

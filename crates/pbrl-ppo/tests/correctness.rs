@@ -405,7 +405,14 @@ fn same_seed_gives_identical_training_metrics() {
         ..PpoConfig::cleanrl_discrete()
     };
     let run = |seed| {
-        let mut ppo = Ppo::new(cfg.clone(), cartpole_envs(cfg.num_envs), seed, &d).unwrap();
+        let mut ppo = Ppo::new(
+            cfg.clone(),
+            cartpole_envs(cfg.num_envs),
+            seed,
+            StdRng::seed_from_u64(seed),
+            &d,
+        )
+        .unwrap();
         (0..3)
             .map(|_| {
                 let l = ppo.iteration(&mut RewardSource::Env, cfg.learning_rate);
@@ -441,7 +448,14 @@ fn a_learned_reward_is_what_ppo_trains_on_and_true_returns_are_still_recorded() 
         assert_eq!(obs.len(), actions.len() * 4);
         vec![0.0; actions.len()]
     };
-    let mut ppo = Ppo::new(cfg.clone(), cartpole_envs(cfg.num_envs), 0, &d).unwrap();
+    let mut ppo = Ppo::new(
+        cfg.clone(),
+        cartpole_envs(cfg.num_envs),
+        0,
+        StdRng::seed_from_u64(0),
+        &d,
+    )
+    .unwrap();
     let log = ppo.iteration(&mut RewardSource::Learned(&mut zero), cfg.learning_rate);
     assert_eq!((calls, seen_rows), (1, 256));
     // CartPole pays +1 per step: the recorded returns are the env's, not the zero reward's.
@@ -489,11 +503,18 @@ fn save_and_load_restore_the_agent() {
         num_steps: 32,
         ..PpoConfig::cleanrl_discrete()
     };
-    let mut a = Ppo::new(cfg.clone(), cartpole_envs(4), 0, &d).unwrap();
+    let mut a = Ppo::new(
+        cfg.clone(),
+        cartpole_envs(4),
+        0,
+        StdRng::seed_from_u64(0),
+        &d,
+    )
+    .unwrap();
     a.iteration(&mut RewardSource::Env, 1e-3);
     let path = std::env::temp_dir().join(format!("pbrl-agent-{}.bpk", std::process::id()));
     a.save(&path).unwrap();
-    let mut b = Ppo::new(cfg, cartpole_envs(4), 99, &d).unwrap();
+    let mut b = Ppo::new(cfg, cartpole_envs(4), 99, StdRng::seed_from_u64(99), &d).unwrap();
     let obs = [0.01f32, -0.02, 0.03, 0.04];
     assert_ne!(
         a.host_agent().actor_out(&obs),

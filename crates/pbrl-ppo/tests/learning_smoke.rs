@@ -19,7 +19,14 @@ fn cartpole_training_clearly_beats_random() {
     let (device, _) = pbrl_nn::select_device(None).unwrap();
     let cfg = PpoConfig::cleanrl_discrete();
     let iterations = 60; // 60 × 512 = 30,720 steps
-    let mut ppo = Ppo::new(cfg.clone(), envs(cfg.num_envs), 1, &device).unwrap();
+    let mut ppo = Ppo::new(
+        cfg.clone(),
+        envs(cfg.num_envs),
+        1,
+        StdRng::seed_from_u64(1),
+        &device,
+    )
+    .unwrap();
     let mut first = Vec::new();
     let mut last = Vec::new();
     for k in 1..=iterations {

@@ -62,7 +62,7 @@ fn main() {
                 obs_dim,
                 enc,
                 &device,
-                0,
+                StdRng::seed_from_u64(0),
             )
             .unwrap();
             let start = Instant::now();

@@ -156,7 +156,9 @@ impl TeacherConfig {
         };
         // Corruption: swap with probability ε. Swapping 0.5/0.5 or a first-preferred tie (two
         // equal entries in the authors' code) changes nothing.
-        let swap = self.flip_prob > 0.0 && rng.random::<f64>() < self.flip_prob;
+        // One draw per labelled pair whatever ε is, so that cells sharing a teacher stream
+        // (common random numbers) flip nested sets of pairs as ε grows.
+        let swap = rng.random::<f64>() < self.flip_prob;
         let immune = tie || true_label == 0.5;
         let label = if swap && !immune {
             1.0 - true_label

@@ -10,8 +10,8 @@ use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::activation::log_softmax;
 use burn::tensor::{Device, Tensor, TensorData};
 use pbrl_nn::floats;
+use rand::RngExt;
 use rand::rngs::StdRng;
-use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
 use std::sync::OnceLock;
 use thiserror::Error;
@@ -92,6 +92,13 @@ pub struct EpochStats {
     pub val_accuracy: f64,
     /// Against the true labels.
     pub val_accuracy_true: f64,
+    /// The authors' validation accuracy: the mean of per-batch accuracies over the validation
+    /// pairs in batches of `batch_size` (the last one the remainder), equal segment sums
+    /// counting as "A preferred" and a 0.5 label as "A" (torch's `argmax` on both), against
+    /// the delivered labels.
+    pub val_accuracy_batch_mean: f64,
+    /// The same against the true labels.
+    pub val_accuracy_batch_mean_true: f64,
 }
 
 /// What one training call measured.
@@ -103,6 +110,11 @@ pub struct TrainReport {
     pub best_val_accuracy: f64,
     /// Against the true labels, at the epoch of `best_val_accuracy`.
     pub val_accuracy_true: f64,
+    /// The paper's Fig. 8 number as the authors computed it: the best
+    /// [`EpochStats::val_accuracy_batch_mean`] over the epochs (the first epoch reaching it).
+    pub best_val_accuracy_batch_mean: f64,
+    /// [`EpochStats::val_accuracy_batch_mean_true`] at that epoch.
+    pub val_accuracy_batch_mean_true: f64,
     pub effective_flip_rate: f64,
     /// Correlations of r̂ with the true reward on the validation pairs' real transitions.
     pub pearson: f64,
@@ -146,18 +158,18 @@ struct Encoded {
 }
 
 impl RewardTrainer {
-    /// A fresh model on `device` (an autodiff copy is used), weights and splits from `seed`.
+    /// A fresh model on `device` (an autodiff copy is used); its weights, splits and shuffles
+    /// are drawn from `rng`, the caller's stream for this model.
     pub fn new(
         model_cfg: &crate::model::RewardModelConfig,
         config: TrainConfig,
         obs_dim: usize,
         encoding: ActionEncoding,
         device: &Device,
-        seed: u64,
+        mut rng: StdRng,
     ) -> Result<Self, TrainError> {
         config.validate()?;
         let device = device.clone().autodiff();
-        let mut rng = StdRng::seed_from_u64(seed);
         let model = RewardModel::new(model_cfg, obs_dim + encoding.width(), &device, &mut rng);
         let optim = pbrl_nn::optim::adam(config.adam_epsilon as f32).init();
         Ok(RewardTrainer {
@@ -281,13 +293,50 @@ impl RewardTrainer {
         (logp * y).sum_dim(1).mean().neg().reshape([1])
     }
 
-    /// Accuracy of the model's preferences on pairs `idx` against `labels` (0.5 labels are
-    /// not counted).
-    fn accuracy(&self, e: &Encoded, idx: &[usize], labels: &[f32]) -> f64 {
+    /// The current model's segment sums of pairs `idx`, `[A, B]` per pair (empty for none).
+    fn host_sums(&self, e: &Encoded, idx: &[usize]) -> Vec<f32> {
+        if idx.is_empty() {
+            return Vec::new();
+        }
+        floats(self.sums(&self.model.clone(), e, idx))
+    }
+
+    /// The authors' accuracy from segment sums `s` of pairs `idx`: per batch of `batch_size`
+    /// pairs, the share whose `argmax` of the sums (A on equal sums) matches the `argmax` of
+    /// the label (A for 1 and 0.5), then the mean of the batches' shares.
+    fn batch_mean_accuracy(s: &[f32], idx: &[usize], labels: &[f32], batch_size: usize) -> f64 {
         if idx.is_empty() {
             return f64::NAN;
         }
-        let s = floats(self.sums(&self.model.clone(), e, idx));
+        let shares: Vec<f64> = idx
+            .chunks(batch_size)
+            .enumerate()
+            .map(|(b, batch)| {
+                let right = batch
+                    .iter()
+                    .enumerate()
+                    .filter(|&(k, &i)| {
+                        let k = b * batch_size + k;
+                        (s[2 * k] >= s[2 * k + 1]) == (labels[i] >= 0.5)
+                    })
+                    .count();
+                right as f64 / batch.len() as f64
+            })
+            .collect();
+        shares.iter().sum::<f64>() / shares.len() as f64
+    }
+
+    /// Accuracy of the model's preferences on pairs `idx` against `labels` (0.5 labels are
+    /// not counted).
+    fn accuracy(&self, e: &Encoded, idx: &[usize], labels: &[f32]) -> f64 {
+        Self::pooled_accuracy(&self.host_sums(e, idx), idx, labels)
+    }
+
+    /// [`RewardTrainer::accuracy`] from segment sums `s` of pairs `idx`.
+    fn pooled_accuracy(s: &[f32], idx: &[usize], labels: &[f32]) -> f64 {
+        if idx.is_empty() {
+            return f64::NAN;
+        }
         let (mut right, mut counted) = (0, 0);
         for (k, &i) in idx.iter().enumerate() {
             let y = labels[i];
@@ -331,13 +380,33 @@ impl RewardTrainer {
                     .step(self.config.learning_rate, self.model.clone(), grads);
                 self.small_batch = OnceLock::new();
             }
+            let val = self.host_sums(&e, &val_idx);
+            let b = self.config.batch_size;
             epochs.push(EpochStats {
                 loss: loss_sum / batches as f64,
                 train_accuracy: self.accuracy(&e, &train_idx, &e.labels),
-                val_accuracy: self.accuracy(&e, &val_idx, &e.labels),
-                val_accuracy_true: self.accuracy(&e, &val_idx, &e.true_labels),
+                val_accuracy: Self::pooled_accuracy(&val, &val_idx, &e.labels),
+                val_accuracy_true: Self::pooled_accuracy(&val, &val_idx, &e.true_labels),
+                val_accuracy_batch_mean: Self::batch_mean_accuracy(&val, &val_idx, &e.labels, b),
+                val_accuracy_batch_mean_true: Self::batch_mean_accuracy(
+                    &val,
+                    &val_idx,
+                    &e.true_labels,
+                    b,
+                ),
             });
         }
+        // The authors keep the first epoch that beats the best so far (strictly).
+        let best_paper = epochs
+            .iter()
+            .enumerate()
+            .max_by(|a, b| {
+                a.1.val_accuracy_batch_mean
+                    .total_cmp(&b.1.val_accuracy_batch_mean)
+                    .then(b.0.cmp(&a.0))
+            })
+            .map(|(i, _)| i)
+            .unwrap_or(0);
         let best = epochs
             .iter()
             .enumerate()
@@ -371,6 +440,8 @@ impl RewardTrainer {
         Ok(TrainReport {
             best_val_accuracy: epochs[best].val_accuracy,
             val_accuracy_true: epochs[best].val_accuracy_true,
+            best_val_accuracy_batch_mean: epochs[best_paper].val_accuracy_batch_mean,
+            val_accuracy_batch_mean_true: epochs[best_paper].val_accuracy_batch_mean_true,
             epochs,
             effective_flip_rate: effective_flip_rate(pairs),
             pearson: pearson(&pred, &truth),

@@ -203,7 +203,7 @@ fn bad_configuration_names_the_field() {
         2,
         ActionEncoding::Values { dim: 1 },
         &d,
-        0,
+        StdRng::seed_from_u64(0),
     )
     .unwrap();
     assert_eq!(tr.train(&[]).unwrap_err(), TrainError::EmptyDataset);
@@ -238,7 +238,7 @@ fn tiny_trainer(mask: bool, seed: u64) -> RewardTrainer {
         2,
         ActionEncoding::OneHot { n: 3 },
         &device(),
-        seed,
+        StdRng::seed_from_u64(seed),
     )
     .unwrap()
 }
@@ -462,8 +462,15 @@ fn learns_a_linear_reward_from_clean_labels() {
         learning_rate: 1e-3,
         ..TrainConfig::paper(1e-3)
     };
-    let mut tr =
-        RewardTrainer::new(&cfg, tc, 2, ActionEncoding::Values { dim: 1 }, &device(), 0).unwrap();
+    let mut tr = RewardTrainer::new(
+        &cfg,
+        tc,
+        2,
+        ActionEncoding::Values { dim: 1 },
+        &device(),
+        StdRng::seed_from_u64(0),
+    )
+    .unwrap();
     let report = tr.train(&pairs).unwrap();
     assert_eq!((report.train_pairs, report.val_pairs), (480, 120));
     assert!(

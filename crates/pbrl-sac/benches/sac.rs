@@ -40,7 +40,14 @@ const TASKS: &[Task] = &[
 const EVAL_EVERY: usize = 5_000;
 
 fn learn(t: &Task, steps: usize, seed: u64, device: &burn::tensor::Device) -> (f64, f64, f64, f64) {
-    let mut sac = Sac::new(SacConfig::cleanrl(), make(t.id).unwrap(), seed, device).unwrap();
+    let mut sac = Sac::new(
+        SacConfig::cleanrl(),
+        make(t.id).unwrap(),
+        seed,
+        <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(seed),
+        device,
+    )
+    .unwrap();
     let mut curve = Vec::new();
     let mut eval_secs = 0.0;
     let start = Instant::now();

@@ -11,7 +11,14 @@ fn main() {
         learning_starts: 200,
         ..SacConfig::paper()
     };
-    let mut sac = Sac::new(cfg, make("InvertedPendulum-v4").unwrap(), 0, &device).unwrap();
+    let mut sac = Sac::new(
+        cfg,
+        make("InvertedPendulum-v4").unwrap(),
+        0,
+        <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(0),
+        &device,
+    )
+    .unwrap();
     for _ in 0..201 {
         sac.step(&mut RewardSource::Env);
     }

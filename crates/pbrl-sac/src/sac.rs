@@ -9,7 +9,6 @@ use burn::tensor::{Device, Tensor, TensorData};
 use pbrl_envs::{Action, Env, EpisodeBatch, Space};
 use pbrl_nn::floats;
 use pbrl_ppo::{EvalStats, RewardSource};
-use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
@@ -138,12 +137,14 @@ fn scalar(t: Tensor<1>) -> f64 {
 }
 
 impl Sac {
-    /// A fresh learner on `env` (a continuous-action task), every draw seeded from `seed`;
-    /// the environment is reset with `seed`. `device` is the backend's device.
+    /// A fresh learner on `env` (a continuous-action task): its weights, actions and replay
+    /// samples are drawn from `rng`, the caller's stream for this agent; the environment is
+    /// reset with `reset_seed`. `device` is the backend's device.
     pub fn new(
         config: SacConfig,
         mut env: Box<dyn Env>,
-        seed: u64,
+        reset_seed: u64,
+        mut rng: StdRng,
         device: &Device,
     ) -> Result<Self, SacConfigError> {
         config.validate()?;
@@ -159,7 +160,6 @@ impl Sac {
         let obs_dim = env.observation_space().flat_dim();
         let act_dim = low.len();
         let device = device.clone().autodiff();
-        let mut rng = StdRng::seed_from_u64(seed);
         let h = &config.hidden;
         let actor = Actor::new(
             obs_dim,
@@ -178,7 +178,7 @@ impl Sac {
         let eps = config.adam_epsilon as f32;
         let actor_optim = pbrl_nn::optim::adam(eps).init();
         let q_optim = pbrl_nn::optim::adam(eps).init();
-        let (obs, _) = env.reset(Some(seed));
+        let (obs, _) = env.reset(Some(reset_seed));
         let (log_alpha, alpha) = if config.autotune {
             (0.0, 1.0)
         } else {

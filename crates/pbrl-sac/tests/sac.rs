@@ -168,7 +168,7 @@ fn weights(sac: &Sac) -> (Vec<f32>, Vec<f32>) {
 
 fn run(seed: u64, steps: usize) -> (Vec<String>, f64) {
     let env = make("InvertedPendulum-v4").unwrap();
-    let mut sac = Sac::new(tiny(), env, seed, &device()).unwrap();
+    let mut sac = Sac::new(tiny(), env, seed, StdRng::seed_from_u64(seed), &device()).unwrap();
     let before = weights(&sac);
     let mut logs = Vec::new();
     for _ in 0..steps {
@@ -199,7 +199,7 @@ fn same_seed_same_metrics_and_learning_changes_alpha() {
 #[test]
 fn learned_rewards_reach_the_buffer_and_bad_configs_are_refused() {
     let env = make("InvertedPendulum-v4").unwrap();
-    let mut sac = Sac::new(tiny(), env, 0, &device()).unwrap();
+    let mut sac = Sac::new(tiny(), env, 0, StdRng::seed_from_u64(0), &device()).unwrap();
     let mut calls = 0;
     let mut r = |obs: &[f32], acts: &[pbrl_envs::Action]| {
         calls += 1;
@@ -217,12 +217,20 @@ fn learned_rewards_reach_the_buffer_and_bad_configs_are_refused() {
         tau: 0.0,
         ..SacConfig::paper()
     };
-    let e = Sac::new(bad, make("InvertedPendulum-v4").unwrap(), 0, &device()).unwrap_err();
+    let e = Sac::new(
+        bad,
+        make("InvertedPendulum-v4").unwrap(),
+        0,
+        StdRng::seed_from_u64(0),
+        &device(),
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("tau"), "{e}");
     let e = Sac::new(
         SacConfig::paper(),
         make("CartPole-v1").unwrap(),
         0,
+        StdRng::seed_from_u64(0),
         &device(),
     )
     .unwrap_err();

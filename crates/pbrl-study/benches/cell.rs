@@ -1,7 +1,10 @@
 //! `cargo xtask bench cell [--task ID] [--epsilon E] [--no-baseline] [--backend NAME]`: the wall time of one full
-//! paper cell (Algorithm 1 with the paper's numbers, seed 0), to project the study's cost.
+//! paper cell (Algorithm 1 with the paper's numbers, seed 0), to project the study's cost. An
+//! ε > 0 cell runs as the first of its seed group (fresh training environment): the cost is
+//! the same, the numbers are not those of a study's cell.
 
-use pbrl_study::algorithm1::{Quirks, TaskConfig, run_cell};
+use pbrl_study::algorithm1::{TaskConfig, run_cell};
+use pbrl_study::config::{CellSpec, Protocol};
 use std::time::Instant;
 
 /// mimalloc, as `pbrl` itself uses (see the workspace's Cargo.toml).
@@ -26,20 +29,16 @@ fn main() {
     let (device, info) = pbrl_nn::backend::bench_device(&args).unwrap_or_else(|e| panic!("{e}"));
     let start = Instant::now();
     let mut last = String::new();
-    let result = run_cell(
-        &task,
-        0,
-        epsilon,
-        &Quirks::paper(),
+    let spec = CellSpec {
         baseline,
-        &device,
-        &mut |p| {
-            if p.split(':').next() != last.split(':').next() {
-                eprintln!("[{:>6.0} s] {p}", start.elapsed().as_secs_f64());
-            }
-            last = p.to_string();
-        },
-    )
+        ..CellSpec::new(task, 0, epsilon, Protocol::Paper)
+    };
+    let result = run_cell(&spec, None, &device, &mut |p| {
+        if p.split(':').next() != last.split(':').next() {
+            eprintln!("[{:>6.0} s] {p}", start.elapsed().as_secs_f64());
+        }
+        last = p.to_string();
+    })
     .unwrap();
     let secs = start.elapsed().as_secs_f64();
     let final_eval = |agent: &str| {

@@ -3,13 +3,22 @@
 //! model → 48 PPO iterations on r̂, evaluated after each), plus, when asked (the ε = 0 cell),
 //! the task-reward PPO baseline.
 //!
-//! Quirks 1–4 of protocol.md §6 are switches ([`Quirks`]); quirk 5 (accuracy against the
-//! corrupted labels only) is not a run switch: every cell records the accuracy against both the
-//! delivered and the true labels, and the correlation of r̂ with the true reward.
+//! Quirks 1–4 and 6 of the protocol (docs/protocol.md §6) are switches ([`Quirks`]); quirk 5
+//! (accuracy against the corrupted labels only) is not a run switch: every cell records the
+//! accuracy against both the delivered and the true labels, and the correlation of r̂ with the
+//! true reward.
+//!
+//! Under quirk 6 (`shared_training_env`) the cells of a (task, seed) form a *seed group*: one
+//! training environment, with its observation statistics, is handed from cell to cell in the
+//! study's ε order (the carried state, [`Carry`], is saved with each cell so a group resumes
+//! at any cell), and in the ε = 0 cell the baseline trains on it first in every outer
+//! iteration, continuing where the previous agent left it.
 
+use crate::config::CellSpec;
+use crate::streams::{Agent, CellStreams, Purpose};
 use pbrl_envs::wrappers::{
     ClipAction, ClipObservation, ClipReward, NormalizeObservation, RecordEpisodeStatistics,
-    SharedRms,
+    RunningMeanStd, SharedRms,
 };
 use pbrl_envs::{Action, Env, make};
 use pbrl_ppo::{EvalStats, IterationLog, Ppo, PpoConfig, RewardSource, evaluate};
@@ -18,12 +27,12 @@ use pbrl_reward::{
     OutputScale, RewardModelConfig, RewardTrainer, TeacherConfig, TieRule, TrainConfig,
     TrainReport, collect_pair,
 };
+use rand::RngExt;
 use rand::rngs::StdRng;
-use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
-/// The switches of protocol.md §6 that this module implements.
+/// The switches of the protocol's §6 that this module implements.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Quirks {
@@ -37,6 +46,10 @@ pub struct Quirks {
     pub shared_normalizer: bool,
     /// §6.4: every evaluation episode starts from `reset(run seed)` (paper: `true`).
     pub eval_same_start: bool,
+    /// §6.6: one training environment per (task, seed), its observation statistics included,
+    /// used in turn by the baseline and the PbRL agents of every ε (paper: `true`); `false`
+    /// gives every agent an environment of its own.
+    pub shared_training_env: bool,
 }
 
 impl Quirks {
@@ -46,6 +59,7 @@ impl Quirks {
             mask_padding: false,
             shared_normalizer: false,
             eval_same_start: true,
+            shared_training_env: true,
         }
     }
 
@@ -55,6 +69,7 @@ impl Quirks {
             mask_padding: true,
             shared_normalizer: true,
             eval_same_start: false,
+            shared_training_env: false,
         }
     }
 }
@@ -215,30 +230,66 @@ pub struct CellResult {
     pub outer: Vec<OuterRow>,
     pub pbrl_times: PhaseTimes,
     pub baseline_times: Option<PhaseTimes>,
+    /// For the next cell of the seed group (§6.6 only).
+    pub carry: Option<Carry>,
 }
 
-/// Independent streams derived from the cell's seed, one per use, so that adding draws to one
-/// use never shifts another.
-pub(crate) fn stream(seed: u64, purpose: u64) -> StdRng {
-    StdRng::seed_from_u64(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ purpose)
+/// The teacher settings of a study's `[teacher]` table (B-Pref's parameters; the paper's
+/// teacher is [`TeacherSpec::paper`]). ε comes from the grid and the tie rule from quirk §6.1.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TeacherSpec {
+    /// Rationality β of a stochastic (Bradley–Terry) teacher; absent: deterministic.
+    pub beta: Option<f64>,
+    /// Myopic discount γ (1: not myopic).
+    pub gamma: f64,
+    /// Skip a query when both returns are below this.
+    pub skip_threshold: Option<f64>,
+    /// Label 0.5/0.5 when the returns differ by less than this.
+    pub equal_threshold: Option<f64>,
 }
 
-/// The teacher of a cell (the paper's, with ε and the tie rule) and its reward training
-/// (the task's, with the padding switch).
+impl TeacherSpec {
+    /// The paper's teacher: deterministic, not myopic, never skips, no "equal" band.
+    pub fn paper() -> Self {
+        TeacherSpec {
+            beta: None,
+            gamma: 1.0,
+            skip_threshold: None,
+            equal_threshold: None,
+        }
+    }
+
+    /// The teacher of a cell with corruption `epsilon` and tie rule `ties`.
+    pub fn config(&self, epsilon: f64, ties: TieRule) -> TeacherConfig {
+        TeacherConfig {
+            beta: self.beta,
+            gamma: self.gamma,
+            skip_threshold: self.skip_threshold,
+            equal_threshold: self.equal_threshold,
+            flip_prob: epsilon,
+            ties,
+        }
+    }
+}
+
+impl Default for TeacherSpec {
+    fn default() -> Self {
+        Self::paper()
+    }
+}
+
+/// The teacher of a cell and its reward training (the task's, with the padding length and
+/// the padding switch of §6.2).
 pub(crate) fn teacher_and_training(
-    task: &TaskConfig,
-    epsilon: f64,
-    quirks: &Quirks,
+    spec: &CellSpec,
 ) -> anyhow::Result<(TeacherConfig, TrainConfig)> {
-    let teacher = TeacherConfig {
-        ties: quirks.ties,
-        ..TeacherConfig::paper(epsilon)
-    };
+    let teacher = spec.teacher.config(spec.epsilon, spec.quirks.ties);
     teacher.validate()?;
     let train = TrainConfig {
-        mask_padding: quirks.mask_padding,
-        segment_len: task.segment_len,
-        ..task.reward_train.clone()
+        mask_padding: spec.quirks.mask_padding,
+        segment_len: spec.task.segment_len,
+        ..spec.task.reward_train.clone()
     };
     Ok((teacher, train))
 }
@@ -247,6 +298,15 @@ pub(crate) fn teacher_and_training(
 pub(crate) struct PairRngs {
     pub pairs: StdRng,
     pub teacher: StdRng,
+}
+
+impl PairRngs {
+    pub(crate) fn of(streams: &CellStreams) -> Self {
+        PairRngs {
+            pairs: streams.rng(Agent::Pbrl, Purpose::PairSeeds),
+            teacher: streams.rng(Agent::Pbrl, Purpose::Teacher),
+        }
+    }
 }
 
 /// Steps 1–4 of Algorithm 1 for outer iteration `d`: `task.pairs` pairs from fresh
@@ -300,15 +360,79 @@ pub(crate) fn preference_round(
     })
 }
 
-/// One agent's observation statistics under the clean §6.3 (`None` under the paper's).
-fn agent_rms(task: &TaskConfig, quirks: &Quirks) -> Option<SharedRms> {
-    (quirks.shared_normalizer && task.reward_clip.is_some()).then(|| {
+/// What a cell hands to the next cell of its seed group under §6.6: the observation
+/// statistics of the training environments (one per environment, or one shared by all under
+/// the clean §6.3; empty on tasks without a normaliser). Every ε pass starts with
+/// `reset(seed)`, which restores everything else an environment holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Carry {
+    pub observation_rms: Vec<RunningMeanStd>,
+}
+
+/// The observation statistics behind one set of training environments: none on tasks
+/// without a normaliser; else one per environment (paper §6.3), or one for all of them that
+/// pair collection and evaluation use too (clean §6.3).
+#[derive(Debug, Clone)]
+struct Normalisers {
+    handles: Vec<SharedRms>,
+    shared: bool,
+}
+
+impl Normalisers {
+    fn new(task: &TaskConfig, quirks: &Quirks, carry: Option<&Carry>) -> anyhow::Result<Self> {
+        let shared = quirks.shared_normalizer;
+        let count = match (task.reward_clip.is_some(), shared) {
+            (false, _) => 0,
+            (true, true) => 1,
+            (true, false) => task.ppo.num_envs,
+        };
         let dim = make(&task.env_id)
             .expect("task ids are checked when the config is loaded")
             .observation_space()
             .flat_dim();
-        NormalizeObservation::<Box<dyn Env>>::new_shared_rms(dim)
-    })
+        let handles: Vec<SharedRms> = (0..count)
+            .map(|_| NormalizeObservation::<Box<dyn Env>>::new_shared_rms(dim))
+            .collect();
+        if let Some(c) = carry {
+            anyhow::ensure!(
+                c.observation_rms.len() == count
+                    && c.observation_rms.iter().all(|r| r.mean.len() == dim),
+                "the carried state holds {} observation statistics; this cell needs {count} of \
+                 dimension {dim}",
+                c.observation_rms.len()
+            );
+            for (h, r) in handles.iter().zip(&c.observation_rms) {
+                *h.lock().expect("normaliser lock") = r.clone();
+            }
+        }
+        Ok(Normalisers { handles, shared })
+    }
+
+    /// The training environments, one per `num_envs`.
+    fn train_envs(&self, task: &TaskConfig) -> Vec<Box<dyn Env>> {
+        (0..task.ppo.num_envs)
+            .map(|i| {
+                let h = self.handles.get(if self.shared { 0 } else { i });
+                task.make_env(h.map(|r| (r, true)))
+            })
+            .collect()
+    }
+
+    /// The statistics pair collection and evaluation use (clean §6.3); `None`: a fresh
+    /// normaliser per environment (paper).
+    fn agent_rms(&self) -> Option<&SharedRms> {
+        self.handles.first().filter(|_| self.shared)
+    }
+
+    fn carry(&self) -> Carry {
+        Carry {
+            observation_rms: self
+                .handles
+                .iter()
+                .map(|h| h.lock().expect("normaliser lock").clone())
+                .collect(),
+        }
+    }
 }
 
 fn eval_agent(
@@ -337,25 +461,77 @@ fn eval_agent(
     (stats, t.elapsed().as_secs_f64())
 }
 
-/// Runs one cell. `progress` hears a short phase description as the cell advances.
+/// One agent of a cell while it trains: its learner, the statistics it evaluates with, and
+/// its evaluation stream.
+struct Trainee {
+    name: &'static str,
+    ppo: Ppo,
+    rms: Option<SharedRms>,
+    eval_rng: StdRng,
+    times: PhaseTimes,
+}
+
+impl Trainee {
+    /// PPO iterations `first..first + n` (global, 1-based) on `reward`, each evaluated.
+    #[allow(clippy::too_many_arguments)]
+    fn train(
+        &mut self,
+        spec: &CellSpec,
+        d: usize,
+        first: usize,
+        reward: &mut RewardSource<'_>,
+        rows: &mut Vec<PpoRow>,
+        progress: &mut dyn FnMut(&str),
+    ) {
+        let task = &spec.task;
+        let total = task.outer_iterations * task.ppo_iterations;
+        for k in first..first + task.ppo_iterations {
+            progress(&format!(
+                "outer {}/{}: {} PPO iteration {k}/{total}",
+                d + 1,
+                task.outer_iterations,
+                self.name
+            ));
+            let lr = task.ppo.learning_rate_at(k, total);
+            let log = self.ppo.iteration(reward, lr);
+            let (eval, eval_secs) = eval_agent(
+                task,
+                &self.ppo,
+                self.rms.as_ref(),
+                spec.seed,
+                &spec.quirks,
+                &mut self.eval_rng,
+            );
+            let row = PpoRow {
+                agent: self.name,
+                outer: d,
+                iteration: k,
+                steps: log.global_step,
+                eval,
+                log,
+                eval_secs,
+            };
+            self.times.add_iteration(&row);
+            rows.push(row);
+        }
+    }
+}
+
+/// Runs one cell. `carry` is what the previous cell of its seed group left (§6.6; `None` for
+/// the first cell of a group, or without §6.6). `progress` hears a short phase description as
+/// the cell advances.
 pub fn run_cell(
-    task: &TaskConfig,
-    seed: u64,
-    epsilon: f64,
-    quirks: &Quirks,
-    with_baseline: bool,
+    spec: &CellSpec,
+    carry: Option<&Carry>,
     device: &burn::tensor::Device,
     progress: &mut dyn FnMut(&str),
 ) -> anyhow::Result<CellResult> {
-    let (teacher, train_cfg) = teacher_and_training(task, epsilon, quirks)?;
-    let mut rngs = PairRngs {
-        pairs: stream(seed, 1),
-        teacher: stream(seed, 2),
-    };
-    let (mut act_rng, mut eval_rng) = (stream(seed, 3), stream(seed, 4));
-    let rms = agent_rms(task, quirks);
-    let train_env = task.make_env(rms.as_ref().map(|r| (r, true)));
-    let mut ppo = Ppo::new(task.ppo.clone(), vec![train_env], seed, device)?;
+    let (task, seed, quirks) = (&spec.task, spec.seed, &spec.quirks);
+    let (teacher, train_cfg) = teacher_and_training(spec)?;
+    let streams = spec.streams();
+    let mut rngs = PairRngs::of(&streams);
+    let mut act_rng = streams.rng(Agent::Pbrl, Purpose::PairActions);
+    let norms = Normalisers::new(task, quirks, carry)?;
     let probe = task.make_env(None);
     let obs_dim = probe.observation_space().flat_dim();
     let space = probe.action_space().clone();
@@ -365,21 +541,49 @@ pub fn run_cell(
         obs_dim,
         ActionEncoding::from_space(&space),
         device,
-        seed,
+        streams.rng(Agent::Pbrl, Purpose::RewardModel),
     )?;
-    let total = task.outer_iterations * task.ppo_iterations;
-    let mut result = CellResult {
-        ppo: Vec::new(),
-        outer: Vec::new(),
-        pbrl_times: PhaseTimes::default(),
-        baseline_times: None,
+    let new_ppo = |envs, agent| {
+        Ppo::new(
+            task.ppo.clone(),
+            envs,
+            seed,
+            streams.rng(agent, Purpose::Learner),
+            device,
+        )
     };
-    let d_total = task.outer_iterations;
-    for d in 0..d_total {
+    let mut pbrl = Trainee {
+        name: "pbrl",
+        ppo: new_ppo(norms.train_envs(task), Agent::Pbrl)?,
+        rms: norms.agent_rms().cloned(),
+        eval_rng: streams.rng(Agent::Pbrl, Purpose::Evaluation),
+        times: PhaseTimes::default(),
+    };
+    // The baseline's own environments; under §6.6 it trains on the PbRL agent's instead and
+    // these stand by, untouched after their reset.
+    let base_norms = Normalisers::new(task, quirks, None)?;
+    let mut baseline = if spec.baseline {
+        Some(Trainee {
+            name: "baseline",
+            ppo: new_ppo(base_norms.train_envs(task), Agent::Baseline)?,
+            rms: if quirks.shared_training_env {
+                norms.agent_rms().cloned()
+            } else {
+                base_norms.agent_rms().cloned()
+            },
+            eval_rng: streams.rng(Agent::Baseline, Purpose::Evaluation),
+            times: PhaseTimes::default(),
+        })
+    } else {
+        None
+    };
+    let mut ppo_rows = Vec::new();
+    let mut outer_rows = Vec::new();
+    for d in 0..task.outer_iterations {
         // A fresh environment for every pair; its normaliser is fresh too (paper §6.3) or
         // the agent's (clean).
-        let make_env = || task.make_env(rms.as_ref().map(|r| (r, true)));
-        let host = ppo.host_agent().clone();
+        let make_env = || task.make_env(norms.agent_rms().map(|r| (r, true)));
+        let host = pbrl.ppo.host_agent().clone();
         let mut policy = |obs: &[f64]| -> Action {
             if d == 0 {
                 space.sample(&mut act_rng)
@@ -396,68 +600,47 @@ pub fn run_cell(
             &mut rngs,
             &make_env,
             &mut policy,
-            &mut result.pbrl_times,
+            &mut pbrl.times,
             progress,
         )?;
-        result.outer.push(row);
-        // The PbRL agent's training env is reset with the run seed every outer iteration.
-        ppo.reset_envs(seed);
-        for i in 0..task.ppo_iterations {
-            let k = d * task.ppo_iterations + i + 1;
-            progress(&format!(
-                "outer {}/{d_total}: PPO iteration {k}/{total}",
-                d + 1
-            ));
-            let lr = pbrl_nn::optim::annealed_lr(task.ppo.learning_rate, k, total);
-            let mut reward = |obs: &[f32], actions: &[Action]| trainer.reward(obs, actions);
-            let log = ppo.iteration(&mut RewardSource::Learned(&mut reward), lr);
-            let (eval, eval_secs) =
-                eval_agent(task, &ppo, rms.as_ref(), seed, quirks, &mut eval_rng);
-            let row = PpoRow {
-                agent: "pbrl",
-                outer: d,
-                iteration: k,
-                steps: log.global_step,
-                eval,
-                log,
-                eval_secs,
-            };
-            result.pbrl_times.add_iteration(&row);
-            result.ppo.push(row);
-        }
-    }
-    if with_baseline {
-        // The task-reward baseline: same hyper-parameters, its env reset once at the start.
-        let base_rms = agent_rms(task, quirks);
-        let env = task.make_env(base_rms.as_ref().map(|r| (r, true)));
-        let mut base = Ppo::new(task.ppo.clone(), vec![env], seed, device)?;
-        let mut base_eval_rng = stream(seed, 5);
-        let mut times = PhaseTimes::default();
-        for k in 1..=total {
-            progress(&format!("baseline: PPO iteration {k}/{total}"));
-            let lr = pbrl_nn::optim::annealed_lr(task.ppo.learning_rate, k, total);
-            let log = base.iteration(&mut RewardSource::Env, lr);
-            let (eval, eval_secs) = eval_agent(
-                task,
-                &base,
-                base_rms.as_ref(),
-                seed,
-                quirks,
-                &mut base_eval_rng,
+        outer_rows.push(row);
+        let first = d * task.ppo_iterations + 1;
+        if let Some(base) = &mut baseline {
+            // The task-reward baseline trains first. Under §6.6 it continues on the shared
+            // environment exactly where the previous agent left it (no reset); otherwise on
+            // its own environment, reset once when it was made.
+            if quirks.shared_training_env {
+                base.ppo.exchange_envs(&mut pbrl.ppo);
+            }
+            base.train(
+                spec,
+                d,
+                first,
+                &mut RewardSource::Env,
+                &mut ppo_rows,
+                progress,
             );
-            let row = PpoRow {
-                agent: "baseline",
-                outer: (k - 1) / task.ppo_iterations,
-                iteration: k,
-                steps: log.global_step,
-                eval,
-                log,
-                eval_secs,
-            };
-            times.add_iteration(&row);
-            result.ppo.push(row);
+            if quirks.shared_training_env {
+                base.ppo.exchange_envs(&mut pbrl.ppo);
+            }
         }
-        result.baseline_times = Some(times);
+        // The PbRL agent's training env is reset with the run seed every outer iteration.
+        pbrl.ppo.reset_envs(seed);
+        let mut reward = |obs: &[f32], actions: &[Action]| trainer.reward(obs, actions);
+        pbrl.train(
+            spec,
+            d,
+            first,
+            &mut RewardSource::Learned(&mut reward),
+            &mut ppo_rows,
+            progress,
+        );
     }
-    Ok(result)
+    Ok(CellResult {
+        ppo: ppo_rows,
+        outer: outer_rows,
+        pbrl_times: pbrl.times,
+        baseline_times: baseline.map(|b| b.times),
+        carry: quirks.shared_training_env.then(|| norms.carry()),
+    })
 }

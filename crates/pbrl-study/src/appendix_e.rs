@@ -11,9 +11,10 @@
 //! wrappers (§4).
 
 use crate::algorithm1::{
-    OuterRow, PairRngs, PhaseTimes, Quirks, TaskConfig, preference_round, stream,
-    teacher_and_training,
+    OuterRow, PairRngs, PhaseTimes, TaskConfig, preference_round, teacher_and_training,
 };
+use crate::config::CellSpec;
+use crate::streams::{Agent, Purpose};
 use anyhow::Result;
 use pbrl_envs::{Action, Env, make};
 use pbrl_ppo::{EvalStats, RewardSource};
@@ -157,29 +158,30 @@ fn train(
     times.ppo_update += t.elapsed().as_secs_f64();
 }
 
-/// Runs one appendix-E cell. `task` supplies the pairs, segment length, reward model (its
-/// output is used raw) and reward training; `cell` the SAC side.
-#[allow(clippy::too_many_arguments)]
+/// Runs one appendix-E cell. `spec.task` supplies the pairs, segment length, reward model (its
+/// output is used raw) and reward training; `cell` (its `spec.sac`) the SAC side.
 pub fn run_sac_cell(
-    task: &TaskConfig,
+    spec: &CellSpec,
     cell: &SacCell,
-    seed: u64,
-    epsilon: f64,
-    quirks: &Quirks,
-    with_baseline: bool,
     device: &burn::tensor::Device,
     progress: &mut dyn FnMut(&str),
 ) -> Result<SacCellResult> {
     cell.validate()?;
-    let (teacher, train_cfg) = teacher_and_training(task, epsilon, quirks)?;
+    let (task, seed) = (&spec.task, spec.seed);
+    let (teacher, train_cfg) = teacher_and_training(spec)?;
     let mut model_cfg = task.reward_model.clone();
     model_cfg.scale = OutputScale::Raw;
-    let mut rngs = PairRngs {
-        pairs: stream(seed, 11),
-        teacher: stream(seed, 12),
-    };
-    let (mut act_rng, mut eval_rng) = (stream(seed, 13), stream(seed, 14));
-    let mut agent = Sac::new(cell.config.clone(), plain_env(task), seed, device)?;
+    let streams = spec.streams();
+    let mut rngs = PairRngs::of(&streams);
+    let mut act_rng = streams.rng(Agent::Pbrl, Purpose::PairActions);
+    let mut eval_rng = streams.rng(Agent::Pbrl, Purpose::Evaluation);
+    let mut agent = Sac::new(
+        cell.config.clone(),
+        plain_env(task),
+        seed,
+        streams.rng(Agent::Pbrl, Purpose::Learner),
+        device,
+    )?;
     let probe = plain_env(task);
     let space = probe.action_space().clone();
     let mut trainer = RewardTrainer::new(
@@ -188,7 +190,7 @@ pub fn run_sac_cell(
         probe.observation_space().flat_dim(),
         ActionEncoding::from_space(&space),
         device,
-        seed,
+        streams.rng(Agent::Pbrl, Purpose::RewardModel),
     )?;
     let mut result = SacCellResult {
         rows: Vec::new(),
@@ -239,9 +241,15 @@ pub fn run_sac_cell(
             &label,
         );
     }
-    if with_baseline {
-        let mut base = Sac::new(cell.config.clone(), plain_env(task), seed, device)?;
-        let mut base_eval_rng = stream(seed, 15);
+    if spec.baseline {
+        let mut base = Sac::new(
+            cell.config.clone(),
+            plain_env(task),
+            seed,
+            streams.rng(Agent::Baseline, Purpose::Learner),
+            device,
+        )?;
+        let mut base_eval_rng = streams.rng(Agent::Baseline, Purpose::Evaluation);
         let mut times = PhaseTimes::default();
         train(
             &mut base,

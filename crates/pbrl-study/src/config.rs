@@ -6,8 +6,9 @@
 //! Unknown keys and wrong types are errors naming the file, the key and the expected type
 //! (serde's `deny_unknown_fields` and the `toml` crate's spans).
 
-use crate::algorithm1::{Quirks, TaskConfig};
+use crate::algorithm1::{Quirks, TaskConfig, TeacherSpec};
 use crate::appendix_e::SacCell;
+use crate::streams::{CellStreams, Draws};
 use anyhow::{Context, Result, bail};
 use pbrl_reward::TieRule;
 use pbrl_sac::SacConfig;
@@ -41,6 +42,26 @@ pub struct QuirkOverrides {
     pub mask_padding: Option<bool>,
     pub shared_normalizer: Option<bool>,
     pub eval_same_start: Option<bool>,
+    pub shared_training_env: Option<bool>,
+}
+
+/// A study's `[teacher]` table: B-Pref's teacher parameters (ε comes from the grid).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TeacherTable {
+    /// Rationality β of a stochastic teacher (absent: deterministic).
+    pub beta: Option<f64>,
+    /// Myopic discount γ (default 1: not myopic).
+    #[serde(default = "one")]
+    pub gamma: f64,
+    pub skip_threshold: Option<f64>,
+    pub equal_threshold: Option<f64>,
+    /// The tie rule: the same switch as `[quirks] ties` (§6.1); give it in one place.
+    pub ties: Option<TieRule>,
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 /// Reductions of every task's budget (the quick profile); unset values keep the task file's.
@@ -72,6 +93,13 @@ pub struct StudyFile {
     pub quirks: QuirkOverrides,
     #[serde(default)]
     pub overrides: TaskOverrides,
+    /// The ε cells of a seed share their random streams (same initial weights, pairs,
+    /// actions and teacher draws) for paired comparisons across ε; default `false`: every
+    /// cell draws its own, as in the authors' runs.
+    #[serde(default)]
+    pub common_random_numbers: bool,
+    /// The teacher (default: the paper's).
+    pub teacher: Option<TeacherTable>,
     /// `"ppo"` (the main study, default) or `"sac"` (appendix E; needs a `[sac]` table).
     #[serde(default)]
     pub learner: Learner,
@@ -135,6 +163,15 @@ pub struct CellSpec {
     pub epsilon: f64,
     pub baseline: bool,
     pub quirks: Quirks,
+    #[serde(default)]
+    pub teacher: TeacherSpec,
+    /// Independent or common random numbers across the ε cells of a seed.
+    #[serde(default)]
+    pub draws: Draws,
+    /// Under §6.6: the ε of the cell of the same (task, seed) whose training environment this
+    /// cell continues (absent for the first cell of a seed group).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub continues: Option<f64>,
     pub task: TaskConfig,
     /// Present in appendix-E cells: SAC replaces PPO (`task.ppo` and `task.ppo_iterations`
     /// are then unused).
@@ -148,12 +185,63 @@ impl CellSpec {
         cell_rel_dir(&self.task.env_id, self.epsilon, self.seed)
     }
 
+    /// A lone PPO cell of `task` under `protocol` (study "run", no baseline, the paper's
+    /// teacher, independent streams, first of its seed group); set the fields to vary it.
+    pub fn new(task: TaskConfig, seed: u64, epsilon: f64, protocol: Protocol) -> Self {
+        CellSpec {
+            study: "run".into(),
+            protocol,
+            seed,
+            epsilon,
+            baseline: false,
+            quirks: protocol.quirks(),
+            teacher: TeacherSpec::paper(),
+            draws: Draws::Independent,
+            continues: None,
+            task,
+            sac: None,
+        }
+    }
+
+    /// The names of the cell's random streams.
+    pub fn streams(&self) -> CellStreams {
+        CellStreams {
+            env_id: self.task.env_id.clone(),
+            seed: self.seed,
+            epsilon: self.epsilon,
+            draws: self.draws,
+            learner: if self.sac.is_some() { "sac" } else { "ppo" },
+        }
+    }
+
+    /// The results directory of the cell this one continues (§6.6), given this cell's.
+    pub fn previous_dir(&self, dir: &Path) -> Option<PathBuf> {
+        let e = self.continues?;
+        let task_dir = dir.parent()?.parent()?;
+        Some(
+            task_dir
+                .join(format!("eps-{e}"))
+                .join(format!("seed-{}", self.seed)),
+        )
+    }
+
     pub fn validate(&self, origin: &Path) -> Result<()> {
         let e = self.epsilon;
         if !(0.0..=1.0).contains(&e) {
             bail!("{}: epsilon = {e} is outside [0, 1]", origin.display());
         }
         validate_task(&self.task).with_context(|| origin.display().to_string())?;
+        self.teacher
+            .config(e, self.quirks.ties)
+            .validate()
+            .with_context(|| origin.display().to_string())?;
+        if let Some(p) = self.continues {
+            anyhow::ensure!(
+                self.quirks.shared_training_env && p != e,
+                "{}: continues = {p} needs quirks.shared_training_env = true and another ε",
+                origin.display()
+            );
+        }
         if let Some(sac) = &self.sac {
             sac.validate()
                 .with_context(|| origin.display().to_string())?;
@@ -181,6 +269,59 @@ pub struct Study {
     pub source: PathBuf,
     pub file: StudyFile,
     pub cells: Vec<CellSpec>,
+}
+
+/// Measured seconds of one paper-budget PbRL agent per task on one core (docs/benchmarks.md),
+/// for scheduling only: a task not listed counts as the slowest.
+const SECONDS_PER_AGENT: &[(&str, f64)] = &[
+    ("CartPole-v1", 71.0),
+    ("Acrobot-v1", 78.0),
+    ("InvertedPendulum-v4", 134.0),
+    ("HalfCheetah-v4", 320.0),
+];
+
+/// A rough cost of a cell, to start the longest work first: the task's measured cost per
+/// environment step times the agents' steps.
+pub fn relative_cost(spec: &CellSpec) -> f64 {
+    let per_agent = SECONDS_PER_AGENT
+        .iter()
+        .find(|(id, _)| *id == spec.task.env_id)
+        .map_or(320.0, |(_, s)| *s);
+    let t = &spec.task;
+    let steps = match &spec.sac {
+        Some(sac) => (t.outer_iterations * sac.steps_per_outer) as f64 * 5.0,
+        None => (t.outer_iterations * t.ppo_iterations * t.ppo.batch_size()) as f64,
+    };
+    per_agent * steps / 393_216.0 * if spec.baseline { 1.8 } else { 1.0 }
+}
+
+impl Study {
+    /// The units of work of a sweep, longest first (ties in grid order): under §6.6 a seed
+    /// group (a task and seed's cells in the study's ε order, sharing one training
+    /// environment, so one worker runs them in turn), otherwise one cell each. Indices into
+    /// `cells`.
+    pub fn units(&self) -> Vec<Vec<usize>> {
+        let mut units: Vec<Vec<usize>> = Vec::new();
+        let mut group_of: BTreeMap<(String, u64), usize> = BTreeMap::new();
+        for (i, c) in self.cells.iter().enumerate() {
+            if c.quirks.shared_training_env {
+                let key = (c.task.env_id.clone(), c.seed);
+                if let Some(&u) = group_of.get(&key) {
+                    units[u].push(i);
+                    continue;
+                }
+                group_of.insert(key, units.len());
+            }
+            units.push(vec![i]);
+        }
+        let cost = |u: &Vec<usize>| {
+            u.iter()
+                .map(|&i| relative_cost(&self.cells[i]))
+                .sum::<f64>()
+        };
+        units.sort_by(|a, b| cost(b).total_cmp(&cost(a)));
+        units
+    }
 }
 
 fn read(path: &Path) -> Result<String> {
@@ -239,9 +380,17 @@ pub fn load_study(path: &Path) -> Result<Study> {
             path.display()
         );
     }
-    for &e in &file.epsilons {
+    for (i, &e) in file.epsilons.iter().enumerate() {
         if !(0.0..=1.0).contains(&e) {
             bail!("{} = {e} is outside [0, 1]", at("epsilons"));
+        }
+        if file.epsilons[..i].contains(&e) {
+            bail!("{}: {e} is listed twice", at("epsilons"));
+        }
+    }
+    for (i, s) in file.seeds.iter().enumerate() {
+        if file.seeds[..i].contains(s) {
+            bail!("{}: {s} is listed twice", at("seeds"));
         }
     }
     let base = path.parent().unwrap_or(Path::new("."));
@@ -259,9 +408,52 @@ pub fn load_study(path: &Path) -> Result<Study> {
     if let Some(v) = q.eval_same_start {
         quirks.eval_same_start = v;
     }
+    if let Some(v) = q.shared_training_env {
+        quirks.shared_training_env = v;
+    }
+    let mut teacher = TeacherSpec::paper();
+    if let Some(t) = &file.teacher {
+        if let Some(ties) = t.ties {
+            if q.ties.is_some_and(|v| v != ties) {
+                bail!(
+                    "{}: [teacher] ties and [quirks] ties are the same switch (§6.1) and differ; \
+                     give it in one place",
+                    path.display()
+                );
+            }
+            quirks.ties = ties;
+        }
+        teacher = TeacherSpec {
+            beta: t.beta,
+            gamma: t.gamma,
+            skip_threshold: t.skip_threshold,
+            equal_threshold: t.equal_threshold,
+        };
+        teacher
+            .config(0.0, quirks.ties)
+            .validate()
+            .with_context(|| at("teacher"))?;
+    }
+    let draws = if file.common_random_numbers {
+        Draws::Common
+    } else {
+        Draws::Independent
+    };
     let sac = match (file.learner, &file.sac) {
         (Learner::Ppo, None) => None,
-        (Learner::Sac, Some(s)) => Some(s),
+        (Learner::Sac, Some(s)) => {
+            // §6.6 is about PPO's observation normaliser, which SAC cells do not have: each
+            // SAC cell trains on an environment of its own.
+            if q.shared_training_env == Some(true) {
+                bail!(
+                    "{}: quirks.shared_training_env applies to PPO studies only (SAC cells have \
+                     no observation normaliser to share)",
+                    path.display()
+                );
+            }
+            quirks.shared_training_env = false;
+            Some(s)
+        }
         (Learner::Ppo, Some(_)) => {
             bail!("{}: a [sac] table needs learner = \"sac\"", path.display())
         }
@@ -295,7 +487,7 @@ pub fn load_study(path: &Path) -> Result<Study> {
         if !seen.insert(task.env_id.clone()) {
             bail!("{}: {} is listed twice", at("tasks"), task.env_id);
         }
-        for &epsilon in &file.epsilons {
+        for (j, &epsilon) in file.epsilons.iter().enumerate() {
             for &seed in &file.seeds {
                 cells.push(CellSpec {
                     study: file.name.clone(),
@@ -304,6 +496,9 @@ pub fn load_study(path: &Path) -> Result<Study> {
                     epsilon,
                     baseline: file.baseline && epsilon == 0.0,
                     quirks: quirks.clone(),
+                    teacher: teacher.clone(),
+                    draws,
+                    continues: (quirks.shared_training_env && j > 0).then(|| file.epsilons[j - 1]),
                     task: task.clone(),
                     sac: sac.map(|s| s.cell(&task.env_id)),
                 });

@@ -5,6 +5,7 @@
 //! - [`appendix_e`]: one cell of the appendix-E study (SAC instead of PPO).
 //! - [`config`]: task and study TOML files, resolved into cells.
 //! - [`results`]: a cell's results directory (CSVs, timings, completion marker).
+//! - [`streams`]: every random generator of a cell, named by task, seed, ε, agent, purpose.
 //! - [`sweep`]: all cells of a study in worker processes, resumable.
 //! - [`figures`], [`report`]: the paper's figures and the results table, from results alone.
 
@@ -16,4 +17,5 @@ pub mod figures;
 pub mod json;
 pub mod report;
 pub mod results;
+pub mod streams;
 pub mod sweep;

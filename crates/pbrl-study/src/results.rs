@@ -9,6 +9,8 @@
 //!   outer.csv     a row per outer iteration: reward-model loss, accuracies, flip rate, correlations
 //!   timing.csv    a row per PPO iteration and agent: wall-clock times and steps per second
 //!   meta.json     backend, device, threads, wall time per phase
+//!   carry.json    (quirk §6.6 only) what the next cell of the seed group starts from: the
+//!                 training environments' observation statistics
 //!   DONE          written last, by an atomic rename: the cell is complete
 //! ```
 //!
@@ -16,7 +18,7 @@
 //! so the same cell run twice gives byte-identical files; everything measured in seconds is kept
 //! in `timing.csv` and `meta.json`.
 
-use crate::algorithm1::{CellResult, OuterRow, PhaseTimes, run_cell};
+use crate::algorithm1::{Carry, CellResult, OuterRow, PhaseTimes, run_cell};
 use crate::appendix_e::{SacCellResult, run_sac_cell};
 use crate::config::{CellSpec, load_cell, to_toml};
 use anyhow::{Context, Result};
@@ -27,6 +29,7 @@ use std::time::Instant;
 
 pub const CONFIG: &str = "config.toml";
 pub const MARKER: &str = "DONE";
+pub const CARRY: &str = "carry.json";
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PpoCsvRow {
@@ -63,10 +66,17 @@ pub struct OuterCsvRow {
     /// Loss and accuracies of the last epoch.
     pub final_loss: f64,
     pub final_train_accuracy: f64,
-    /// The paper's reward-model accuracy: best validation accuracy against delivered labels.
+    /// Pooled validation accuracy (every validation pair counted once), best over the epochs,
+    /// against the delivered labels.
     pub best_val_accuracy: f64,
-    /// Against the true labels, at the same epoch.
+    /// Pooled, against the true labels, at the same epoch.
     pub val_accuracy_true: f64,
+    /// The paper's Fig. 8 number as the authors computed it: the mean of per-batch
+    /// accuracies (batches of 32 and the remainder, equal sums count as "A preferred"), best
+    /// over the epochs, against the delivered labels.
+    pub paper_val_accuracy: f64,
+    /// The same mean of batch accuracies against the true labels, at that epoch.
+    pub paper_val_accuracy_true: f64,
     pub effective_flip_rate: f64,
     pub pearson: f64,
     pub spearman: f64,
@@ -256,6 +266,8 @@ pub fn outer_rows(outer: &[OuterRow]) -> Vec<OuterCsvRow> {
                 final_train_accuracy: last.map_or(f64::NAN, |e| e.train_accuracy),
                 best_val_accuracy: o.report.best_val_accuracy,
                 val_accuracy_true: o.report.val_accuracy_true,
+                paper_val_accuracy: o.report.best_val_accuracy_batch_mean,
+                paper_val_accuracy_true: o.report.val_accuracy_batch_mean_true,
                 effective_flip_rate: o.report.effective_flip_rate,
                 pearson: o.report.pearson,
                 spearman: o.report.spearman,
@@ -291,22 +303,21 @@ pub fn run_cell_dir(
 ) -> Result<()> {
     let spec = load_cell(&dir.join(CONFIG))?;
     anyhow::ensure!(!is_done(dir), "{} is already complete", dir.display());
-    for f in ["ppo.csv", "sac.csv", "outer.csv", "timing.csv", "meta.json"] {
+    for f in [
+        "ppo.csv",
+        "sac.csv",
+        "outer.csv",
+        "timing.csv",
+        "meta.json",
+        CARRY,
+    ] {
         let _ = std::fs::remove_file(dir.join(f));
     }
+    let carry = read_carry(dir, &spec)?;
     let t = Instant::now();
     if let Some(sac) = &spec.sac {
-        let result = run_sac_cell(
-            &spec.task,
-            sac,
-            spec.seed,
-            spec.epsilon,
-            &spec.quirks,
-            spec.baseline,
-            device,
-            progress,
-        )
-        .with_context(|| format!("cell {}", dir.display()))?;
+        let result = run_sac_cell(&spec, sac, device, progress)
+            .with_context(|| format!("cell {}", dir.display()))?;
         let timing: Vec<SacTimingCsvRow> = result
             .rows
             .iter()
@@ -324,18 +335,10 @@ pub fn run_cell_dir(
             &result.outer,
         );
         let curves = ("sac.csv", csv_bytes(&sac_rows(&result))?);
-        return write_cell(dir, curves, &result.outer, csv_bytes(&timing)?, &meta);
+        return write_cell(dir, curves, &result.outer, csv_bytes(&timing)?, &meta, None);
     }
-    let result = run_cell(
-        &spec.task,
-        spec.seed,
-        spec.epsilon,
-        &spec.quirks,
-        spec.baseline,
-        device,
-        progress,
-    )
-    .with_context(|| format!("cell {}", dir.display()))?;
+    let result = run_cell(&spec, carry.as_ref(), device, progress)
+        .with_context(|| format!("cell {}", dir.display()))?;
     let meta = meta(
         backend,
         t,
@@ -350,7 +353,35 @@ pub fn run_cell_dir(
         &result.outer,
         csv_bytes(&timing_rows(&result))?,
         &meta,
+        result.carry.as_ref(),
     )
+}
+
+/// What the cell before this one in its seed group left (§6.6), read from that cell's
+/// directory, which must be complete; `None` for a cell that continues no other.
+pub fn read_carry(dir: &Path, spec: &CellSpec) -> Result<Option<Carry>> {
+    let Some(prev) = spec.previous_dir(dir) else {
+        return Ok(None);
+    };
+    let e = spec.continues.expect("previous_dir implies continues");
+    anyhow::ensure!(
+        is_done(&prev),
+        "{} continues the training environment of the ε = {e} cell of its seed (quirk §6.6, \
+         shared_training_env), and {} is not complete; run the whole study with `pbrl sweep` \
+         (it runs a seed's cells in order), or switch the quirk off",
+        dir.display(),
+        prev.display()
+    );
+    let path = prev.join(CARRY);
+    let text = std::fs::read_to_string(&path).with_context(|| {
+        format!(
+            "cannot read {} (the state this cell continues)",
+            path.display()
+        )
+    })?;
+    let carry =
+        serde_json::from_str(&text).with_context(|| format!("{}: malformed", path.display()))?;
+    Ok(Some(carry))
 }
 
 /// Writes a finished cell's files, the marker last.
@@ -360,8 +391,12 @@ fn write_cell(
     outer: &[OuterRow],
     timing: Vec<u8>,
     meta: &Meta,
+    carry: Option<&Carry>,
 ) -> Result<()> {
     write_atomic(&dir.join(curves_name), &curves)?;
+    if let Some(c) = carry {
+        write_atomic(&dir.join(CARRY), serde_json::to_string(c)?.as_bytes())?;
+    }
     write_atomic(&dir.join("outer.csv"), &csv_bytes(&outer_rows(outer))?)?;
     write_atomic(&dir.join("timing.csv"), &timing)?;
     write_atomic(
@@ -417,10 +452,16 @@ fn read_csv<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
         .with_context(|| format!("{}: malformed row", path.display()))
 }
 
+/// A cell's `meta.json`.
+pub fn read_meta(dir: &Path) -> Result<Meta> {
+    let path = dir.join("meta.json");
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{}: malformed", path.display()))
+}
+
 pub fn read_cell(dir: &Path) -> Result<CellRecord> {
-    let meta_path = dir.join("meta.json");
-    let meta_text = std::fs::read_to_string(&meta_path)
-        .with_context(|| format!("cannot read {}", meta_path.display()))?;
+    let meta = read_meta(dir)?;
     let spec = load_cell(&dir.join(CONFIG))?;
     let (ppo, evals) = if spec.sac.is_some() {
         let rows: Vec<SacCsvRow> = read_csv(&dir.join("sac.csv"))?;
@@ -451,8 +492,7 @@ pub fn read_cell(dir: &Path) -> Result<CellRecord> {
         ppo,
         evals,
         outer: read_csv(&dir.join("outer.csv"))?,
-        meta: serde_json::from_str(&meta_text)
-            .with_context(|| format!("{}: malformed", meta_path.display()))?,
+        meta,
     })
 }
 

@@ -1,9 +1,13 @@
-//! `pbrl sweep`: every cell of a study, each in its own single-threaded worker process
-//! (`pbrl cell DIR`), `--jobs` at a time, with an overall progress bar and a line per running
-//! cell.
+//! `pbrl sweep`: every cell of a study in single-threaded worker processes (`pbrl cell DIR…`),
+//! `--jobs` at a time, with an overall progress bar and a line per running worker. A worker
+//! runs one unit of work ([`Study::units`], longest first): one cell, or under quirk §6.6 a
+//! seed group, the cells of a (task, seed) in the study's ε order, each continuing the
+//! training environment the previous one left (saved in its `carry.json`).
 //!
 //! Resuming is by the results directories alone: a cell with its `DONE` marker is never
-//! recomputed, one without it is cleared and recomputed. Ctrl-C (SIGINT) stops the workers and
+//! recomputed, one without it is cleared and recomputed (a seed group resumes at its first
+//! unfinished cell). A completed cell computed on another backend, device or thread count
+//! than this sweep's is an error: a results directory holds one backend's numbers. Ctrl-C (SIGINT) stops the workers and
 //! returns; the cells they were computing are lost, nothing else. A worker exits by itself when
 //! its parent dies (its stdin closes), so no orphan keeps writing into a directory that a
 //! re-run is about to clear.
@@ -12,6 +16,7 @@ use crate::config::{CellSpec, Study, load_cell, to_toml};
 use crate::results::{self, CONFIG, is_done, prepare_cell_dir};
 use anyhow::{Context, Result, bail};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
+use pbrl_nn::BackendInfo;
 use std::io::{BufRead, BufReader, IsTerminal, Read};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -39,6 +44,8 @@ pub struct SweepOptions {
     pub exe: PathBuf,
     /// `--backend` passed to every worker.
     pub backend: Option<String>,
+    /// What the workers run on: completed cells must have been computed on the same.
+    pub backend_info: BackendInfo,
 }
 
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -55,8 +62,9 @@ fn label(spec: &CellSpec) -> String {
     format!("{} ε={} seed {}", spec.task.env_id, spec.epsilon, spec.seed)
 }
 
-/// Checks that a completed cell was computed from the same configuration.
-fn check_same(dir: &Path, spec: &CellSpec) -> Result<()> {
+/// Checks that a completed cell was computed from the same configuration, on the same
+/// backend, device and thread count.
+fn check_same(dir: &Path, spec: &CellSpec, backend: &BackendInfo) -> Result<()> {
     let on_disk = load_cell(&dir.join(CONFIG))?;
     if &on_disk != spec {
         bail!(
@@ -65,15 +73,62 @@ fn check_same(dir: &Path, spec: &CellSpec) -> Result<()> {
             dir.display()
         );
     }
+    let meta = results::read_meta(dir)?;
+    let then = (&meta.backend, &meta.device, meta.threads);
+    let now = (&backend.backend, &backend.device, backend.threads);
+    if then != now {
+        bail!(
+            "{} was computed on backend {} ({}, {} thread(s)) and this sweep runs on {} ({}, {} \
+             thread(s)); a results directory holds one backend's results: use another --out \
+             directory (or the same --backend as before)",
+            dir.display(),
+            then.0,
+            then.1,
+            then.2,
+            now.0,
+            now.1,
+            now.2
+        );
+    }
     Ok(())
 }
 
+/// A worker and the cells of its unit, in order.
 struct Running {
     child: Child,
-    dir: PathBuf,
-    label: String,
+    cells: Vec<(PathBuf, String)>,
+    /// The first of `cells` not yet seen complete.
+    next: usize,
     bar: ProgressBar,
     stderr: std::thread::JoinHandle<String>,
+}
+
+impl Running {
+    /// Counts the cells completed since the last call on the overall bar (and as lines when
+    /// stderr is not a terminal); returns how many.
+    fn count_done(&mut self, overall: &ProgressBar, tty: bool, total: usize) -> usize {
+        let first = self.next;
+        let n = self.newly_done();
+        for (_, label) in &self.cells[first..first + n] {
+            overall.inc(1);
+            if !tty {
+                eprintln!("  done: {label} ({}/{total})", overall.position());
+            }
+        }
+        n
+    }
+
+    /// Advances past the cells completed since the last call; returns how many.
+    fn newly_done(&mut self) -> usize {
+        let before = self.next;
+        while self.next < self.cells.len() && is_done(&self.cells[self.next].0) {
+            self.next += 1;
+        }
+        if let Some((_, label)) = self.cells.get(self.next) {
+            self.bar.set_prefix(label.clone());
+        }
+        self.next - before
+    }
 }
 
 /// Runs (or resumes) `study` into `out`.
@@ -82,15 +137,22 @@ pub fn sweep(study: &Study, out: &Path, opts: &SweepOptions) -> Result<SweepSumm
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     results::write_atomic(&out.join("study.toml"), to_toml(&study.file)?.as_bytes())?;
     let cells_root = out.join("cells");
-    let mut pending = Vec::new();
+    let mut pending: Vec<Vec<(PathBuf, &CellSpec)>> = Vec::new();
     let mut skipped = 0;
-    for spec in &study.cells {
-        let dir = cells_root.join(spec.rel_dir());
-        if is_done(&dir) {
-            check_same(&dir, spec)?;
-            skipped += 1;
-        } else {
-            pending.push((dir, spec.clone()));
+    for unit in study.units() {
+        let mut todo = Vec::new();
+        for i in unit {
+            let spec = &study.cells[i];
+            let dir = cells_root.join(spec.rel_dir());
+            if is_done(&dir) {
+                check_same(&dir, spec, &opts.backend_info)?;
+                skipped += 1;
+            } else {
+                todo.push((dir, spec));
+            }
+        }
+        if !todo.is_empty() {
+            pending.push(todo);
         }
     }
     let total = study.cells.len();
@@ -113,13 +175,15 @@ pub fn sweep(study: &Study, out: &Path, opts: &SweepOptions) -> Result<SweepSumm
     overall.reset_eta();
     if !tty {
         eprintln!(
-            "pbrl sweep {}: {total} cells, {skipped} already complete, {} to run with {} jobs",
+            "pbrl sweep {}: {total} cells, {skipped} already complete, {} to run in {} units of \
+             work with {} jobs",
             study.name,
+            total - skipped,
             pending.len(),
             opts.jobs
         );
     }
-    pending.reverse(); // pop() takes them in grid order
+    pending.reverse(); // pop() takes them longest first
     let (tx, rx) = mpsc::channel::<(usize, String)>();
     let mut running: Vec<Option<Running>> = (0..opts.jobs).map(|_| None).collect();
     let mut computed = 0;
@@ -138,13 +202,15 @@ pub fn sweep(study: &Study, out: &Path, opts: &SweepOptions) -> Result<SweepSumm
             if entry.is_some() {
                 continue;
             }
-            let Some((dir, spec)) = pending.pop() else {
+            let Some(unit) = pending.pop() else {
                 break;
             };
-            prepare_cell_dir(&dir, &spec)?;
+            for (dir, spec) in &unit {
+                prepare_cell_dir(dir, spec)?;
+            }
             let mut cmd = Command::new(&opts.exe);
             cmd.arg("cell")
-                .arg(&dir)
+                .args(unit.iter().map(|(dir, _)| dir))
                 .args(["--progress-lines", "--exit-with-parent"]);
             if let Some(b) = &opts.backend {
                 cmd.args(["--backend", b]);
@@ -174,12 +240,12 @@ pub fn sweep(study: &Study, out: &Path, opts: &SweepOptions) -> Result<SweepSumm
             bar.set_style(
                 ProgressStyle::with_template("  {spinner} {prefix}: {msg}").expect("valid"),
             );
-            bar.set_prefix(label(&spec));
+            bar.set_prefix(label(unit[0].1));
             bar.enable_steady_tick(Duration::from_millis(250));
             *entry = Some(Running {
                 child,
-                dir,
-                label: label(&spec),
+                cells: unit.into_iter().map(|(d, s)| (d, label(s))).collect(),
+                next: 0,
                 bar,
                 stderr,
             });
@@ -197,22 +263,25 @@ pub fn sweep(study: &Study, out: &Path, opts: &SweepOptions) -> Result<SweepSumm
         }
         for entry in running.iter_mut() {
             let Some(r) = entry else { continue };
+            computed += r.count_done(&overall, tty, total);
             let Some(status) = r.child.try_wait()? else {
                 continue;
             };
-            let r = entry.take().expect("checked");
+            let mut r = entry.take().expect("checked");
+            computed += r.count_done(&overall, tty, total);
             let err = r.stderr.join().unwrap_or_default();
             r.bar.finish_and_clear();
-            if status.success() && is_done(&r.dir) {
-                computed += 1;
-                overall.inc(1);
-                if !tty {
-                    eprintln!("  done: {} ({}/{total})", r.label, overall.position());
-                }
-            } else if !interrupted() {
+            if r.next < r.cells.len() && !interrupted() {
                 let tail: Vec<&str> = err.lines().rev().take(5).collect();
                 let tail: Vec<&str> = tail.into_iter().rev().collect();
-                let msg = format!("{} ({}): {}", r.label, status, tail.join(" | "));
+                let rest = r.cells.len() - r.next;
+                let label = &r.cells[r.next].1;
+                let also = if rest > 1 {
+                    format!(" (and the {} later cell(s) of its seed group)", rest - 1)
+                } else {
+                    String::new()
+                };
+                let msg = format!("{label}{also} ({status}): {}", tail.join(" | "));
                 mp.println(format!("  failed: {msg}")).ok();
                 if !tty {
                     eprintln!("  failed: {msg}");
@@ -226,7 +295,7 @@ pub fn sweep(study: &Study, out: &Path, opts: &SweepOptions) -> Result<SweepSumm
     }
     if !failures.is_empty() {
         bail!(
-            "{} of {total} cells failed (re-run to retry them):\n  {}",
+            "{} unit(s) of work failed (re-run to retry them):\n  {}",
             failures.len(),
             failures.join("\n  ")
         );

@@ -1,8 +1,8 @@
 //! Algorithm 1 on a tiny cell, and the paper's numbers in the task configurations (the
 //! presets in code and the files under configs/tasks, which must agree).
 
-use pbrl_study::algorithm1::{Quirks, TaskConfig, run_cell};
-use pbrl_study::config::load_task;
+use pbrl_study::algorithm1::{TaskConfig, run_cell};
+use pbrl_study::config::{CellSpec, Protocol, load_task};
 use std::path::Path;
 
 fn task_file(name: &str) -> TaskConfig {
@@ -111,7 +111,11 @@ fn a_tiny_cell_runs_algorithm_1_and_the_baseline_deterministically() {
     let (device, _) = pbrl_nn::select_device(None).unwrap();
     let task = tiny("CartPole-v1");
     let mut phases = Vec::new();
-    let r = run_cell(&task, 3, 0.2, &Quirks::paper(), true, &device, &mut |p| {
+    let spec = |seed, baseline| CellSpec {
+        baseline,
+        ..CellSpec::new(task.clone(), seed, 0.2, Protocol::Paper)
+    };
+    let r = run_cell(&spec(3, true), None, &device, &mut |p| {
         phases.push(p.to_string())
     })
     .unwrap();
@@ -130,10 +134,10 @@ fn a_tiny_cell_runs_algorithm_1_and_the_baseline_deterministically() {
     }
     assert!(
         phases.iter().any(|p| p.contains("collecting 12 pairs"))
-            && phases.iter().any(|p| p.starts_with("baseline"))
+            && phases.iter().any(|p| p.contains("baseline PPO iteration"))
     );
     // Same seed, same everything.
-    let again = run_cell(&task, 3, 0.2, &Quirks::paper(), true, &device, &mut |_| {}).unwrap();
+    let again = run_cell(&spec(3, true), None, &device, &mut |_| {}).unwrap();
     let key = |r: &pbrl_study::algorithm1::CellResult| {
         let evals: Vec<_> = r
             .ppo
@@ -148,7 +152,7 @@ fn a_tiny_cell_runs_algorithm_1_and_the_baseline_deterministically() {
         format!("{evals:?}{outer:?}")
     };
     assert_eq!(key(&r), key(&again));
-    let other = run_cell(&task, 4, 0.2, &Quirks::paper(), false, &device, &mut |_| {}).unwrap();
+    let other = run_cell(&spec(4, false), None, &device, &mut |_| {}).unwrap();
     assert_ne!(key(&r), key(&other));
 }
 
@@ -157,7 +161,8 @@ fn a_tiny_mujoco_cell_runs_with_the_clean_switches() {
     let (device, _) = pbrl_nn::select_device(None).unwrap();
     let mut task = tiny("InvertedPendulum-v4");
     task.ppo.num_steps = 32;
-    let r = run_cell(&task, 1, 0.5, &Quirks::clean(), false, &device, &mut |_| {}).unwrap();
+    let spec = CellSpec::new(task, 1, 0.5, Protocol::Clean);
+    let r = run_cell(&spec, None, &device, &mut |_| {}).unwrap();
     assert_eq!(r.ppo.len(), 4);
     // Independent evaluation starts: the episodes are not all from one state.
     assert!(

@@ -236,7 +236,7 @@ fn small_batch_work_runs_on_a_fresh_cpu_copy_on_wgpu() {
         4,
         ActionEncoding::from_space(&space),
         &gpu,
-        0,
+        <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(0),
     )
     .unwrap();
     let obs: Vec<f32> = (0..400).map(|i| ((i % 17) as f32 - 8.0) / 10.0).collect();
@@ -259,8 +259,15 @@ fn small_batch_work_runs_on_a_fresh_cpu_copy_on_wgpu() {
         ..SacConfig::paper()
     };
     let on = |device| {
-        let mut sac =
-            Sac::new(cfg.clone(), make("InvertedPendulum-v4").unwrap(), 5, device).unwrap();
+        let rng = <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(5);
+        let mut sac = Sac::new(
+            cfg.clone(),
+            make("InvertedPendulum-v4").unwrap(),
+            5,
+            rng,
+            device,
+        )
+        .unwrap();
         let probe = [0.01f32, -0.02, 0.03, 0.1];
         let initial = sac.act_batch(&probe, true);
         for _ in 0..60 {

@@ -252,13 +252,8 @@ fn pbrl_run_twice_gives_byte_identical_csvs_and_refuses_a_changed_config() {
     other.pairs = 9;
     let spec = pbrl_study::config::CellSpec {
         study: "tiny".into(),
-        protocol: pbrl_study::config::Protocol::Paper,
-        seed: 0,
-        epsilon: 0.0,
         baseline: true,
-        quirks: pbrl_study::algorithm1::Quirks::paper(),
-        task: other,
-        sac: None,
+        ..pbrl_study::config::CellSpec::new(other, 0, 0.0, pbrl_study::config::Protocol::Paper)
     };
     std::fs::write(cells.join("config.toml"), to_toml(&spec).unwrap()).unwrap();
     std::fs::write(cells.join("DONE"), "complete\n").unwrap();

@@ -46,7 +46,7 @@ enum Command {
         /// Gymnasium id, e.g. CartPole-v1.
         env: String,
     },
-    /// Run the cell whose config.toml is in DIR (the worker of `pbrl sweep`).
+    /// Run the cells whose config.toml are in DIR…, in order (the worker of `pbrl sweep`).
     #[command(hide = true)]
     Cell(CellArgs),
 }
@@ -105,7 +105,9 @@ struct OutArgs {
 
 #[derive(Args, Debug)]
 struct CellArgs {
-    dir: PathBuf,
+    /// One cell, or the unfinished cells of a seed group in order (quirk §6.6).
+    #[arg(required = true)]
+    dirs: Vec<PathBuf>,
     /// Report progress as plain lines on stdout (for `pbrl sweep`) instead of a spinner.
     #[arg(long)]
     progress_lines: bool,
@@ -218,16 +220,18 @@ fn run_one(a: RunArgs) -> Result<()> {
         ProtocolArg::Clean => Protocol::Clean,
     };
     let spec = CellSpec {
-        study: "run".into(),
-        protocol,
-        seed: a.seed,
-        epsilon: a.epsilon,
         baseline: a.baseline,
-        quirks: protocol.quirks(),
-        task,
-        sac: None,
+        ..CellSpec::new(task, a.seed, a.epsilon, protocol)
     };
     spec.validate(&a.task)?;
+    anyhow::ensure!(
+        !(spec.quirks.shared_training_env && spec.epsilon != 0.0),
+        "under --protocol paper, quirk §6.6 (shared_training_env) makes the ε = {} cell of a \
+         seed continue the training environment (and its observation statistics) of the \
+         seed's earlier ε cells, so it cannot run alone; run a study file with `pbrl sweep` \
+         (it runs a seed's cells in order), or use --protocol clean",
+        spec.epsilon
+    );
     let dir = a.out.join("cells").join(spec.rel_dir());
     if results::is_done(&dir) {
         eprintln!("pbrl: {} is already complete; nothing to do", dir.display());
@@ -266,23 +270,25 @@ fn cell(a: CellArgs) -> Result<()> {
         });
     }
     let (device, info) = device(a.backend.as_deref())?;
-    if a.progress_lines {
-        let mut last = std::time::Instant::now() - std::time::Duration::from_secs(1);
-        results::run_cell_dir(&a.dir, &device, &info, &mut |m| {
-            // At most a few lines a second: the parent only shows the latest.
-            if last.elapsed().as_millis() >= 200 {
-                last = std::time::Instant::now();
-                println!("{m}");
-            }
-        })
-    } else {
-        let bar = spinner(a.dir.display().to_string());
-        let r = results::run_cell_dir(&a.dir, &device, &info, &mut |m| {
-            bar.set_message(m.to_string())
-        });
-        bar.finish_and_clear();
-        r
+    for dir in &a.dirs {
+        if a.progress_lines {
+            let mut last = std::time::Instant::now() - std::time::Duration::from_secs(1);
+            results::run_cell_dir(dir, &device, &info, &mut |m| {
+                // At most a few lines a second: the parent only shows the latest.
+                if last.elapsed().as_millis() >= 200 {
+                    last = std::time::Instant::now();
+                    println!("{m}");
+                }
+            })?;
+        } else {
+            let bar = spinner(dir.display().to_string());
+            let r =
+                results::run_cell_dir(dir, &device, &info, &mut |m| bar.set_message(m.to_string()));
+            bar.finish_and_clear();
+            r?;
+        }
     }
+    Ok(())
 }
 
 fn run_sweep(a: SweepArgs) -> Result<()> {
@@ -296,12 +302,13 @@ fn run_sweep(a: SweepArgs) -> Result<()> {
     };
     // Fail here, not in every worker, when the backend is not compiled in or its adapter is
     // missing; say which one the workers will use.
-    device(a.backend.as_deref())?;
+    let (_, backend_info) = device(a.backend.as_deref())?;
     sweep::install_interrupt_handler()?;
     let opts = sweep::SweepOptions {
         jobs,
         exe: std::env::current_exe()?,
         backend: a.backend,
+        backend_info,
     };
     let t = std::time::Instant::now();
     let summary = sweep::sweep(&study, &out, &opts)?;
