@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 /// How the network's output becomes a reward (protocol.md §3).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case", tag = "kind")]
+#[serde(rename_all = "snake_case", tag = "kind", deny_unknown_fields)]
 pub enum OutputScale {
     /// `sigmoid(x) · (max − min) + min` (CartPole (0, 1); MuJoCo tasks).
     Sigmoid { min: f64, max: f64 },

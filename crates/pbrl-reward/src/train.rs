@@ -26,10 +26,18 @@ pub struct TrainConfig {
     pub adam_epsilon: f64,
     /// Fraction of the pairs held out for validation.
     pub val_fraction: f64,
-    /// Every segment is padded to this length.
+    /// Every segment is padded to this length. Not read from or written to files: the study
+    /// sets it from its task's `segment_len` (one key, not two that could disagree).
+    #[serde(skip, default = "fifty")]
     pub segment_len: usize,
-    /// `false`: the paper's padding (padded rows add r̂ to the sum); `true`: masked out.
+    /// `false`: the paper's padding (padded rows add r̂ to the sum); `true`: masked out. Not
+    /// read from or written to files: the study sets it from quirk §6.2 (`mask_padding`).
+    #[serde(skip)]
     pub mask_padding: bool,
+}
+
+fn fifty() -> usize {
+    50
 }
 
 impl TrainConfig {

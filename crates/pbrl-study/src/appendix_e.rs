@@ -2,7 +2,8 @@
 //! (protocol.md §5, SAC paragraph), for one cell.
 //!
 //! Per outer iteration: pairs (random actions in the first, the SAC agent's stochastic policy
-//! afterwards) → teacher → reward-model training (the model's raw linear output) → a fresh empty
+//! afterwards) → teacher → reward-model training (the study's `[sac] reward_scale`, by default
+//! the model's raw linear output, is already in the cell's task) → a fresh empty
 //! replay buffer and `steps_per_outer` SAC steps on r̂, the first `learning_starts` of them with
 //! uniform random actions, the training environment reset with the run seed. Evaluation every
 //! `eval_every` agent steps: `eval_episodes` episodes on the true reward, each from its own random
@@ -18,8 +19,8 @@ use crate::streams::{Agent, Purpose};
 use anyhow::Result;
 use pbrl_envs::{Action, Env, make};
 use pbrl_ppo::{EvalStats, RewardSource};
+use pbrl_reward::RewardTrainer;
 use pbrl_reward::model::ActionEncoding;
-use pbrl_reward::{OutputScale, RewardTrainer};
 use pbrl_sac::{Losses, Sac, SacConfig};
 use rand::RngExt;
 use rand::rngs::StdRng;
@@ -169,8 +170,6 @@ pub fn run_sac_cell(
     cell.validate()?;
     let (task, seed) = (&spec.task, spec.seed);
     let (teacher, train_cfg) = teacher_and_training(spec)?;
-    let mut model_cfg = task.reward_model.clone();
-    model_cfg.scale = OutputScale::Raw;
     let streams = spec.streams();
     let mut rngs = PairRngs::of(&streams);
     let mut act_rng = streams.rng(Agent::Pbrl, Purpose::PairActions);
@@ -185,7 +184,7 @@ pub fn run_sac_cell(
     let probe = plain_env(task);
     let space = probe.action_space().clone();
     let mut trainer = RewardTrainer::new(
-        &model_cfg,
+        &task.reward_model,
         train_cfg,
         probe.observation_space().flat_dim(),
         ActionEncoding::from_space(&space),

@@ -10,7 +10,7 @@ use crate::algorithm1::{Quirks, TaskConfig, TeacherSpec};
 use crate::appendix_e::SacCell;
 use crate::streams::{CellStreams, Draws};
 use anyhow::{Context, Result, bail};
-use pbrl_reward::TieRule;
+use pbrl_reward::{OutputScale, TieRule};
 use pbrl_sac::SacConfig;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -134,6 +134,15 @@ pub struct SacStudy {
     #[serde(default)]
     pub eval_deterministic: bool,
     pub baseline_steps: usize,
+    /// How the reward model's output becomes SAC's reward; it replaces the task file's
+    /// `[reward_model.scale]` in every cell (each cell's config.toml shows it). Default: the
+    /// raw linear output, as in the authors' SAC code.
+    #[serde(default = "raw")]
+    pub reward_scale: OutputScale,
+}
+
+fn raw() -> OutputScale {
+    OutputScale::Raw
 }
 
 impl SacStudy {
@@ -476,6 +485,7 @@ pub fn load_study(path: &Path) -> Result<Study> {
         validate_task(&task).with_context(|| at("overrides"))?;
         if let Some(s) = sac {
             s.cell(&task.env_id).validate().with_context(|| at("sac"))?;
+            task.reward_model.scale = s.reward_scale;
             if task.reward_clip.is_none() {
                 bail!(
                     "{}: appendix E (SAC) runs on the MuJoCo tasks only, not {}",

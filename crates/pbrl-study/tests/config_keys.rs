@@ -1,0 +1,165 @@
+//! A config file tells the truth: every key of every shipped task file is honoured (changing
+//! it changes the resolved cell that is written into the results directory), and a key that
+//! no struct reads is an error naming it.
+
+use pbrl_study::config::{load_study, to_toml};
+use std::path::{Path, PathBuf};
+
+fn configs() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pbrl-keys-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The path of every leaf value (tables recursed, arrays by index).
+fn leaves(v: &toml::Value, path: &mut Vec<String>, out: &mut Vec<Vec<String>>) {
+    match v {
+        toml::Value::Table(t) => {
+            if t.contains_key("kind") {
+                // An enum's tag: changing it changes the variant (and its fields), one key.
+                path.push("kind".into());
+                out.push(path.clone());
+                path.pop();
+            }
+            for (k, x) in t.iter().filter(|(k, _)| *k != "kind") {
+                path.push(k.clone());
+                leaves(x, path, out);
+                path.pop();
+            }
+        }
+        toml::Value::Array(a) => {
+            for (i, x) in a.iter().enumerate() {
+                path.push(i.to_string());
+                leaves(x, path, out);
+                path.pop();
+            }
+        }
+        _ => out.push(path.clone()),
+    }
+}
+
+fn slot<'a>(v: &'a mut toml::Value, path: &[String]) -> &'a mut toml::Value {
+    path.iter().fold(v, |v, k| match v {
+        toml::Value::Table(t) => t.get_mut(k).unwrap(),
+        toml::Value::Array(a) => &mut a[k.parse::<usize>().unwrap()],
+        _ => panic!("{path:?}"),
+    })
+}
+
+/// A different value that keeps the file valid.
+fn mutate(root: &mut toml::Value, path: &[String]) {
+    if path.last().map(String::as_str) == Some("kind") {
+        let table = slot(root, &path[..path.len() - 1]);
+        let next = match table["kind"].as_str().unwrap() {
+            "sigmoid" => "neg_sigmoid",
+            _ => "raw",
+        };
+        let mut t = toml::Table::new();
+        t.insert("kind".into(), toml::Value::String(next.into()));
+        *table = toml::Value::Table(t);
+        return;
+    }
+    let v = slot(root, path);
+    *v = match v.clone() {
+        toml::Value::Integer(i) => toml::Value::Integer(i * 2),
+        toml::Value::Float(f) => toml::Value::Float(if f == 0.0 { 0.5 } else { f * 0.5 }),
+        toml::Value::Boolean(b) => toml::Value::Boolean(!b),
+        toml::Value::String(s) => toml::Value::String(
+            match s.as_str() {
+                "CartPole-v1" => "Acrobot-v1",
+                "Acrobot-v1" => "CartPole-v1",
+                "InvertedPendulum-v4" => "HalfCheetah-v4",
+                "HalfCheetah-v4" => "InvertedPendulum-v4",
+                other => panic!("no mutation for {other:?} at {path:?}"),
+            }
+            .into(),
+        ),
+        other => panic!("no mutation for {other:?} at {path:?}"),
+    };
+}
+
+/// The resolved `config.toml` of the ε = 0, seed 0 cell of a study over `task_text`.
+fn resolved(dir: &Path, task_text: &str) -> anyhow::Result<String> {
+    std::fs::write(dir.join("task.toml"), task_text).unwrap();
+    let study = dir.join("study.toml");
+    std::fs::write(
+        &study,
+        "name = \"k\"\nprotocol = \"paper\"\ntasks = [\"task.toml\"]\nepsilons = [0.0]\nseeds = [0]\n",
+    )
+    .unwrap();
+    to_toml(&load_study(&study)?.cells[0])
+}
+
+#[test]
+fn every_key_of_every_shipped_task_file_changes_the_resolved_cell() {
+    let d = scratch("honoured");
+    let mut checked = 0;
+    for file in [
+        "cartpole.toml",
+        "acrobot.toml",
+        "inverted_pendulum.toml",
+        "half_cheetah.toml",
+    ] {
+        let text = std::fs::read_to_string(configs().join("tasks").join(file)).unwrap();
+        let base_value: toml::Value = toml::from_str(&text).unwrap();
+        let base = resolved(&d, &text).unwrap();
+        let mut paths = Vec::new();
+        leaves(&base_value, &mut Vec::new(), &mut paths);
+        assert!(paths.len() > 30, "{file}: {} keys", paths.len());
+        for path in paths {
+            let mut v = base_value.clone();
+            mutate(&mut v, &path);
+            let text = toml::to_string(&v).unwrap();
+            let cell = resolved(&d, &text)
+                .unwrap_or_else(|e| panic!("{file}: {} changed: {e:#}", path.join(".")));
+            assert_ne!(
+                cell,
+                base,
+                "{file}: changing {} leaves the resolved cell as it was (ignored or overwritten)",
+                path.join(".")
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 120, "{checked} keys checked");
+}
+
+#[test]
+fn an_unknown_key_in_any_table_of_a_task_file_is_an_error_naming_it() {
+    let d = scratch("unknown");
+    let text = std::fs::read_to_string(configs().join("tasks/half_cheetah.toml")).unwrap();
+    let base: toml::Value = toml::from_str(&text).unwrap();
+    let tables: [&[&str]; 5] = [
+        &[],
+        &["reward_model"],
+        &["reward_model", "scale"],
+        &["reward_train"],
+        &["ppo"],
+    ];
+    // Keys the study sets from elsewhere are not accepted in the file either.
+    let stray: [(&[&str], &str); 2] = [
+        (&["reward_train"], "segment_len"),
+        (&["reward_train"], "mask_padding"),
+    ];
+    let cases = tables.iter().map(|t| (*t, "bogus_key")).chain(stray);
+    for (table, key) in cases {
+        let mut v = base.clone();
+        let path: Vec<String> = table.iter().map(|s| s.to_string()).collect();
+        let toml::Value::Table(t) = slot(&mut v, &path) else {
+            panic!()
+        };
+        t.insert(key.into(), toml::Value::Integer(7));
+        let err = resolved(&d, &toml::to_string(&v).unwrap()).unwrap_err();
+        let msg = format!("{err:#}");
+        assert!(
+            msg.contains(key) && msg.contains("task.toml"),
+            "[{}] {key}: {msg}",
+            table.join(".")
+        );
+    }
+}
