@@ -4,15 +4,19 @@
 //!   ε and the task-reward baseline, ±1 std bands over seeds;
 //! - `fig3`–`fig6`: CartPole, Acrobot, InvertedPendulum, HalfCheetah alone, larger;
 //! - `fig7`: Acrobot, one panel per ε, one curve per seed (the failing seeds);
-//! - `fig8`: reward-model accuracy in the last outer iteration, bars by task × ε, against the
-//!   delivered and against the true labels;
+//! - `fig8`: reward-model accuracy in the last outer iteration, bars by task × ε: the paper's
+//!   number as the authors computed it (mean of per-batch accuracies, delivered labels), and
+//!   the pooled accuracy against the delivered and against the true labels;
+//! - `fig8-ties`, Fig. 8's companion: the share of tied pairs in every outer iteration, a panel
+//!   per task and a line per ε (a tie is labelled "A preferred" by the paper's teacher and no
+//!   corruption changes it, so where every pair is a tie ε cannot act);
 //! - `fig9` (appendix-E results only, instead of the above): SAC on the two MuJoCo tasks, two
 //!   panels in Fig. 1's style.
 //!
 //! Text is rendered with `ab_glyph` from a system TrueType font ([`load_font`]); no font file
 //! is shipped.
 
-use crate::report::{Curve, Series, TASK_ORDER, accuracies, curves, tasks};
+use crate::report::{Curve, Series, TASK_ORDER, accuracies, curves, tasks, tie_shares};
 use crate::results::{CellRecord, read_study};
 use anyhow::{Context, Result, anyhow};
 use plotters::coord::Shift;
@@ -105,6 +109,7 @@ struct Line {
 
 struct CurvePanel {
     title: String,
+    x_desc: &'static str,
     y_desc: String,
     lines: Vec<Line>,
 }
@@ -179,11 +184,13 @@ fn draw_curves<DB: DrawingBackend>(
         .map_err(ge)?;
     chart
         .configure_mesh()
-        .x_desc("agent steps")
+        .x_desc(p.x_desc)
         .y_desc(p.y_desc.as_str())
         .x_label_formatter(&|x| {
             let k = x / 1000.0;
-            if x.abs() < 1000.0 {
+            if x.abs() < 1000.0 && (x - x.round()).abs() > 1e-9 {
+                format!("{x:.1}")
+            } else if x.abs() < 1000.0 {
                 format!("{x:.0}")
             } else if (k - k.round()).abs() < 1e-9 {
                 format!("{k:.0}k")
@@ -349,6 +356,7 @@ fn short(task: &str) -> String {
 fn task_panel(records: &[CellRecord], task: &str) -> CurvePanel {
     CurvePanel {
         title: short(task),
+        x_desc: "agent steps",
         y_desc: "evaluation return".into(),
         lines: curve_lines(&curves(records, task), crate::report::learner(records)),
     }
@@ -399,6 +407,7 @@ pub fn plot_all(root: &Path) -> Result<Vec<PathBuf>> {
             .filter(|c| matches!(c.series, Series::Pbrl { .. }))
             .map(|c| CurvePanel {
                 title: format!("Acrobot, {}", c.series.name("PPO")),
+                x_desc: "agent steps",
                 y_desc: "evaluation return".into(),
                 lines: c
                     .seeds
@@ -446,10 +455,34 @@ pub fn plot_all(root: &Path) -> Result<Vec<PathBuf>> {
             .collect(),
     };
     let fig8 = Figure::Bars(vec![
-        bars("against the delivered labels (paper)", |a| a.delivered),
-        bars("against the true labels", |a| a.true_labels),
+        bars("paper: mean of batch accuracies, delivered labels", |a| a.paper),
+        bars("pooled, against the delivered labels", |a| a.delivered),
+        bars("pooled, against the true labels", |a| a.true_labels),
     ]);
-    out.extend(render(&dir, "fig8", (1800, 700), &fig8)?);
+    out.extend(render(&dir, "fig8", (2400, 700), &fig8)?);
+    let ties = Figure::Curves {
+        title: Some("Share of tied pairs in each outer iteration".into()),
+        cols: if tasks.len() == 1 { 1 } else { 2 },
+        panels: tasks
+            .iter()
+            .map(|t| CurvePanel {
+                title: short(t),
+                x_desc: "outer iteration",
+                y_desc: "tied pairs / pairs".into(),
+                lines: tie_shares(&records, t)
+                    .into_iter()
+                    .enumerate()
+                    .map(|(j, (e, per))| Line {
+                        label: format!("ε = {e}"),
+                        colour: colour(Series::Pbrl { epsilon: e }, j),
+                        x: (1..=per.len()).map(|d| d as f64).collect(),
+                        y: per,
+                    })
+                    .collect(),
+            })
+            .collect(),
+    };
+    out.extend(render(&dir, "fig8-ties", (1600, 1200), &ties)?);
     Ok(out)
 }
 
@@ -547,6 +580,7 @@ pub fn plot_learning_curves(dir: &Path) -> Result<Vec<PathBuf>> {
             }
             CurvePanel {
                 title: short(task),
+                x_desc: "environment steps",
                 y_desc: "training episode return".into(),
                 lines,
             }

@@ -138,8 +138,15 @@ pub fn curves(records: &[CellRecord], task: &str) -> Vec<Curve> {
 pub struct Accuracy {
     pub epsilon: f64,
     pub seeds: usize,
+    /// The paper's Fig. 8 number as the authors computed it: mean of per-batch validation
+    /// accuracies against the delivered labels, best over the epochs (mean, std over seeds).
+    pub paper: (f64, f64),
+    /// Pooled validation accuracy against the delivered labels.
     pub delivered: (f64, f64),
+    /// Pooled validation accuracy against the true labels.
     pub true_labels: (f64, f64),
+    /// Share of tied pairs (equal true returns).
+    pub tie_share: f64,
     pub effective_flip_rate: f64,
     pub pearson: f64,
 }
@@ -158,7 +165,9 @@ pub fn accuracies(records: &[CellRecord], task: &str) -> Vec<Accuracy> {
             Accuracy {
                 epsilon: rs[0].spec.epsilon,
                 seeds: rs.len(),
+                paper: mean_std(last(|o| o.paper_val_accuracy)),
                 delivered: mean_std(last(|o| o.best_val_accuracy)),
+                tie_share: mean_std(last(|o| o.ties as f64 / o.pairs.max(1) as f64)).0,
                 true_labels: mean_std(last(|o| o.val_accuracy_true)),
                 effective_flip_rate: mean_std(last(|o| o.effective_flip_rate)).0,
                 pearson: mean_std(last(|o| o.pearson)).0,
@@ -166,6 +175,34 @@ pub fn accuracies(records: &[CellRecord], task: &str) -> Vec<Accuracy> {
         })
         .collect();
     out.sort_by(|a, b| a.epsilon.total_cmp(&b.epsilon));
+    out
+}
+
+/// The share of tied pairs in each outer iteration for (task, ε): per ε, (mean, std) over
+/// seeds per outer iteration, in ε order.
+pub fn tie_shares(records: &[CellRecord], task: &str) -> Vec<(f64, Vec<(f64, f64)>)> {
+    let mut by: BTreeMap<u64, (f64, Vec<Vec<f64>>)> = BTreeMap::new();
+    for r in records.iter().filter(|r| r.spec.task.env_id == task) {
+        let e = by
+            .entry(key(r.spec.epsilon))
+            .or_insert((r.spec.epsilon, Vec::new()));
+        for (d, o) in r.outer.iter().enumerate() {
+            if e.1.len() <= d {
+                e.1.push(Vec::new());
+            }
+            e.1[d].push(o.ties as f64 / o.pairs.max(1) as f64);
+        }
+    }
+    let mut out: Vec<(f64, Vec<(f64, f64)>)> = by
+        .into_values()
+        .map(|(eps, per)| {
+            (
+                eps,
+                per.into_iter().map(|v| mean_std(v.into_iter())).collect(),
+            )
+        })
+        .collect();
+    out.sort_by(|a, b| a.0.total_cmp(&b.0));
     out
 }
 
@@ -257,26 +294,32 @@ pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
     }
     writeln!(
         md,
-        "\nReward model in the last outer iteration (mean over seeds): best validation accuracy \
-         against the delivered (corrupted) labels, the paper's Fig. 8, and against the true \
-         labels at the same epoch; effective flip rate of the delivered labels; Pearson \
-         correlation of r̂ with the true reward.\n"
+        "\nReward model in the last outer iteration (mean ± std over seeds): the paper's Fig. 8 \
+         number as the authors computed it (best over the epochs of the mean of per-batch \
+         validation accuracies against the delivered labels, equal sums counting as \"A \
+         preferred\"); the pooled validation accuracy (each pair once) against the delivered \
+         labels and, at the same epoch, against the true labels; the share of tied pairs; the \
+         effective flip rate of the delivered labels; the Pearson correlation of r̂ with the \
+         true reward.\n"
     )?;
     writeln!(
         md,
-        "| task | ε | accuracy (delivered) | accuracy (true) | effective flip rate | Pearson |\n|---|---|---|---|---|---|"
+        "| task | ε | paper accuracy | pooled (delivered) | pooled (true) | ties | effective flip rate | Pearson |\n|---|---|---|---|---|---|---|---|"
     )?;
     let mut pearson_nan = false;
     for task in &tasks {
         for a in accuracies(&records, task) {
             writeln!(
                 md,
-                "| {task} | {} | {:.3} ± {:.3} | {:.3} ± {:.3} | {:.3} | {:.3} |",
+                "| {task} | {} | {:.3} ± {:.3} | {:.3} ± {:.3} | {:.3} ± {:.3} | {:.2} | {:.3} | {:.3} |",
                 a.epsilon,
+                a.paper.0,
+                a.paper.1,
                 a.delivered.0,
                 a.delivered.1,
                 a.true_labels.0,
                 a.true_labels.1,
+                a.tie_share,
                 a.effective_flip_rate,
                 a.pearson
             )?;
@@ -313,12 +356,37 @@ pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
         } else {
             format!("{:.1} s", base.iter().sum::<f64>() / base.len() as f64)
         };
+        let mut backends: Vec<String> = rs.iter().map(|r| r.meta.backend.clone()).collect();
+        backends.sort();
+        backends.dedup();
         writeln!(
             md,
             "| {task} | {} | {wall:.1} | {base} | {} |",
             rs.len(),
-            rs[0].meta.backend
+            backends.join(", ")
         )?;
+    }
+    // A directory that mixes backends (a sweep refuses to, but cells can be copied in) says
+    // which cell came from where.
+    let machine = |r: &CellRecord| {
+        format!(
+            "{} on {} ({} thread(s))",
+            r.meta.backend, r.meta.device, r.meta.threads
+        )
+    };
+    let mut machines: Vec<String> = records.iter().map(machine).collect();
+    machines.sort();
+    machines.dedup();
+    if machines.len() > 1 {
+        writeln!(
+            md,
+            "\nThis directory holds cells of {} backends; per cell:\n\n| cell | backend |\n|---|---|",
+            machines.len()
+        )?;
+        for r in &records {
+            let rel = r.spec.rel_dir();
+            writeln!(md, "| {} | {} |", rel.display(), machine(r))?;
+        }
     }
     let md_path = root.join("results.md");
     let csv_path = root.join("results.csv");
