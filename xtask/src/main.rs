@@ -57,7 +57,7 @@ struct ReproduceArgs {
     /// budgets, a first look in under 15 minutes on 2 cores.
     #[arg(long, default_value = "paper", value_parser = ["paper", "quick"])]
     profile: String,
-    /// `paper`: the authors' quirks included; `clean`: every quirk of protocol.md §6 off.
+    /// `paper`: the authors' quirks included; `clean`: every quirk of docs/protocol.md §6 off.
     #[arg(long, default_value = "paper", value_parser = ["paper", "clean"])]
     protocol: String,
     /// Worker processes (default: the number of cores).
@@ -113,7 +113,7 @@ fn test() -> Result<()> {
     // Clippy with the `cuda` feature: it type-checks the CUDA backend, which compiles without a
     // GPU or a CUDA toolkit (a `cargo check --features cuda` and more), and lints the
     // CUDA-specific lines. `DOCS_RS=1` keeps a build script of the CubeCL stack from
-    // downloading an LLVM bundle (measured: ../shared/docs/stack-notes.md); the build scripts
+    // downloading an LLVM bundle (without it the check fails on a machine without one); the build scripts
     // that read it (mujoco-rs's among them) rerun for the test build below, which compiles
     // everything afresh anyway. The wgpu and ndarray lines are few, and the test build
     // compiles them; checking their stacks here too would cost CI minutes.

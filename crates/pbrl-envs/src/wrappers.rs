@@ -139,7 +139,7 @@ impl<E: Env> Env for ClipAction<E> {
 }
 
 /// Running observation statistics that several environments can share (one normaliser per
-/// agent, the clean variant of protocol.md §6.3): every [`NormalizeObservation`] holding a clone
+/// agent, the clean variant of docs/protocol.md §6.3): every [`NormalizeObservation`] holding a clone
 /// of the handle reads and (unless frozen) updates the same statistics.
 pub type SharedRms = Arc<Mutex<RunningMeanStd>>;
 

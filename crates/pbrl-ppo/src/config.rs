@@ -103,7 +103,7 @@ impl PpoConfig {
         }
     }
 
-    /// The paper's agent (protocol.md §3, §5): one env, 2048 steps, 32 minibatches, 10 epochs,
+    /// The paper's agent (docs/protocol.md §3, §5): one env, 2048 steps, 32 minibatches, 10 epochs,
     /// entropy 0.02, 2×128 tanh, lr 3e-5 (discrete) or 1e-5 (continuous), critic output gain
     /// 1.0 (discrete) or 0.1 (continuous).
     pub fn paper(continuous: bool) -> Self {

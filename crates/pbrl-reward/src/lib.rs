@@ -1,4 +1,4 @@
-//! Preference learning for the study (protocol.md §2–§3, §6):
+//! Preference learning for the study (docs/protocol.md §2–§3, §6):
 //!
 //! - [`segment`]: pairs of rollouts from one reset seed, at most `max_len` steps each;
 //! - [`teacher`]: synthetic teachers (the paper's, and B-Pref's stochastic, myopic, skip, equal

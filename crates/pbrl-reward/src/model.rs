@@ -10,7 +10,7 @@ use pbrl_nn::{Activation, Mlp, MlpConfig};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-/// How the network's output becomes a reward (protocol.md §3).
+/// How the network's output becomes a reward (docs/protocol.md §3).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", tag = "kind", deny_unknown_fields)]
 pub enum OutputScale {

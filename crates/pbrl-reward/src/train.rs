@@ -1,4 +1,4 @@
-//! Training the reward model with the Bradley–Terry cross-entropy (protocol.md §2.4):
+//! Training the reward model with the Bradley–Terry cross-entropy (docs/protocol.md §2.4):
 //! softmax cross-entropy over the two segment sums [Σ r̂(A), Σ r̂(B)] against the delivered
 //! label, on this call's pairs only (the model persists across calls), random 80/20 split,
 //! shuffled minibatches, Adam.
@@ -361,7 +361,7 @@ impl RewardTrainer {
         }
     }
 
-    /// Trains on `pairs` (this call's only), returning the metrics of protocol.md §2.4 and §6.5.
+    /// Trains on `pairs` (this call's only), returning the metrics of docs/protocol.md §2.4 and §6.5.
     pub fn train(&mut self, pairs: &[LabeledPair]) -> Result<TrainReport, TrainError> {
         if pairs.is_empty() {
             return Err(TrainError::EmptyDataset);

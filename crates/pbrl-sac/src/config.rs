@@ -68,7 +68,7 @@ impl SacConfig {
         }
     }
 
-    /// The paper's appendix E (protocol.md §5): a 500,000-transition buffer, the policy updated
+    /// The paper's appendix E (docs/protocol.md §5): a 500,000-transition buffer, the policy updated
     /// every 4 steps (4 times), the rest CleanRL's.
     pub fn paper() -> Self {
         SacConfig {

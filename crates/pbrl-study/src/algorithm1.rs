@@ -1,4 +1,4 @@
-//! Algorithm 1 of the paper as the authors ran it (protocol.md §2), for one cell
+//! Algorithm 1 of the paper as the authors ran it (docs/protocol.md §2), for one cell
 //! (task, seed, ε): D outer iterations of (collect pairs → label → corrupt → train the reward
 //! model → 48 PPO iterations on r̂, evaluated after each), plus, when asked (the ε = 0 cell),
 //! the task-reward PPO baseline.
@@ -74,7 +74,7 @@ impl Quirks {
     }
 }
 
-/// Everything one task's cells need (protocol.md §1–§5).
+/// Everything one task's cells need (docs/protocol.md §1–§5).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TaskConfig {
@@ -91,7 +91,7 @@ pub struct TaskConfig {
     pub ppo: PpoConfig,
     pub eval_episodes: usize,
     /// MuJoCo tasks: clip the reward to this range, clip actions, normalise observations
-    /// and clip them to ±10 (protocol.md §4); `None` for the discrete tasks.
+    /// and clip them to ±10 (docs/protocol.md §4); `None` for the discrete tasks.
     pub reward_clip: Option<(f64, f64)>,
 }
 
@@ -146,7 +146,7 @@ impl TaskConfig {
     }
 
     /// A fresh environment with the task's wrappers; `RecordEpisodeStatistics` sits on the
-    /// (clipped) environment reward, so recorded returns are the ground truth of protocol.md §2.
+    /// (clipped) environment reward, so recorded returns are the ground truth of docs/protocol.md §2.
     /// `norm`: the observation statistics to use and whether this environment updates them
     /// (`None`: a normaliser of its own, the paper's behaviour).
     pub fn make_env(&self, norm: Option<(&SharedRms, bool)>) -> Box<dyn Env> {

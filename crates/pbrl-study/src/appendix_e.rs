@@ -1,5 +1,5 @@
 //! The paper's appendix E: Algorithm 1 with SAC instead of PPO on the MuJoCo tasks
-//! (protocol.md §5, SAC paragraph), for one cell.
+//! (docs/protocol.md §5, SAC paragraph), for one cell.
 //!
 //! Per outer iteration: pairs (random actions in the first, the SAC agent's stochastic policy
 //! afterwards) → teacher → reward-model training (the study's `[sac] reward_scale`, by default
@@ -45,7 +45,7 @@ pub struct SacCell {
 }
 
 impl SacCell {
-    /// protocol.md §5: 15,000 steps per outer iteration (5,000 random), evaluation every 500
+    /// docs/protocol.md §5: 15,000 steps per outer iteration (5,000 random), evaluation every 500
     /// steps on 10 episodes, a 58,001-step baseline.
     pub fn paper() -> Self {
         SacCell {

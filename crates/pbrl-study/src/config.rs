@@ -1,5 +1,5 @@
 //! The study's TOML files: one task file per environment (`configs/tasks/*.toml`, every
-//! hyper-parameter of protocol.md §1–§5) and study files (`configs/studies/*.toml`) that declare
+//! hyper-parameter of docs/protocol.md §1–§5) and study files (`configs/studies/*.toml`) that declare
 //! the grid. A study resolves into cells; each cell's resolved configuration is written into its
 //! results directory, so a cell can be re-run from that file alone.
 //!
@@ -17,7 +17,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// `protocol = "paper"` (the authors' run, quirks included) or `"clean"` (every quirk of
-/// protocol.md §6 switched off).
+/// docs/protocol.md §6 switched off).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Protocol {
