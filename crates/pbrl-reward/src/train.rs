@@ -131,6 +131,25 @@ pub struct TrainReport {
     pub val_pairs: usize,
 }
 
+impl TrainReport {
+    /// The report of a round with no labelled pair, where nothing was trained: no epochs,
+    /// every metric NaN.
+    pub fn untrained() -> Self {
+        TrainReport {
+            epochs: Vec::new(),
+            best_val_accuracy: f64::NAN,
+            val_accuracy_true: f64::NAN,
+            best_val_accuracy_batch_mean: f64::NAN,
+            val_accuracy_batch_mean_true: f64::NAN,
+            effective_flip_rate: f64::NAN,
+            pearson: f64::NAN,
+            spearman: f64::NAN,
+            train_pairs: 0,
+            val_pairs: 0,
+        }
+    }
+}
+
 /// The reward model, its optimiser, and the stream its splits and shuffles are drawn from.
 pub struct RewardTrainer {
     pub model: RewardModel,

@@ -189,7 +189,11 @@ pub struct PpoRow {
 #[derive(Debug, Clone, Serialize)]
 pub struct OuterRow {
     pub outer: usize,
+    /// Pairs collected.
+    pub collected: usize,
+    /// Pairs the teacher labelled (a teacher may drop ties or skip queries).
     pub pairs: usize,
+    /// Collected pairs whose (myopic) true returns are equal.
     pub ties: usize,
     pub report: TrainReport,
     pub collect_secs: f64,
@@ -332,10 +336,13 @@ pub(crate) fn preference_round(
     ));
     let t = Instant::now();
     let mut pairs = Vec::with_capacity(task.pairs);
+    let mut ties = 0;
     for _ in 0..task.pairs {
         let reset_seed = rngs.pairs.random_range(0..=65534u64);
         let mut env = make_env();
         let (a, b) = collect_pair(&mut *env, reset_seed, task.segment_len, &mut *policy);
+        // Counted among the collected pairs, so that ties a teacher drops are counted too.
+        ties += usize::from(teacher.teacher_return(&a) == teacher.teacher_return(&b));
         if let Some(p) = teacher.label(a, b, &mut rngs.teacher) {
             pairs.push(p);
         }
@@ -346,14 +353,25 @@ pub(crate) fn preference_round(
         d + 1
     ));
     let t = Instant::now();
-    let report = trainer.train(&pairs)?;
+    // A teacher may label none of the pairs (under the clean tie rule every Acrobot pair is a
+    // tie, dropped): the reward model then stays as it was this outer iteration.
+    let report = if pairs.is_empty() {
+        progress(&format!(
+            "outer {}/{d_total}: no labelled pair; the reward model is not trained",
+            d + 1
+        ));
+        TrainReport::untrained()
+    } else {
+        trainer.train(&pairs)?
+    };
     let train_secs = t.elapsed().as_secs_f64();
     times.pair_collection += collect_secs;
     times.reward_training += train_secs;
     Ok(OuterRow {
         outer: d,
+        collected: task.pairs,
         pairs: pairs.len(),
-        ties: pairs.iter().filter(|p| p.tie).count(),
+        ties,
         report,
         collect_secs,
         train_secs,

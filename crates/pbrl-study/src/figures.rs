@@ -455,7 +455,9 @@ pub fn plot_all(root: &Path) -> Result<Vec<PathBuf>> {
             .collect(),
     };
     let fig8 = Figure::Bars(vec![
-        bars("paper: mean of batch accuracies, delivered labels", |a| a.paper),
+        bars("paper: mean of batch accuracies, delivered labels", |a| {
+            a.paper
+        }),
         bars("pooled, against the delivered labels", |a| a.delivered),
         bars("pooled, against the true labels", |a| a.true_labels),
     ]);

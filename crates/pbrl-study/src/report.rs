@@ -167,7 +167,7 @@ pub fn accuracies(records: &[CellRecord], task: &str) -> Vec<Accuracy> {
                 seeds: rs.len(),
                 paper: mean_std(last(|o| o.paper_val_accuracy)),
                 delivered: mean_std(last(|o| o.best_val_accuracy)),
-                tie_share: mean_std(last(|o| o.ties as f64 / o.pairs.max(1) as f64)).0,
+                tie_share: mean_std(last(|o| o.ties as f64 / o.collected.max(1) as f64)).0,
                 true_labels: mean_std(last(|o| o.val_accuracy_true)),
                 effective_flip_rate: mean_std(last(|o| o.effective_flip_rate)).0,
                 pearson: mean_std(last(|o| o.pearson)).0,
@@ -190,7 +190,7 @@ pub fn tie_shares(records: &[CellRecord], task: &str) -> Vec<(f64, Vec<(f64, f64
             if e.1.len() <= d {
                 e.1.push(Vec::new());
             }
-            e.1[d].push(o.ties as f64 / o.pairs.max(1) as f64);
+            e.1[d].push(o.ties as f64 / o.collected.max(1) as f64);
         }
     }
     let mut out: Vec<(f64, Vec<(f64, f64)>)> = by

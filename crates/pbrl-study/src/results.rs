@@ -59,6 +59,9 @@ pub struct PpoCsvRow {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct OuterCsvRow {
     pub outer: usize,
+    /// Pairs collected; of them, `pairs` labelled by the teacher and `ties` with equal true
+    /// returns.
+    pub collected: usize,
     pub pairs: usize,
     pub ties: usize,
     pub train_pairs: usize,
@@ -258,6 +261,7 @@ pub fn outer_rows(outer: &[OuterRow]) -> Vec<OuterCsvRow> {
             let last = o.report.epochs.last();
             OuterCsvRow {
                 outer: o.outer,
+                collected: o.collected,
                 pairs: o.pairs,
                 ties: o.ties,
                 train_pairs: o.report.train_pairs,

@@ -169,11 +169,11 @@ fn common_random_numbers_make_the_eps_cells_of_an_all_ties_acrobot_seed_identica
     for c in &cells {
         let outer = String::from_utf8(read(&c.join("outer.csv"))).unwrap();
         for row in outer.lines().skip(1) {
+            // outer, collected, pairs, ties, …
             let f: Vec<&str> = row.split(',').collect();
-            assert_eq!(
-                f[1],
-                f[2],
-                "{}: pairs = ties expected, row {row}",
+            assert!(
+                f[1] == f[2] && f[2] == f[3] && f[1] != "0",
+                "{}: every collected pair labelled and tied expected, row {row}",
                 c.display()
             );
         }
