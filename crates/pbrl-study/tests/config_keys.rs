@@ -163,3 +163,66 @@ fn an_unknown_key_in_any_table_of_a_task_file_is_an_error_naming_it() {
         );
     }
 }
+
+/// The resolved cells of a study file over the shipped CartPole task.
+fn study_cells(dir: &Path, extra: &str) -> anyhow::Result<Vec<String>> {
+    let study = dir.join("study.toml");
+    std::fs::write(
+        &study,
+        format!(
+            "name = \"k\"\nprotocol = \"paper\"\ntasks = [{:?}]\nepsilons = [0.0, 0.2]\n\
+             seeds = [0]\n{extra}",
+            configs().join("tasks/cartpole.toml")
+        ),
+    )
+    .unwrap();
+    load_study(&study)?.cells.iter().map(to_toml).collect()
+}
+
+#[test]
+fn every_study_key_changes_the_resolved_cells_and_bad_teachers_are_named() {
+    let d = scratch("study");
+    let base = study_cells(&d, "").unwrap();
+    for extra in [
+        "common_random_numbers = true\n",
+        "baseline = false\n",
+        "[quirks]\nties = \"half\"\n",
+        "[quirks]\nmask_padding = true\n",
+        "[quirks]\nshared_normalizer = true\n",
+        "[quirks]\neval_same_start = false\n",
+        "[quirks]\nshared_training_env = false\n",
+        "[teacher]\nbeta = 2.0\n",
+        "[teacher]\ngamma = 0.9\n",
+        "[teacher]\nskip_threshold = 1.0\n",
+        "[teacher]\nequal_threshold = 0.5\n",
+        "[teacher]\nties = \"drop\"\n",
+        "[overrides]\npairs = 7\n",
+    ] {
+        let cells = study_cells(&d, extra).unwrap_or_else(|e| panic!("{extra}: {e:#}"));
+        assert_ne!(cells, base, "{extra} changed no cell");
+    }
+    let cells = study_cells(&d, "[teacher]\nbeta = 2.0\ngamma = 0.9\n").unwrap();
+    assert!(
+        cells[1].contains("beta = 2.0") && cells[1].contains("gamma = 0.9"),
+        "{}",
+        cells[1]
+    );
+    for (extra, names) in [
+        ("[teacher]\ngamma = 1.5\n", ["teacher", "gamma"]),
+        ("[teacher]\nbeta = -1.0\n", ["teacher", "beta"]),
+        (
+            "[teacher]\ntemperature = 1.0\n",
+            ["study.toml", "temperature"],
+        ),
+        (
+            "[quirks]\nties = \"half\"\n[teacher]\nties = \"drop\"\n",
+            ["[teacher] ties", "[quirks] ties"],
+        ),
+        ("epsilons = [0.2]\n", ["study.toml", "epsilons"]),
+    ] {
+        let msg = format!("{:#}", study_cells(&d, extra).unwrap_err());
+        for n in names {
+            assert!(msg.contains(n), "{extra}: {msg}");
+        }
+    }
+}

@@ -112,7 +112,10 @@ fn a_tiny_study_runs_resumes_after_ctrl_c_and_reproduces_byte_for_byte() {
     let ppo = String::from_utf8(read(&cell(&a, CELLS[0]).join("ppo.csv"))).unwrap();
     // 2 outer × 2 PPO iterations for the PbRL agent and for the baseline (ε = 0), + header.
     assert_eq!(ppo.lines().count(), 1 + 4 + 4, "{ppo}");
-    assert!(ppo.lines().nth(1).unwrap().starts_with("pbrl,0,1,64,"));
+    // In each outer iteration the baseline trains first (docs/protocol.md §1), then the
+    // PbRL agent.
+    assert!(ppo.lines().nth(1).unwrap().starts_with("baseline,0,1,64,"));
+    assert!(ppo.lines().nth(3).unwrap().starts_with("pbrl,0,1,64,"));
     let ppo_eps = String::from_utf8(read(&cell(&a, CELLS[2]).join("ppo.csv"))).unwrap();
     assert_eq!(ppo_eps.lines().count(), 1 + 4, "no baseline at ε > 0");
     let outer = String::from_utf8(read(&cell(&a, CELLS[2]).join("outer.csv"))).unwrap();
@@ -229,10 +232,20 @@ fn pbrl_run_twice_gives_byte_identical_csvs_and_refuses_a_changed_config() {
     let d = setup("run");
     let run = |out: &str| {
         let mut c = Command::new(PBRL);
-        c.args(["run", "--seed", "5", "--epsilon", "0.2", "--task"])
-            .arg(d.join("pendulum.toml"))
-            .arg("--out")
-            .arg(d.join(out));
+        // Clean: under the paper protocol an ε > 0 cell needs its seed group (§6.6).
+        c.args([
+            "run",
+            "--seed",
+            "5",
+            "--epsilon",
+            "0.2",
+            "--protocol",
+            "clean",
+            "--task",
+        ])
+        .arg(d.join("pendulum.toml"))
+        .arg("--out")
+        .arg(d.join(out));
         run_ok(c)
     };
     run("x");
