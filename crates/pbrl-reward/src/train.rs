@@ -423,27 +423,17 @@ impl RewardTrainer {
                 ),
             });
         }
-        // The authors keep the first epoch that beats the best so far (strictly).
-        let best_paper = epochs
-            .iter()
-            .enumerate()
-            .max_by(|a, b| {
-                a.1.val_accuracy_batch_mean
-                    .total_cmp(&b.1.val_accuracy_batch_mean)
-                    .then(b.0.cmp(&a.0))
-            })
-            .map(|(i, _)| i)
-            .unwrap_or(0);
-        let best = epochs
-            .iter()
-            .enumerate()
-            .max_by(|a, b| {
-                a.1.val_accuracy
-                    .total_cmp(&b.1.val_accuracy)
-                    .then(b.0.cmp(&a.0))
-            })
-            .map(|(i, _)| i)
-            .unwrap_or(0);
+        // The first epoch reaching the best value (the authors keep the first epoch that beats
+        // the best so far, strictly).
+        let first_best = |score: fn(&EpochStats) -> f64| {
+            epochs
+                .iter()
+                .enumerate()
+                .max_by(|a, b| score(a.1).total_cmp(&score(b.1)).then(b.0.cmp(&a.0)))
+                .map_or(0, |(i, _)| i)
+        };
+        let best = first_best(|e| e.val_accuracy);
+        let best_paper = first_best(|e| e.val_accuracy_batch_mean);
         // Correlation of r̂ with the true reward on the held-out real transitions.
         let (mut pred_rows, mut truth) = (Vec::new(), Vec::new());
         for &i in &val_idx {

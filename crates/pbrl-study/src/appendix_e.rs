@@ -174,13 +174,16 @@ pub fn run_sac_cell(
     let mut rngs = PairRngs::of(&streams);
     let mut act_rng = streams.rng(Agent::Pbrl, Purpose::PairActions);
     let mut eval_rng = streams.rng(Agent::Pbrl, Purpose::Evaluation);
-    let mut agent = Sac::new(
-        cell.config.clone(),
-        plain_env(task),
-        seed,
-        streams.rng(Agent::Pbrl, Purpose::Learner),
-        device,
-    )?;
+    let new_sac = |agent| {
+        Sac::new(
+            cell.config.clone(),
+            plain_env(task),
+            seed,
+            streams.rng(agent, Purpose::Learner),
+            device,
+        )
+    };
+    let mut agent = new_sac(Agent::Pbrl)?;
     let probe = plain_env(task);
     let space = probe.action_space().clone();
     let mut trainer = RewardTrainer::new(
@@ -241,13 +244,7 @@ pub fn run_sac_cell(
         );
     }
     if spec.baseline {
-        let mut base = Sac::new(
-            cell.config.clone(),
-            plain_env(task),
-            seed,
-            streams.rng(Agent::Baseline, Purpose::Learner),
-            device,
-        )?;
+        let mut base = new_sac(Agent::Baseline)?;
         let mut base_eval_rng = streams.rng(Agent::Baseline, Purpose::Evaluation);
         let mut times = PhaseTimes::default();
         train(

@@ -3,26 +3,14 @@
 //! statistics reach the later cells; common random numbers make the ε cells of an all-ties
 //! Acrobot seed identical; a lone later cell is refused; a results directory keeps one backend.
 
-use pbrl_study::algorithm1::TaskConfig;
 use pbrl_study::config::{load_study, to_toml};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-const PBRL: &str = env!("CARGO_BIN_EXE_pbrl");
+mod common;
+use common::tiny_task;
 
-fn tiny_task(id: &str) -> TaskConfig {
-    let mut t = TaskConfig::paper(id).unwrap();
-    t.outer_iterations = 2;
-    t.ppo_iterations = 2;
-    t.pairs = 8;
-    t.eval_episodes = 2;
-    t.ppo.num_steps = 64;
-    t.ppo.num_minibatches = 4;
-    t.ppo.update_epochs = 2;
-    t.reward_model.hidden = vec![16, 16];
-    t.reward_train.epochs = 2;
-    t
-}
+const PBRL: &str = env!("CARGO_BIN_EXE_pbrl");
 
 /// A scratch directory with `task.toml` (a tiny `id`) and `study.toml` (`extra` appended).
 fn setup(name: &str, id: &str, epsilons: &str, extra: &str) -> PathBuf {

@@ -3,27 +3,15 @@
 //! recomputing its completed cells and ends with results byte-identical to an uninterrupted
 //! sweep; `pbrl run` of one cell twice gives byte-identical CSVs.
 
-use pbrl_study::algorithm1::TaskConfig;
 use pbrl_study::config::to_toml;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-const PBRL: &str = env!("CARGO_BIN_EXE_pbrl");
+mod common;
+use common::tiny_task;
 
-fn tiny_task(id: &str) -> TaskConfig {
-    let mut t = TaskConfig::paper(id).unwrap();
-    t.outer_iterations = 2;
-    t.ppo_iterations = 2;
-    t.pairs = 8;
-    t.eval_episodes = 2;
-    t.ppo.num_steps = 64;
-    t.ppo.num_minibatches = 4;
-    t.ppo.update_epochs = 2;
-    t.reward_model.hidden = vec![16, 16];
-    t.reward_train.epochs = 2;
-    t
-}
+const PBRL: &str = env!("CARGO_BIN_EXE_pbrl");
 
 fn setup(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("pbrl-e2e-{}-{name}", std::process::id()));
