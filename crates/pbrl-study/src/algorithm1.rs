@@ -490,8 +490,8 @@ struct Trainee {
 }
 
 impl Trainee {
-    /// PPO iterations `first..first + n` (global, 1-based) on `reward`, each evaluated.
-    #[allow(clippy::too_many_arguments)]
+    /// One outer iteration's PPO iterations, `first..first + ppo_iterations` (global,
+    /// 1-based), on `reward`, each followed by an evaluation.
     fn train(
         &mut self,
         spec: &CellSpec,
