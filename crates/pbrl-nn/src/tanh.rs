@@ -2,10 +2,11 @@
 //!
 //! Written by hand because Burn's CPU backends evaluate `tanh` element by element through libm
 //! (≈ 15 ns each) and evaluate it again in the backward pass, which is about half of a PPO
-//! gradient step (the "stock tanh" column of `cargo xtask bench ppo`, docs/benchmarks.md). Here the value is a rational approximation
-//! (Eigen's `ptanh_float`, odd degree-13 numerator over even degree-6 denominator, accurate to a
-//! few float32 ulp) evaluated on the host in a loop the compiler vectorises, and the gradient
-//! comes from the saved output, without recomputation: `dy/dx = 1 − t²`.
+//! gradient step (the "stock tanh" column of `cargo xtask bench ppo`, docs/benchmarks.md).
+//! Here the value is a rational approximation (Eigen's `ptanh_float`, odd degree-13 numerator
+//! over even degree-6 denominator, accurate to a few float32 ulp) evaluated on the host in a
+//! loop the compiler vectorises, and the gradient comes from the saved output, without
+//! recomputation: `dy/dx = 1 − t²`.
 //!
 //! On the host backends (flex, ndarray) the tanh is one custom operation of Burn's
 //! backend-extension API ([`HostTanh`]): one node on the autodiff graph, which keeps its output

@@ -7,10 +7,10 @@
 //! Resuming is by the results directories alone: a cell with its `DONE` marker is never
 //! recomputed, one without it is cleared and recomputed (a seed group resumes at its first
 //! unfinished cell). A completed cell computed on another backend, device or thread count
-//! than this sweep's is an error: a results directory holds one backend's numbers. Ctrl-C (SIGINT) stops the workers and
-//! returns; the cells they were computing are lost, nothing else. A worker exits by itself when
-//! its parent dies (its stdin closes), so no orphan keeps writing into a directory that a
-//! re-run is about to clear.
+//! than this sweep's is an error: a results directory holds one backend's numbers. Ctrl-C
+//! (SIGINT) stops the workers and returns; the cells they were computing are lost, nothing
+//! else. A worker exits by itself when its parent dies (its stdin closes), so no orphan keeps
+//! writing into a directory that a re-run is about to clear.
 
 use crate::config::{CellSpec, Study, load_cell, to_toml};
 use crate::results::{self, CONFIG, is_done, prepare_cell_dir};
