@@ -226,12 +226,9 @@ impl CellSpec {
     /// The results directory of the cell this one continues (§6.6), given this cell's.
     pub fn previous_dir(&self, dir: &Path) -> Option<PathBuf> {
         let e = self.continues?;
-        let task_dir = dir.parent()?.parent()?;
-        Some(
-            task_dir
-                .join(format!("eps-{e}"))
-                .join(format!("seed-{}", self.seed)),
-        )
+        // `dir` is CELLS/ENV_ID/eps-ε/seed-N.
+        let cells = dir.parent()?.parent()?.parent()?;
+        Some(cells.join(cell_rel_dir(&self.task.env_id, e, self.seed)))
     }
 
     pub fn validate(&self, origin: &Path) -> Result<()> {
