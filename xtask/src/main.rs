@@ -30,10 +30,12 @@ enum Task {
     /// `--no-learning`), `reward` (one reward-model training call at the paper's sizes; both take
     /// `--backends a,b` and print a table per backend, building with their features), `cell` (one
     /// full paper cell; `--task ID`, `--epsilon E`, `--no-baseline`), `sac` (the SAC learning
-    /// benchmark; `--task ID`, `--seeds N`, `--steps N`).
+    /// benchmark; `--task ID`, `--seeds N`, `--steps N`), `floor` (each task's paper cell against
+    /// the floor of its work at this machine's rates; `--tasks ID,ID`, `--runs N`, `--jobs J`,
+    /// `--fresh`).
     Bench {
         /// Which benchmark.
-        #[arg(value_parser = ["envs", "ppo", "reward", "cell", "sac"])]
+        #[arg(value_parser = ["envs", "ppo", "reward", "cell", "sac", "floor"])]
         what: String,
         /// Passed to the benchmark.
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
@@ -166,8 +168,8 @@ fn bench(what: &str, args: &[String]) -> Result<()> {
         "envs" => run(cargo()
             .args(["bench", "-p", "pbrl-envs", "--bench", "envs", "--"])
             .args(args)),
-        "ppo" | "reward" | "cell" | "sac" => {
-            let package = if what == "cell" {
+        "ppo" | "reward" | "cell" | "sac" | "floor" => {
+            let package = if what == "cell" || what == "floor" {
                 "pbrl-study".to_string()
             } else {
                 format!("pbrl-{what}")

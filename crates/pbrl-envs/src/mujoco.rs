@@ -12,8 +12,10 @@ use crate::env::{Env, Info, Step};
 use crate::np_random::{self, NpRandom};
 use crate::spaces::{Action, BoxSpace, DType, Space};
 use mujoco_rs::prelude::{MjData, MjModel};
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::sync::Once;
+use std::sync::{Arc, Mutex, Once, OnceLock};
+use std::time::SystemTime;
 use thiserror::Error;
 
 #[derive(Debug, Error)]
@@ -126,10 +128,37 @@ fn init_mujoco() -> Result<(), MujocoError> {
     Ok(())
 }
 
+/// The model compiled from `path`, shared by every environment made from that file. A cell
+/// makes an environment for every evaluation episode and every preference pair (thousands
+/// per agent), and parsing and compiling the XML each time cost more than the episodes of
+/// short ones. Sharing is exact: MuJoCo never writes a model while simulating (each
+/// environment has its own `MjData`), and nothing here hands out a mutable model. The key
+/// holds the file's length and modification time, so an edited file is compiled anew.
+fn compiled(path: &Path) -> Result<Arc<MjModel>, MujocoError> {
+    type Key = (PathBuf, u64, Option<SystemTime>);
+    static MODELS: OnceLock<Mutex<HashMap<Key, Arc<MjModel>>>> = OnceLock::new();
+    let load_error = |message: String| MujocoError::Load {
+        path: path.to_path_buf(),
+        message,
+    };
+    let meta = std::fs::metadata(path).map_err(|e| load_error(e.to_string()))?;
+    let key = (path.to_path_buf(), meta.len(), meta.modified().ok());
+    let mut models = MODELS
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
+    if let Some(m) = models.get(&key) {
+        return Ok(m.clone());
+    }
+    let model = Arc::new(MjModel::from_xml(path).map_err(|e| load_error(e.to_string()))?);
+    models.insert(key, model.clone());
+    Ok(model)
+}
+
 /// One MuJoCo task with Gymnasium's `MujocoEnv` semantics.
 pub struct MujocoEnv {
     task: MujocoTask,
-    data: MjData<Box<MjModel>>,
+    data: MjData<Arc<MjModel>>,
     frame_skip: usize,
     /// `model.opt.timestep * frame_skip`.
     dt: f64,
@@ -167,10 +196,7 @@ impl MujocoEnv {
                 path: path.to_path_buf(),
             });
         }
-        let model = MjModel::from_xml(path).map_err(|e| MujocoError::Load {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
+        let model = compiled(path)?;
         let (nq, nv, nu) = (
             model.ffi().nq as usize,
             model.ffi().nv as usize,
@@ -189,7 +215,7 @@ impl MujocoEnv {
         }
         let timestep = model.ffi().opt.timestep;
         let ctrlrange: Vec<[f64; 2]> = model.actuator_ctrlrange().to_vec();
-        let data = MjData::new(Box::new(model));
+        let data = MjData::new(model);
         let init_qpos = data.qpos().to_vec();
         let init_qvel = data.qvel().to_vec();
         let frame_skip = task.frame_skip();

@@ -8,12 +8,15 @@
 //!   one element at a time and recompute it in the backward pass).
 //! - [`clip`]: gradient clipping by the global norm over all parameters (torch's
 //!   `clip_grad_norm_`; Burn's own clipping is per tensor).
+//! - [`dense`]: `b + x·W` for a few rows on host slices (the agents' host copies), blocked in
+//!   registers, bit for bit the plain loop.
 //! - [`host_adam`]: clipping and Adam in one host-side pass over the parameters (CPU backends).
 //! - [`optim`]: Adam with ε = 1e-5 and linear learning-rate annealing (CleanRL's).
 //! - [`seed`]: back-propagating a gradient computed on the host (`Σ y · ∂L/∂y` as one operation).
 
 pub mod backend;
 pub mod clip;
+pub mod dense;
 pub mod host_adam;
 pub mod init;
 pub mod mlp;

@@ -217,24 +217,14 @@ fn host_mlp(mlp: &Mlp) -> Vec<HostLinear> {
         .collect()
 }
 
-/// `b + xᵀW` for one layer. A function of its own, not inlined into the loop over layers:
-/// inlined there, LLVM leaves the inner loop scalar (measured 4× slower for 17-128-128-1).
-#[inline(never)]
-fn host_linear(l: &HostLinear, x: &[f32]) -> Vec<f32> {
-    debug_assert_eq!(x.len(), l.d_in);
-    let mut y = l.b.clone();
-    for (xi, row) in x.iter().zip(l.w.chunks_exact(l.d_out)) {
-        for (yo, w) in y.iter_mut().zip(row) {
-            *yo += xi * w;
-        }
-    }
-    y
-}
-
+/// The MLP on every row of `x` (row-major, `layers[0].d_in` per row): each layer by
+/// [`pbrl_nn::dense::dense`], tanh between layers.
 fn host_forward(layers: &[HostLinear], x: &[f32]) -> Vec<f32> {
+    let rows = x.len() / layers[0].d_in;
     let mut x = x.to_vec();
     for (i, l) in layers.iter().enumerate() {
-        let mut y = host_linear(l, &x);
+        let mut y = vec![0.0; rows * l.d_out];
+        pbrl_nn::dense::dense(&l.w, &l.b, l.d_in, &x, &mut y);
         if i + 1 < layers.len() {
             pbrl_nn::tanh::tanh_in_place(&mut y);
         }
@@ -276,23 +266,46 @@ impl HostAgent {
         host_forward(&self.critic, obs)[0]
     }
 
-    /// Actor outputs (logits or means) for one observation.
+    /// Actor outputs (logits or means) for one observation, or for each of several (row-major),
+    /// row by row the same values.
     pub fn actor_out(&self, obs: &[f32]) -> Vec<f32> {
         host_forward(&self.actor, obs)
     }
 
+    /// Logits or means per observation.
+    pub fn actor_outputs(&self) -> usize {
+        self.spec.actor_outputs()
+    }
+
     /// Samples an action (or takes the mode when `deterministic`), with its log-probability
-    /// and the state's value.
+    /// and the state's value: what a PPO rollout stores.
     pub fn act<R: Rng + ?Sized>(&self, obs: &[f32], deterministic: bool, rng: &mut R) -> Acted {
         let out = self.actor_out(obs);
         let value = self.value(obs);
+        let (action, logprob) = self.sample(&out, deterministic, rng);
+        Acted {
+            action,
+            logprob,
+            value,
+        }
+    }
+
+    /// The action alone, from the actor alone (evaluation and pair collection, which need no
+    /// value): the same action, from the same draws, as [`HostAgent::act`].
+    pub fn action<R: Rng + ?Sized>(&self, obs: &[f32], deterministic: bool, rng: &mut R) -> Action {
+        self.sample(&self.actor_out(obs), deterministic, rng).0
+    }
+
+    /// An action and its log-probability from the actor's outputs `out` (logits or means) for
+    /// one observation.
+    pub fn sample<R: Rng + ?Sized>(&self, out: &[f32], deterministic: bool, rng: &mut R) -> (Action, f32) {
         match self.spec {
             ActionSpec::Discrete { .. } => {
                 let max = out.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64;
                 let exps: Vec<f64> = out.iter().map(|&l| (l as f64 - max).exp()).collect();
                 let z: f64 = exps.iter().sum();
                 let a = if deterministic {
-                    argmax(&out)
+                    argmax(out)
                 } else {
                     let u = rng.random::<f64>() * z;
                     let mut acc = 0.0;
@@ -307,11 +320,7 @@ impl HostAgent {
                     pick
                 };
                 let logprob = (out[a] as f64 - max - z.ln()) as f32;
-                Acted {
-                    action: Action::Discrete(a as i64),
-                    logprob,
-                    value,
-                }
+                (Action::Discrete(a as i64), logprob)
             }
             ActionSpec::Continuous { .. } => {
                 let log_std = self
@@ -336,11 +345,7 @@ impl HostAgent {
                         a
                     })
                     .collect();
-                Acted {
-                    action: Action::Continuous(a),
-                    logprob: lp as f32,
-                    value,
-                }
+                (Action::Continuous(a), lp as f32)
             }
         }
     }

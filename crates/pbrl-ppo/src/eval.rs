@@ -45,15 +45,23 @@ pub fn evaluate<R: Rng + ?Sized>(
 ) -> EvalStats {
     let mut batch = EpisodeBatch::new(envs, seeds);
     let idle = Action::Discrete(0);
+    let mut rows = Vec::new();
     while !batch.all_done() {
+        // The running episodes' observations as one batch through the actor, then an action
+        // for each in turn (the same values and draws as acting on one at a time).
+        rows.clear();
+        for (o, _) in batch.obs().iter().zip(batch.active()).filter(|(_, a)| **a) {
+            rows.extend(o.iter().map(|&x| x as f32));
+        }
+        let out = agent.actor_out(&rows);
+        let mut outs = out.chunks_exact(agent.actor_outputs());
         let actions: Vec<Action> = batch
-            .obs()
+            .active()
             .iter()
-            .zip(batch.active())
-            .map(|(o, &active)| {
+            .map(|&active| {
                 if active {
-                    let o: Vec<f32> = o.iter().map(|&x| x as f32).collect();
-                    agent.act(&o, deterministic, rng).action
+                    let o = outs.next().expect("one output row per running episode");
+                    agent.sample(o, deterministic, rng).0
                 } else {
                     idle.clone()
                 }

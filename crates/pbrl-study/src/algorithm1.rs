@@ -196,6 +196,8 @@ pub struct OuterRow {
     /// Collected pairs whose (myopic) true returns are equal.
     pub ties: usize,
     pub report: TrainReport,
+    /// Environment steps of the collected segments.
+    pub collect_steps: usize,
     pub collect_secs: f64,
     pub train_secs: f64,
 }
@@ -337,10 +339,12 @@ pub(crate) fn preference_round(
     let t = Instant::now();
     let mut pairs = Vec::with_capacity(task.pairs);
     let mut ties = 0;
+    let mut collect_steps = 0;
     for _ in 0..task.pairs {
         let reset_seed = rngs.pairs.random_range(0..=65534u64);
         let mut env = make_env();
         let (a, b) = collect_pair(&mut *env, reset_seed, task.segment_len, &mut *policy);
+        collect_steps += a.len() + b.len();
         // Counted among the collected pairs, so that ties a teacher drops are counted too.
         ties += usize::from(teacher.teacher_return(&a) == teacher.teacher_return(&b));
         if let Some(p) = teacher.label(a, b, &mut rngs.teacher) {
@@ -373,6 +377,7 @@ pub(crate) fn preference_round(
         pairs: pairs.len(),
         ties,
         report,
+        collect_steps,
         collect_secs,
         train_secs,
     })
@@ -607,7 +612,7 @@ pub fn run_cell(
                 space.sample(&mut act_rng)
             } else {
                 let o: Vec<f32> = obs.iter().map(|&x| x as f32).collect();
-                host.act(&o, false, &mut act_rng).action
+                host.action(&o, false, &mut act_rng)
             }
         };
         let row = preference_round(

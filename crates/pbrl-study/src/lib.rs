@@ -7,6 +7,7 @@
 //! - [`results`]: a cell's results directory (CSVs, timings, completion marker).
 //! - [`streams`]: every random generator of a cell, named by task, seed, ε, agent, purpose.
 //! - [`sweep`]: all cells of a study in worker processes, resumable.
+//! - [`floor`]: the work a cell cannot avoid, for `cargo xtask bench floor` to price.
 //! - [`figures`], [`report`]: the paper's figures and the results table, from results alone.
 
 pub mod algorithm1;
@@ -14,6 +15,7 @@ pub mod appendix_e;
 pub mod config;
 pub mod env_cmd;
 pub mod figures;
+pub mod floor;
 pub mod json;
 pub mod report;
 pub mod results;

@@ -131,12 +131,17 @@ pub struct TimingCsvRow {
     pub reward_secs: f64,
     pub update_secs: f64,
     pub eval_secs: f64,
+    /// Environment steps the evaluation simulated (its episodes' lengths).
+    pub eval_steps: usize,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct OuterTimes {
     pub pair_collection: f64,
     pub reward_training: f64,
+    /// Environment steps of the pairs' segments (absent in cells recorded before it was).
+    #[serde(default)]
+    pub pair_steps: usize,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -294,6 +299,7 @@ fn timing_rows(result: &CellResult) -> Vec<TimingCsvRow> {
             reward_secs: r.log.reward_secs,
             update_secs: r.log.update_secs,
             eval_secs: r.eval_secs,
+            eval_steps: r.eval.lengths.iter().sum(),
         })
         .collect()
 }
@@ -430,6 +436,7 @@ fn meta(
             .map(|o| OuterTimes {
                 pair_collection: o.collect_secs,
                 reward_training: o.train_secs,
+                pair_steps: o.collect_steps,
             })
             .collect(),
     }
