@@ -34,7 +34,16 @@ pub fn dense(w: &[f32], b: &[f32], d_in: usize, x: &[f32], y: &mut [f32]) {
                 ys.next(),
                 ys.next(),
             ) {
-                (Some(x0), Some(x1), Some(x2), Some(x3), Some(y0), Some(y1), Some(y2), Some(y3)) => {
+                (
+                    Some(x0),
+                    Some(x1),
+                    Some(x2),
+                    Some(x3),
+                    Some(y0),
+                    Some(y1),
+                    Some(y2),
+                    Some(y3),
+                ) => {
                     rows4(w, b, d_in, [x0, x1, x2, x3], [y0, y1, y2, y3]);
                 }
                 (x0, x1, x2, _, y0, y1, y2, _) => {
@@ -52,8 +61,15 @@ pub fn dense(w: &[f32], b: &[f32], d_in: usize, x: &[f32], y: &mut [f32]) {
 
 fn check(w: &[f32], d_in: usize, d_out: usize, x: &[f32], y: &[f32]) {
     assert_eq!(w.len(), d_in * d_out, "weights are [d_in, d_out]");
-    assert!(d_in > 0 && x.len() % d_in == 0, "x holds whole rows");
-    assert_eq!(y.len(), x.len() / d_in * d_out, "y holds one row per row of x");
+    assert!(
+        d_in > 0 && x.len().is_multiple_of(d_in),
+        "x holds whole rows"
+    );
+    assert_eq!(
+        y.len(),
+        x.len() / d_in * d_out,
+        "y holds one row per row of x"
+    );
 }
 
 /// One row: blocks of [`BLOCK`] outputs accumulated in registers, the tail as the plain loop.
@@ -92,7 +108,10 @@ fn rows4(w: &[f32], b: &[f32], d_in: usize, x: [&[f32]; ROWS], y: [&mut [f32]; R
                 }
             }
         }
-        for (yr, a) in [&mut *y0, &mut *y1, &mut *y2, &mut *y3].into_iter().zip(&acc) {
+        for (yr, a) in [&mut *y0, &mut *y1, &mut *y2, &mut *y3]
+            .into_iter()
+            .zip(&acc)
+        {
             yr[o..o + BLOCK].copy_from_slice(a);
         }
     }
@@ -110,7 +129,10 @@ fn tail(w: &[f32], b: &[f32], x: &[f32], y: &mut [f32], from: usize) {
     }
     y[from..].copy_from_slice(&b[from..]);
     for (i, &xi) in x.iter().enumerate() {
-        for (yo, wo) in y[from..].iter_mut().zip(&w[i * d_out + from..(i + 1) * d_out]) {
+        for (yo, wo) in y[from..]
+            .iter_mut()
+            .zip(&w[i * d_out + from..(i + 1) * d_out])
+        {
             *yo += xi * wo;
         }
     }
@@ -142,7 +164,15 @@ mod tests {
         let mut rng = StdRng::seed_from_u64(7);
         // Rows below, at and past a block of four; outputs below, at and past a block of 16,
         // with tails; the shapes of the paper's agents among them.
-        for (d_in, d_out) in [(4, 128), (17, 128), (128, 128), (128, 6), (3, 1), (5, 37), (128, 2)] {
+        for (d_in, d_out) in [
+            (4, 128),
+            (17, 128),
+            (128, 128),
+            (128, 6),
+            (3, 1),
+            (5, 37),
+            (128, 2),
+        ] {
             for rows in [1, 2, 3, 4, 5, 7, 8, 20] {
                 let mut v = |n: usize| -> Vec<f32> {
                     (0..n).map(|_| rng.random_range(-2.0f32..2.0)).collect()

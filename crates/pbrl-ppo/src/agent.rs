@@ -298,7 +298,12 @@ impl HostAgent {
 
     /// An action and its log-probability from the actor's outputs `out` (logits or means) for
     /// one observation.
-    pub fn sample<R: Rng + ?Sized>(&self, out: &[f32], deterministic: bool, rng: &mut R) -> (Action, f32) {
+    pub fn sample<R: Rng + ?Sized>(
+        &self,
+        out: &[f32],
+        deterministic: bool,
+        rng: &mut R,
+    ) -> (Action, f32) {
         match self.spec {
             ActionSpec::Discrete { .. } => {
                 let max = out.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64;

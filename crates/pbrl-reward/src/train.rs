@@ -278,8 +278,9 @@ impl RewardTrainer {
         Ok(e)
     }
 
-    /// Segment sums `[pairs, 2]` of the encoded pairs `idx`.
-    fn sums(&self, model: &RewardModel, e: &Encoded, idx: &[usize]) -> Tensor<2> {
+    /// Segment sums `[pairs, 2]` of the encoded pairs `idx`, by `model` on `device` (the
+    /// autodiff device to train, the plain one to evaluate).
+    fn sums(&self, model: &RewardModel, device: &Device, e: &Encoded, idx: &[usize]) -> Tensor<2> {
         let (l, d) = (self.config.segment_len, self.input_dim());
         let rows = 2 * l;
         let mut x = Vec::with_capacity(idx.len() * rows * d);
@@ -289,10 +290,10 @@ impl RewardTrainer {
             m.extend_from_slice(&e.mask[i * rows..(i + 1) * rows]);
         }
         let n = idx.len();
-        let x = Tensor::<2>::from_data(TensorData::new(x, [n * rows, d]), &self.device);
+        let x = Tensor::<2>::from_data(TensorData::new(x, [n * rows, d]), device);
         let r = model.forward(x).reshape([n, 2, l]);
         let r = if self.config.mask_padding {
-            r * Tensor::<3>::from_data(TensorData::new(m, [n, 2, l]), &self.device)
+            r * Tensor::<3>::from_data(TensorData::new(m, [n, 2, l]), device)
         } else {
             r
         };
@@ -311,7 +312,7 @@ impl RewardTrainer {
 
     fn bt_loss(&self, model: &RewardModel, e: &Encoded, idx: &[usize]) -> Tensor<1> {
         let n = idx.len();
-        let logp = log_softmax(self.sums(model, e, idx), 1);
+        let logp = log_softmax(self.sums(model, &self.device, e, idx), 1);
         let y: Vec<f32> = idx
             .iter()
             .flat_map(|&i| [e.labels[i], 1.0 - e.labels[i]])
@@ -325,7 +326,9 @@ impl RewardTrainer {
         if idx.is_empty() {
             return Vec::new();
         }
-        floats(self.sums(&self.model.clone(), e, idx))
+        // Off the autodiff graph: nothing backpropagates through these sums, and a tracked
+        // forward would keep every layer's activations of all the pairs alive for nothing.
+        floats(self.sums(&self.model.valid(), &self.device.clone().inner(), e, idx))
     }
 
     /// The authors' accuracy from segment sums `s` of pairs `idx`: per batch of `batch_size`

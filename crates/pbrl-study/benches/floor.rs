@@ -147,10 +147,13 @@ fn main() {
             .collect::<Vec<_>>()
             .join(", ")
     );
-    let mut rate_rows: Vec<(f64, Product, f64)> =
-        shapes.iter().map(|(&p, &s)| (p.flops() / s, p, s)).collect();
+    let mut rate_rows: Vec<(f64, Product, f64)> = shapes
+        .iter()
+        .map(|(&p, &s)| (p.flops() / s, p, s))
+        .collect();
     rate_rows.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let gflops = |r: &(f64, Product, f64)| format!("{}×{}×{} {:.1}", r.1.m, r.1.k, r.1.n, r.0 / 1e9);
+    let gflops =
+        |r: &(f64, Product, f64)| format!("{}×{}×{} {:.1}", r.1.m, r.1.k, r.1.n, r.0 / 1e9);
     println!(
         "Matrix-product rate (GFLOP/s at m×k×n): lowest {}, highest {}\n",
         gflops(&rate_rows[0]),

@@ -227,7 +227,12 @@ pub struct Shapes {
 impl Shapes {
     /// `obs_dim` observations, `actor_outputs` logits or means, and `action_width` inputs of
     /// the reward model for an action (one-hot width or action dimension).
-    pub fn of(task: &TaskConfig, obs_dim: usize, actor_outputs: usize, action_width: usize) -> Self {
+    pub fn of(
+        task: &TaskConfig,
+        obs_dim: usize,
+        actor_outputs: usize,
+        action_width: usize,
+    ) -> Self {
         let mlp = |input: usize, hidden: &[usize], out: usize| {
             let mut s = vec![input];
             s.extend_from_slice(hidden);
