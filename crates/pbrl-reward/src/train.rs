@@ -3,11 +3,11 @@
 //! label, on this call's pairs only (the model persists across calls), random 80/20 split,
 //! shuffled minibatches, Adam.
 
+use crate::loss::{LossError, PreferenceLoss};
 use crate::model::{ActionEncoding, RewardModel};
 use crate::teacher::{LabeledPair, effective_flip_rate};
 use burn::module::Module;
 use burn::optim::{GradientsParams, ModuleOptimizer};
-use burn::tensor::activation::log_softmax;
 use burn::tensor::{Device, Tensor, TensorData};
 use pbrl_nn::floats;
 use rand::RngExt;
@@ -34,6 +34,10 @@ pub struct TrainConfig {
     /// read from or written to files: the study sets it from quirk §6.2 (`mask_padding`).
     #[serde(skip)]
     pub mask_padding: bool,
+    /// The loss minimised (default: the paper's Bradley–Terry cross-entropy). Not read from or
+    /// written to task files: the study sets it from its `[reward_loss]` table.
+    #[serde(skip)]
+    pub loss: PreferenceLoss,
 }
 
 fn fifty() -> usize {
@@ -51,6 +55,7 @@ impl TrainConfig {
             val_fraction: 0.2,
             segment_len: 50,
             mask_padding: false,
+            loss: PreferenceLoss::Bt,
         }
     }
 
@@ -74,6 +79,7 @@ impl TrainConfig {
                 format!("{} is outside [0, 1)", self.val_fraction),
             );
         }
+        self.loss.validate()?;
         Ok(())
     }
 }
@@ -89,6 +95,8 @@ pub enum TrainError {
     EmptyDataset,
     #[error("a segment of {len} steps is longer than the padding length segment_len = {max}")]
     SegmentTooLong { len: usize, max: usize },
+    #[error(transparent)]
+    Loss(#[from] LossError),
 }
 
 /// One epoch's numbers.
@@ -300,8 +308,8 @@ impl RewardTrainer {
         r.sum_dim(2).reshape([n, 2])
     }
 
-    /// The Bradley–Terry loss of pairs `idx`: −mean(y · log σ_A + (1 − y) · log σ_B) with
-    /// (σ_A, σ_B) = softmax(Σ r̂(A), Σ r̂(B)), y = P(A preferred).
+    /// The training loss ([`TrainConfig::loss`]; the paper's Bradley–Terry cross-entropy by
+    /// default) of `pairs` under `model`.
     pub fn loss_of(&self, model: &RewardModel, pairs: &[LabeledPair]) -> Result<f64, TrainError> {
         let refs: Vec<&LabeledPair> = pairs.iter().collect();
         let e = self.encode(&refs)?;
@@ -310,15 +318,16 @@ impl RewardTrainer {
         Ok(floats(loss)[0] as f64)
     }
 
+    /// The training loss of pairs `idx` ([`TrainConfig::loss`]; the paper's: the Bradley–Terry
+    /// cross-entropy −mean(y · log σ_A + (1 − y) · log σ_B) with (σ_A, σ_B) = softmax(Σ r̂(A),
+    /// Σ r̂(B)), y = P(A preferred)).
     fn bt_loss(&self, model: &RewardModel, e: &Encoded, idx: &[usize]) -> Tensor<1> {
-        let n = idx.len();
-        let logp = log_softmax(self.sums(model, &self.device, e, idx), 1);
-        let y: Vec<f32> = idx
-            .iter()
-            .flat_map(|&i| [e.labels[i], 1.0 - e.labels[i]])
-            .collect();
-        let y = Tensor::<2>::from_data(TensorData::new(y, [n, 2]), &self.device);
-        (logp * y).sum_dim(1).mean().neg().reshape([1])
+        let labels: Vec<f32> = idx.iter().map(|&i| e.labels[i]).collect();
+        self.config.loss.of(
+            self.sums(model, &self.device, e, idx),
+            &labels,
+            &self.device,
+        )
     }
 
     /// The current model's segment sums of pairs `idx`, `[A, B]` per pair (empty for none).

@@ -285,8 +285,8 @@ impl Default for TeacherSpec {
     }
 }
 
-/// The teacher of a cell and its reward training (the task's, with the padding length and
-/// the padding switch of §6.2).
+/// The teacher of a cell and its reward training (the task's, with the padding length, the
+/// padding switch of §6.2 and the study's loss).
 pub(crate) fn teacher_and_training(
     spec: &CellSpec,
 ) -> anyhow::Result<(TeacherConfig, TrainConfig)> {
@@ -295,6 +295,7 @@ pub(crate) fn teacher_and_training(
     let train = TrainConfig {
         mask_padding: spec.quirks.mask_padding,
         segment_len: spec.task.segment_len,
+        loss: spec.loss,
         ..spec.task.reward_train.clone()
     };
     Ok((teacher, train))

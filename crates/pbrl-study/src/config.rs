@@ -10,7 +10,7 @@ use crate::algorithm1::{Quirks, TaskConfig, TeacherSpec};
 use crate::appendix_e::SacCell;
 use crate::streams::{CellStreams, Draws};
 use anyhow::{Context, Result, bail};
-use pbrl_reward::{OutputScale, TieRule};
+use pbrl_reward::{OutputScale, PreferenceLoss, TieRule};
 use pbrl_sac::SacConfig;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -64,6 +64,80 @@ fn one() -> f64 {
     1.0
 }
 
+/// The losses a `[reward_loss]` table can name (`pbrl_reward::loss`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LossKind {
+    Bt,
+    LabelSmoothing,
+    Conservative,
+    Unbiased,
+    FlipAware,
+    RandomResponse,
+    Gce,
+}
+
+/// A study's `[reward_loss]` table: the loss reward training minimises in every cell
+/// (default: the paper's `bt`). `epsilon_hat`, the flip rate a method assumes, defaults to
+/// each cell's own ε (the method is told the truth); a number mis-specifies it on purpose.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LossTable {
+    pub kind: LossKind,
+    pub margin: Option<f64>,
+    pub epsilon_hat: Option<f64>,
+    pub q: Option<f64>,
+}
+
+impl LossTable {
+    /// The loss of a cell with corruption `epsilon`; errors name the table's key.
+    pub fn resolve(&self, epsilon: f64) -> Result<PreferenceLoss> {
+        let name = serde_json::to_string(&self.kind).unwrap_or_default();
+        let given = [
+            ("margin", self.margin.is_some()),
+            ("epsilon_hat", self.epsilon_hat.is_some()),
+            ("q", self.q.is_some()),
+        ];
+        let takes: &[&str] = match self.kind {
+            LossKind::Bt => &[],
+            LossKind::LabelSmoothing => &["margin"],
+            LossKind::Gce => &["q"],
+            _ => &["epsilon_hat"],
+        };
+        for (key, present) in given {
+            if present && !takes.contains(&key) {
+                bail!("reward_loss.{key} does not apply to kind = {name}");
+            }
+        }
+        let need = |v: Option<f64>, key: &str| {
+            v.with_context(|| format!("reward_loss.{key} is needed for kind = {name}"))
+        };
+        let e = self.epsilon_hat.unwrap_or(epsilon);
+        let loss = match self.kind {
+            LossKind::Bt => PreferenceLoss::Bt,
+            LossKind::LabelSmoothing => PreferenceLoss::LabelSmoothing {
+                margin: need(self.margin, "margin")?,
+            },
+            LossKind::Gce => PreferenceLoss::Gce {
+                q: need(self.q, "q")?,
+            },
+            LossKind::Conservative => PreferenceLoss::Conservative { epsilon_hat: e },
+            LossKind::Unbiased => PreferenceLoss::Unbiased { epsilon_hat: e },
+            LossKind::FlipAware => PreferenceLoss::FlipAware { epsilon_hat: e },
+            LossKind::RandomResponse => PreferenceLoss::RandomResponse { epsilon_hat: e },
+        };
+        loss.validate().map_err(|err| {
+            let origin = if self.epsilon_hat.is_none() && err.field == "epsilon_hat" {
+                format!(" (the cell's ε = {epsilon}, as reward_loss.epsilon_hat is not set)")
+            } else {
+                String::new()
+            };
+            anyhow::anyhow!("reward_{err}{origin}")
+        })?;
+        Ok(loss)
+    }
+}
+
 /// Reductions of every task's budget (the quick profile); unset values keep the task file's.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -100,6 +174,8 @@ pub struct StudyFile {
     pub common_random_numbers: bool,
     /// The teacher (default: the paper's).
     pub teacher: Option<TeacherTable>,
+    /// The reward-training loss (default: the paper's Bradley–Terry cross-entropy).
+    pub reward_loss: Option<LossTable>,
     /// `"ppo"` (the main study, default) or `"sac"` (appendix E; needs a `[sac]` table).
     #[serde(default)]
     pub learner: Learner,
@@ -174,6 +250,9 @@ pub struct CellSpec {
     pub quirks: Quirks,
     #[serde(default)]
     pub teacher: TeacherSpec,
+    /// The reward-training loss; absent (and not written) for the paper's `bt`.
+    #[serde(default, skip_serializing_if = "PreferenceLoss::is_bt")]
+    pub loss: PreferenceLoss,
     /// Independent or common random numbers across the ε cells of a seed.
     #[serde(default)]
     pub draws: Draws,
@@ -205,6 +284,7 @@ impl CellSpec {
             baseline: false,
             quirks: protocol.quirks(),
             teacher: TeacherSpec::paper(),
+            loss: PreferenceLoss::Bt,
             draws: Draws::Independent,
             continues: None,
             task,
@@ -239,6 +319,9 @@ impl CellSpec {
         validate_task(&self.task).with_context(|| origin.display().to_string())?;
         self.teacher
             .config(e, self.quirks.ties)
+            .validate()
+            .with_context(|| origin.display().to_string())?;
+        self.loss
             .validate()
             .with_context(|| origin.display().to_string())?;
         if let Some(p) = self.continues {
@@ -504,6 +587,10 @@ pub fn load_study(path: &Path) -> Result<Study> {
                     baseline: file.baseline && epsilon == 0.0,
                     quirks: quirks.clone(),
                     teacher: teacher.clone(),
+                    loss: match &file.reward_loss {
+                        None => PreferenceLoss::Bt,
+                        Some(t) => t.resolve(epsilon).with_context(|| at("reward_loss"))?,
+                    },
                     draws,
                     continues: (quirks.shared_training_env && j > 0).then(|| file.epsilons[j - 1]),
                     task: task.clone(),

@@ -1,0 +1,144 @@
+//! A study's `[reward_loss]` table: resolved per cell (the assumed flip rate defaulting to the
+//! cell's own ε), written into each cell's config, used by reward training, and refused with
+//! an error naming the key when a parameter is missing, misplaced or out of range.
+
+use pbrl_reward::PreferenceLoss;
+use pbrl_study::config::{load_study, to_toml};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+mod common;
+use common::tiny_task;
+
+const PBRL: &str = env!("CARGO_BIN_EXE_pbrl");
+
+/// A scratch directory with a tiny CartPole `task.toml` and a `study.toml` ending in `extra`.
+fn setup(name: &str, epsilons: &str, extra: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pbrl-loss-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    std::fs::write(
+        d.join("task.toml"),
+        to_toml(&tiny_task("CartPole-v1")).unwrap(),
+    )
+    .unwrap();
+    std::fs::write(
+        d.join("study.toml"),
+        format!(
+            "name = \"l\"\nprotocol = \"clean\"\ntasks = [\"task.toml\"]\nepsilons = {epsilons}\n\
+             seeds = [0]\nbaseline = false\n{extra}"
+        ),
+    )
+    .unwrap();
+    d
+}
+
+fn losses(d: &Path) -> Vec<PreferenceLoss> {
+    load_study(&d.join("study.toml"))
+        .unwrap()
+        .cells
+        .iter()
+        .map(|c| c.loss)
+        .collect()
+}
+
+fn error(d: &Path) -> String {
+    format!("{:#}", load_study(&d.join("study.toml")).unwrap_err())
+}
+
+#[test]
+fn the_assumed_flip_rate_is_the_cells_own_unless_given() {
+    let d = setup(
+        "truth",
+        "[0.0, 0.2]",
+        "[reward_loss]\nkind = \"flip_aware\"\n",
+    );
+    assert_eq!(
+        losses(&d),
+        [
+            PreferenceLoss::FlipAware { epsilon_hat: 0.0 },
+            PreferenceLoss::FlipAware { epsilon_hat: 0.2 }
+        ]
+    );
+    let d = setup(
+        "fixed",
+        "[0.0, 0.2]",
+        "[reward_loss]\nkind = \"unbiased\"\nepsilon_hat = 0.1\n",
+    );
+    assert_eq!(
+        losses(&d),
+        [PreferenceLoss::Unbiased { epsilon_hat: 0.1 }; 2]
+    );
+    let d = setup("default", "[0.2]", "");
+    assert_eq!(losses(&d), [PreferenceLoss::Bt]);
+}
+
+#[test]
+fn bad_loss_tables_are_errors_naming_the_key() {
+    for (extra, needle) in [
+        (
+            "[reward_loss]\nkind = \"unbiased\"\n",
+            "reward_loss.epsilon_hat = 0.5",
+        ),
+        ("[reward_loss]\nkind = \"gce\"\n", "reward_loss.q is needed"),
+        (
+            "[reward_loss]\nkind = \"gce\"\nq = 1.5\n",
+            "reward_loss.q = 1.5",
+        ),
+        (
+            "[reward_loss]\nkind = \"flip_aware\"\nmargin = 0.1\n",
+            "reward_loss.margin does not apply",
+        ),
+        (
+            "[reward_loss]\nkind = \"bt\"\nepsilon_hat = 0.1\n",
+            "reward_loss.epsilon_hat does not apply",
+        ),
+        ("[reward_loss]\nkind = \"rime2\"\n", "unknown variant"),
+    ] {
+        // ε = 0.5 is in the grid: `unbiased` with the cell's own ε cannot divide by 1 − 2ε̂.
+        let d = setup("bad", "[0.0, 0.5]", extra);
+        let e = error(&d);
+        assert!(e.contains(needle), "{extra}: {e}");
+        assert!(e.contains("study.toml"), "{extra}: {e}");
+    }
+}
+
+#[test]
+fn cells_record_and_train_with_their_loss() {
+    let run = |name: &str, extra: &str| -> PathBuf {
+        let d = setup(name, "[0.2]", extra);
+        let out = d.join("out");
+        let o = Command::new(PBRL)
+            .arg("sweep")
+            .arg(d.join("study.toml"))
+            .arg("--out")
+            .arg(&out)
+            .args(["--jobs", "1"])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        out.join("cells/CartPole-v1/eps-0.2/seed-0")
+    };
+    let bt = run("bt", "");
+    let fa = run("fa", "[reward_loss]\nkind = \"flip_aware\"\n");
+    let config = |d: &Path| std::fs::read_to_string(d.join("config.toml")).unwrap();
+    // The paper's loss leaves the cell's config as it always was; another one is written down.
+    assert!(!config(&bt).contains("[loss]"), "{}", config(&bt));
+    assert!(
+        config(&fa).contains("[loss]\nkind = \"flip_aware\"\nepsilon_hat = 0.2"),
+        "{}",
+        config(&fa)
+    );
+    // Same streams, another loss: the reward model's training loss differs.
+    let final_loss = |d: &Path| -> Vec<String> {
+        std::fs::read_to_string(d.join("outer.csv"))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(6).unwrap().to_string())
+            .collect()
+    };
+    let (a, b) = (final_loss(&bt), final_loss(&fa));
+    assert_eq!(a.len(), b.len());
+    assert_ne!(a, b, "flip_aware trained exactly as bt did");
+}
