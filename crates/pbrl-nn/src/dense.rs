@@ -11,8 +11,6 @@
 
 /// Outputs per register block.
 const BLOCK: usize = 16;
-/// Outputs per register block of a lone row.
-const WIDE: usize = 64;
 /// Rows sharing each weight load.
 const ROWS: usize = 4;
 
@@ -74,35 +72,22 @@ fn check(w: &[f32], d_in: usize, d_out: usize, x: &[f32], y: &[f32]) {
     );
 }
 
-/// One row: blocks of [`WIDE`] outputs, then of [`BLOCK`], accumulated in registers; the
-/// tail as the plain loop. A row has one chain of additions per output, so the wide block
-/// (eight AVX2 registers) keeps enough chains in flight to hide the adder's latency.
+/// One row: blocks of [`BLOCK`] outputs accumulated in registers, the tail as the plain loop.
 #[inline(always)]
 fn row1(w: &[f32], b: &[f32], d_in: usize, x: &[f32], y: &mut [f32]) {
     let d_out = b.len();
-    let wide = d_out / WIDE * WIDE;
-    for o in (0..wide).step_by(WIDE) {
-        block::<WIDE>(w, b, d_in, x, y, o);
-    }
-    let full = wide + (d_out - wide) / BLOCK * BLOCK;
-    for o in (wide..full).step_by(BLOCK) {
-        block::<BLOCK>(w, b, d_in, x, y, o);
+    let full = d_out / BLOCK * BLOCK;
+    for o in (0..full).step_by(BLOCK) {
+        let mut acc: [f32; BLOCK] = b[o..o + BLOCK].try_into().expect("a block");
+        for (i, &xi) in x.iter().enumerate().take(d_in) {
+            let wi = &w[i * d_out + o..i * d_out + o + BLOCK];
+            for k in 0..BLOCK {
+                acc[k] += xi * wi[k];
+            }
+        }
+        y[o..o + BLOCK].copy_from_slice(&acc);
     }
     tail(w, b, x, y, full);
-}
-
-/// Outputs `o..o + N` of one row, accumulated in registers.
-#[inline(always)]
-fn block<const N: usize>(w: &[f32], b: &[f32], d_in: usize, x: &[f32], y: &mut [f32], o: usize) {
-    let d_out = b.len();
-    let mut acc: [f32; N] = b[o..o + N].try_into().expect("a block");
-    for (i, &xi) in x.iter().enumerate().take(d_in) {
-        let wi = &w[i * d_out + o..i * d_out + o + N];
-        for k in 0..N {
-            acc[k] += xi * wi[k];
-        }
-    }
-    y[o..o + N].copy_from_slice(&acc);
 }
 
 /// Four rows sharing each weight load.
@@ -177,8 +162,8 @@ mod tests {
     #[test]
     fn the_blocked_kernel_equals_the_plain_loop_bit_for_bit() {
         let mut rng = StdRng::seed_from_u64(7);
-        // Rows below, at and past a block of four; outputs below, at and past blocks of 16 and
-        // 64, with tails; the shapes of the paper's agents among them.
+        // Rows below, at and past a block of four; outputs below, at and past a block of 16,
+        // with tails; the shapes of the paper's agents among them.
         for (d_in, d_out) in [
             (4, 128),
             (6, 256),

@@ -290,8 +290,8 @@ impl HostAgent {
         }
     }
 
-    /// The action alone, from the actor alone (evaluation and pair collection, which need no
-    /// value): the same action, from the same draws, as [`HostAgent::act`].
+    /// The action alone, from the actor alone (pair collection, which needs no value): the
+    /// same action, from the same draws, as [`HostAgent::act`].
     pub fn action<R: Rng + ?Sized>(&self, obs: &[f32], deterministic: bool, rng: &mut R) -> Action {
         self.sample(&self.actor_out(obs), deterministic, rng).0
     }
