@@ -89,14 +89,18 @@ pub fn default_backend() -> Result<&'static str, BackendError> {
     COMPILED.first().copied().ok_or(BackendError::None)
 }
 
+/// The value after `flag` in a benchmark's arguments (`--task ID` gives `ID`), if given.
+pub fn bench_arg(args: &[String], flag: &str) -> Option<String> {
+    args.iter()
+        .position(|a| a == flag)
+        .and_then(|i| args.get(i + 1))
+        .cloned()
+}
+
 /// The backends a benchmark measures: those named by `--backends a,b` in `args`, else every
 /// backend compiled in. A name not compiled in is an error saying which feature to enable.
 pub fn bench_backends(args: &[String]) -> Result<Vec<String>, BackendError> {
-    let listed = args
-        .iter()
-        .position(|a| a == "--backends")
-        .and_then(|i| args.get(i + 1));
-    match listed {
+    match bench_arg(args, "--backends") {
         None => Ok(COMPILED.iter().map(|s| s.to_string()).collect()),
         Some(list) => list
             .split(',')

@@ -258,12 +258,7 @@ fn learn(t: &Task, seed: u64, device: &Device) -> (f64, usize, f64) {
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let value = |flag: &str| {
-        args.iter()
-            .position(|a| a == flag)
-            .and_then(|i| args.get(i + 1))
-            .cloned()
-    };
+    let value = |flag: &str| pbrl_nn::backend::bench_arg(&args, flag);
     let only = value("--task");
     let seeds: u64 = value("--seeds")
         .map(|s| s.parse().expect("--seeds N"))

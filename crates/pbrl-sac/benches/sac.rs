@@ -90,12 +90,7 @@ fn learn(t: &Task, steps: usize, seed: u64, device: &burn::tensor::Device) -> (f
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let value = |flag: &str| {
-        args.iter()
-            .position(|a| a == flag)
-            .and_then(|i| args.get(i + 1))
-            .cloned()
-    };
+    let value = |flag: &str| pbrl_nn::backend::bench_arg(&args, flag);
     let seeds: u64 = value("--seeds").map_or(3, |s| s.parse().expect("--seeds N"));
     let task = value("--task");
     let steps_override: Option<usize> = value("--steps").map(|s| s.parse().expect("--steps N"));

@@ -13,12 +13,7 @@ static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let value = |flag: &str| {
-        args.iter()
-            .position(|a| a == flag)
-            .and_then(|i| args.get(i + 1))
-            .cloned()
-    };
+    let value = |flag: &str| pbrl_nn::backend::bench_arg(&args, flag);
     let id = value("--task").unwrap_or_else(|| "CartPole-v1".into());
     let epsilon: f64 = value("--epsilon")
         .map(|e| e.parse().expect("--epsilon E"))

@@ -53,12 +53,7 @@ fn cell_dir(run: &Path, id: &str) -> PathBuf {
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let value = |flag: &str| {
-        args.iter()
-            .position(|a| a == flag)
-            .and_then(|i| args.get(i + 1))
-            .cloned()
-    };
+    let value = |flag: &str| pbrl_nn::backend::bench_arg(&args, flag);
     let runs: usize = value("--runs").map_or(3, |v| v.parse().expect("--runs N"));
     let jobs: usize = value("--jobs").map_or(2, |v| v.parse().expect("--jobs J"));
     assert!(runs >= 1 && jobs >= 1, "--runs and --jobs must be ≥ 1");
