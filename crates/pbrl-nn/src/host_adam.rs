@@ -12,7 +12,7 @@
 
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param, ParamId};
 use burn::optim::{GradientsParams, ModuleOptimizer};
-use burn::tensor::{Tensor, TensorData};
+use burn::tensor::Tensor;
 use std::collections::HashMap;
 
 /// Adam's moments of one parameter tensor.
@@ -99,37 +99,20 @@ impl ModuleMapper for Update<'_> {
         let Some(g) = self.grads.remove(&param.id) else {
             return param;
         };
-        let (id, tensor, mapper) = param.consume();
-        let device = tensor.device();
-        let shape = tensor.shape();
-        let require_grad = tensor.is_require_grad();
-        let mut p = crate::floats(tensor);
-        let a = &mut *self.adam;
-        let mo = a.moments.entry(id).or_insert_with(|| Moments {
-            m: vec![0.0; p.len()],
-            v: vec![0.0; p.len()],
-        });
-        let bc2_sqrt = (1.0 - a.beta2.powi(a.time)).sqrt();
-        let combined = bc2_sqrt / (1.0 - a.beta1.powi(a.time));
-        adam_update(
-            &mut p,
-            &g,
-            mo,
-            [
-                self.coef,
-                a.beta1,
-                a.beta2,
-                combined,
-                a.epsilon * bc2_sqrt,
-                self.lr,
-            ],
-        );
-        let mut t = Tensor::<D>::from_data(TensorData::new(p, shape), &device);
-        if require_grad {
-            t = t.require_grad();
-        }
-        Param::from_mapped_value(id, t, mapper)
+        let mut p = crate::floats(param.val());
+        self.adam
+            .update_one(param.id, &mut p, &g, self.coef, self.lr);
+        crate::host_mlp::with_values(param, &p)
     }
+}
+
+/// A parameter held on the host, with its gradient: what [`HostAdam::step_host`] updates.
+#[derive(Debug)]
+pub struct HostParam<'a> {
+    /// The module's id of the parameter (the key of its moments).
+    pub id: ParamId,
+    pub value: &'a mut [f32],
+    pub grad: &'a [f32],
 }
 
 impl HostAdam {
@@ -159,10 +142,7 @@ impl HostAdam {
         };
         module.visit(&mut gather);
         let norm = gather.sum_sq.sqrt();
-        let coef = match max_norm {
-            Some(max) if max / (norm + 1e-6) < 1.0 => (max / (norm + 1e-6)) as f32,
-            _ => 1.0,
-        };
+        let coef = clip_coef(norm, max_norm);
         self.time += 1;
         let mut update = Update {
             grads: gather.host,
@@ -171,6 +151,62 @@ impl HostAdam {
             lr: lr as f32,
         };
         (module.map(&mut update), norm)
+    }
+
+    /// [`HostAdam::step`] on parameters held on the host (a learner's host training pass),
+    /// given in the module's visiting order: the same norm, clipping and update, so the same
+    /// bits as [`HostAdam::step`] on the module they came from. Returns the norm before
+    /// clipping.
+    pub fn step_host<'a>(
+        &mut self,
+        lr: f64,
+        params: impl IntoIterator<Item = HostParam<'a>>,
+        max_norm: Option<f64>,
+    ) -> f64 {
+        let mut params: Vec<HostParam<'a>> = params.into_iter().collect();
+        let norm = params
+            .iter()
+            .map(|p| sum_of_squares(p.grad))
+            .fold(0.0, |acc, s| acc + s)
+            .sqrt();
+        let coef = clip_coef(norm, max_norm);
+        self.time += 1;
+        for p in &mut params {
+            assert_eq!(p.value.len(), p.grad.len(), "step_host: gradient size");
+            self.update_one(p.id, p.value, p.grad, coef, lr as f32);
+        }
+        norm
+    }
+
+    /// One parameter's Adam update at the current time step.
+    fn update_one(&mut self, id: ParamId, p: &mut [f32], g: &[f32], coef: f32, lr: f32) {
+        let mo = self.moments.entry(id).or_insert_with(|| Moments {
+            m: vec![0.0; p.len()],
+            v: vec![0.0; p.len()],
+        });
+        let bc2_sqrt = (1.0 - self.beta2.powi(self.time)).sqrt();
+        let combined = bc2_sqrt / (1.0 - self.beta1.powi(self.time));
+        adam_update(
+            p,
+            g,
+            mo,
+            [
+                coef,
+                self.beta1,
+                self.beta2,
+                combined,
+                self.epsilon * bc2_sqrt,
+                lr,
+            ],
+        );
+    }
+}
+
+/// torch's `clip_grad_norm_` factor: `max / (norm + 1e-6)` where that is below 1.
+fn clip_coef(norm: f64, max_norm: Option<f64>) -> f32 {
+    match max_norm {
+        Some(max) if max / (norm + 1e-6) < 1.0 => (max / (norm + 1e-6)) as f32,
+        _ => 1.0,
     }
 }
 
@@ -197,6 +233,15 @@ impl Optimizer {
             Optimizer::Host(HostAdam::new(epsilon))
         } else {
             Optimizer::Burn(crate::optim::adam(epsilon).init())
+        }
+    }
+
+    /// The host optimiser, on a CPU backend: for learners that train on host copies of their
+    /// networks ([`crate::host_mlp`]).
+    pub fn host_mut(&mut self) -> Option<&mut HostAdam> {
+        match self {
+            Optimizer::Host(a) => Some(a),
+            Optimizer::Burn(_) => None,
         }
     }
 

@@ -10,6 +10,8 @@
 //!   `clip_grad_norm_`; Burn's own clipping is per tensor).
 //! - [`dense`]: `b + x·W` for a few rows on host slices (the agents' host copies), blocked in
 //!   registers, bit for bit the plain loop.
+//! - [`host_mlp`]: a tanh MLP's forward and backward pass on host buffers, bit for bit Burn's
+//!   on flex (the learners' gradient steps on a CPU backend).
 //! - [`host_adam`]: clipping and Adam in one host-side pass over the parameters (CPU backends).
 //! - [`optim`]: Adam with ε = 1e-5 and linear learning-rate annealing (CleanRL's).
 //! - [`seed`]: back-propagating a gradient computed on the host (`Σ y · ∂L/∂y` as one operation).
@@ -18,6 +20,7 @@ pub mod backend;
 pub mod clip;
 pub mod dense;
 pub mod host_adam;
+pub mod host_mlp;
 pub mod init;
 pub mod mlp;
 pub mod optim;

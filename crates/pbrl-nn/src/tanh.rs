@@ -166,7 +166,7 @@ fn map_in_place<B: Backend>(t: FloatTensor<B>, f: impl FnOnce(&mut [f32])) -> Fl
 }
 
 /// `g ← g · (1 − t²)` element-wise (AVX2 where the CPU has it, as [`tanh_in_place`]).
-fn tanh_backward_in_place(g: &mut [f32], t: &[f32]) {
+pub(crate) fn tanh_backward_in_place(g: &mut [f32], t: &[f32]) {
     assert_eq!(
         g.len(),
         t.len(),

@@ -3,11 +3,12 @@
 use crate::agent::{ActionBatch, ActionSpec, Agent, HostAgent};
 use crate::config::{ConfigError, PpoConfig};
 use crate::gae::gae;
+use crate::host_step::HostNets;
 use crate::loss::{Targets, host_loss_head, normalize_advantages, ppo_loss};
 use crate::rollout::{RewardSource, Rollout};
 use burn::module::Module;
 use burn::optim::GradientsParams;
-use burn::tensor::{Device, Int, Tensor, TensorData};
+use burn::tensor::{Device, Tensor, TensorData};
 use pbrl_envs::{Env, SyncVectorEnv};
 use pbrl_nn::floats;
 use pbrl_nn::host_adam::Optimizer;
@@ -299,16 +300,13 @@ impl Ppo {
     ) -> IterationLog {
         let cfg = self.config.clone();
         let b = cfg.batch_size();
-        let d = &self.device;
-        let obs = Tensor::<2>::from_data(TensorData::new(r.obs.clone(), [b, self.obs_dim]), d);
+        let obs_dim = self.obs_dim;
         let width = self.spec.action_width();
         let act_f = r.action_floats();
         let mut inds: Vec<usize> = (0..b).collect();
         let mut log = IterationLog::default();
         let mut clipfracs = Vec::new();
-        // The agent is held here and moved through the steps, so that after the first step no
-        // other copy shares its parameters and the optimiser updates them in place.
-        let mut agent = self.agent.clone();
+        let mut nets = Trainee::of(self.agent.clone(), &self.device);
         'epochs: for _ in 0..cfg.update_epochs {
             // Fisher–Yates, as np.random.shuffle.
             for i in (1..b).rev() {
@@ -317,29 +315,26 @@ impl Ppo {
             }
             for mb in inds.chunks(cfg.minibatch_size()) {
                 let m = mb.len();
-                let idx = Tensor::<1, Int>::from_data(
-                    TensorData::new(mb.iter().map(|&i| i as i64).collect::<Vec<_>>(), [m]),
-                    d,
-                );
-                let mb_obs = obs.clone().select(0, idx);
-                let pick = |v: &[f32]| mb.iter().map(|&i| v[i]).collect::<Vec<f32>>();
-                let actions: Vec<f32> = mb
-                    .iter()
-                    .flat_map(|&i| act_f[i * width..(i + 1) * width].iter().copied())
-                    .collect();
-                let mut adv = pick(advantages);
+                let rows = |v: &[f32], w: usize| -> Vec<f32> {
+                    mb.iter()
+                        .flat_map(|&i| v[i * w..(i + 1) * w].iter().copied())
+                        .collect()
+                };
+                let mb_obs = rows(&r.obs, obs_dim);
+                let actions = rows(&act_f, width);
+                let mut adv = rows(advantages, 1);
                 if cfg.norm_adv {
                     adv = normalize_advantages(&adv);
                 }
                 let targets = Targets {
-                    old_logprob: pick(&r.logprobs),
+                    old_logprob: rows(&r.logprobs, 1),
                     advantages: adv,
-                    returns: pick(returns),
-                    old_values: pick(&r.values),
+                    returns: rows(returns, 1),
+                    old_values: rows(&r.values, 1),
                 };
-                let (next, step) =
-                    gradient_step(agent, &mut self.optim, mb_obs, &actions, &targets, &cfg, lr);
-                agent = next;
+                let step;
+                (nets, step) =
+                    nets.gradient_step(&mut self.optim, &mb_obs, &actions, &targets, &cfg, lr);
                 let (mut kl_old, mut kl, mut clipped) = (0.0, 0.0, 0usize);
                 for &lr_ in &step.logratio {
                     let ratio = (lr_ as f64).exp();
@@ -362,7 +357,7 @@ impl Ppo {
             }
         }
         log.clip_fraction = clipfracs.iter().sum::<f64>() / clipfracs.len().max(1) as f64;
-        self.agent = agent;
+        self.agent = nets.into_agent(self.agent.clone());
         self.host = HostAgent::from_agent(&self.agent, self.spec);
         log
     }
@@ -398,6 +393,65 @@ pub struct StepStats {
     pub value_loss: f64,
     pub entropy: f64,
     pub logratio: Vec<f32>,
+}
+
+/// The networks an update trains: host copies on a CPU backend ([`HostNets`], the same bits as
+/// Burn's pass, without its per-operation cost), the agent's tensors on a GPU one.
+enum Trainee {
+    Host(Box<HostNets>),
+    /// Moved through the steps, so that after the first step no other copy shares its
+    /// parameters and the optimiser updates them in place.
+    Tensors(Agent),
+}
+
+impl Trainee {
+    fn of(agent: Agent, device: &Device) -> Self {
+        if pbrl_nn::backend::is_host(device)
+            && let Some(h) = HostNets::from_agent(&agent)
+        {
+            return Trainee::Host(Box::new(h));
+        }
+        Trainee::Tensors(agent)
+    }
+
+    /// [`gradient_step`] (or [`HostNets::gradient_step`]) on the minibatch `obs` (row-major).
+    fn gradient_step(
+        self,
+        optim: &mut Optimizer,
+        obs: &[f32],
+        actions: &[f32],
+        targets: &Targets,
+        cfg: &PpoConfig,
+        lr: f64,
+    ) -> (Self, StepStats) {
+        match self {
+            Trainee::Host(mut h) => {
+                let adam = optim
+                    .host_mut()
+                    .expect("a CPU backend's optimiser is HostAdam");
+                let step = h.gradient_step(adam, obs, actions, targets, cfg, lr);
+                (Trainee::Host(h), step)
+            }
+            Trainee::Tensors(agent) => {
+                let device = agent.actor.layers[0].weight.val().device();
+                let m = targets.returns.len();
+                let obs = Tensor::<2>::from_data(
+                    TensorData::new(obs.to_vec(), [m, obs.len() / m]),
+                    &device,
+                );
+                let (agent, step) = gradient_step(agent, optim, obs, actions, targets, cfg, lr);
+                (Trainee::Tensors(agent), step)
+            }
+        }
+    }
+
+    /// The trained parameters, in `agent` (the agent the update started from).
+    fn into_agent(self, agent: Agent) -> Agent {
+        match self {
+            Trainee::Host(h) => h.write_into(agent),
+            Trainee::Tensors(trained) => trained,
+        }
+    }
 }
 
 /// One gradient step on one minibatch: loss, backward, global-norm clipping, Adam step.

@@ -4,10 +4,12 @@ use burn::module::Param;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use pbrl_envs::wrappers::RecordEpisodeStatistics;
 use pbrl_envs::{Env, make};
+use pbrl_nn::host_adam::{HostAdam, Optimizer};
 use pbrl_ppo::agent::{ActionBatch, ActionSpec, Agent, HostAgent, LN_SQRT_2PI};
 use pbrl_ppo::gae::gae;
+use pbrl_ppo::host_step::HostNets;
 use pbrl_ppo::loss::{Targets, normalize_advantages, ppo_loss};
-use pbrl_ppo::ppo::loss_gradients;
+use pbrl_ppo::ppo::{gradient_step, loss_gradients};
 use pbrl_ppo::{Ppo, PpoConfig, RewardSource};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
@@ -382,6 +384,102 @@ fn ppo_loss_gradients_match_finite_differences() {
         assert!(
             checked >= 5,
             "{spec:?}: too few non-zero gradients checked ({checked})"
+        );
+    }
+}
+
+#[test]
+fn host_gradient_steps_are_the_burn_paths_bit_for_bit() {
+    let ad = device().autodiff();
+    for spec in [
+        ActionSpec::Discrete { n: 3 },
+        ActionSpec::Continuous { dim: 2 },
+    ] {
+        let start = agent(spec, 5, -0.3, &ad);
+        let mut burn_agent = start.clone();
+        let mut host = HostNets::from_agent(&start).expect("tanh networks with biases");
+        let mut burn_optim = Optimizer::adam(1e-5, &ad);
+        let mut host_adam = HostAdam::new(1e-5);
+        // A small max_grad_norm, so that the clipping is active.
+        let cfg = PpoConfig {
+            max_grad_norm: 0.05,
+            ..PpoConfig::cleanrl_discrete()
+        };
+        let mut rng = StdRng::seed_from_u64(11);
+        for step in 0..5 {
+            let b = 24;
+            let obs = random_obs(&mut rng, b, 5);
+            let actions: Vec<f32> = match spec {
+                ActionSpec::Discrete { n } => (0..b).map(|i| ((i + step) % n) as f32).collect(),
+                ActionSpec::Continuous { dim } => (0..b * dim)
+                    .map(|_| rng.random_range(-1.0f32..1.0))
+                    .collect(),
+            };
+            let targets = Targets {
+                old_logprob: (0..b).map(|_| rng.random_range(-2.0f32..0.0)).collect(),
+                advantages: normalize_advantages(
+                    &(0..b)
+                        .map(|_| rng.random_range(-1.0f32..1.0))
+                        .collect::<Vec<_>>(),
+                ),
+                returns: (0..b).map(|_| rng.random_range(-1.0f32..1.0)).collect(),
+                old_values: (0..b).map(|_| rng.random_range(-1.0f32..1.0)).collect(),
+            };
+            let lr = 3e-3;
+            let obs_t = Tensor::<2>::from_data(TensorData::new(obs.clone(), [b, 5]), &ad);
+            let (next, burn_stats) = gradient_step(
+                burn_agent,
+                &mut burn_optim,
+                obs_t,
+                &actions,
+                &targets,
+                &cfg,
+                lr,
+            );
+            burn_agent = next;
+            let host_stats = host.gradient_step(&mut host_adam, &obs, &actions, &targets, &cfg, lr);
+            assert_eq!(
+                host_stats.loss, burn_stats.loss,
+                "{spec:?} step {step} loss"
+            );
+            assert_eq!(
+                host_stats.logratio, burn_stats.logratio,
+                "{spec:?} step {step}"
+            );
+            let written = host.write_into(start.clone());
+            for (i, (h, b)) in written
+                .actor
+                .layers
+                .iter()
+                .chain(&written.critic.layers)
+                .zip(
+                    burn_agent
+                        .actor
+                        .layers
+                        .iter()
+                        .chain(&burn_agent.critic.layers),
+                )
+                .enumerate()
+            {
+                assert_eq!(
+                    floats(h.weight.val()),
+                    floats(b.weight.val()),
+                    "{spec:?} step {step}: layer {i} weight"
+                );
+                assert_eq!(
+                    floats(h.bias.as_ref().expect("bias").val()),
+                    floats(b.bias.as_ref().expect("bias").val()),
+                    "{spec:?} step {step}: layer {i} bias"
+                );
+            }
+            if let (Some(h), Some(b)) = (&written.log_std, &burn_agent.log_std) {
+                assert_eq!(floats(h.val()), floats(b.val()), "{spec:?} log_std");
+            }
+        }
+        // The steps moved the parameters (the comparison is not of two untouched copies).
+        assert_ne!(
+            floats(burn_agent.actor.layers[0].weight.val()),
+            floats(start.actor.layers[0].weight.val())
         );
     }
 }
