@@ -1,9 +1,10 @@
-//! `cargo xtask bench ppo [--task ID] [--seeds N] [--no-learning] [--backends a,b] [--profile-step N]`
+//! `cargo xtask bench ppo [--task ID] [--seeds N] [--no-learning] [--backends a,b] [--profile-step N] [--profile-host N]`
 //!
 //! For every backend measured (`--backends`, default: every one compiled in), a table of:
 //! 1. The PPO gradient step at the paper's sizes (actor 17-128-128-6 and critic 17-128-128-1,
 //!    minibatch 64), with Burn's stock tanh and with pbrl-nn's vectorised tanh, side by side on
-//!    the same batch (their losses must agree).
+//!    the same batch (their losses must agree), and on host copies of the networks
+//!    (`HostNets`, what a CPU backend's update runs; its loss must equal the second's).
 //! 2. One paper-config rollout of 2048 steps: µs per environment step split into simulator,
 //!    networks and bookkeeping.
 //!
@@ -15,7 +16,8 @@
 //!
 //! `--profile-step N` instead runs only N gradient steps with pbrl-nn's tanh on the first
 //! backend and prints their cost, split into loss-and-gradients and clipping-and-Adam: a
-//! workload to put under a profiler.
+//! workload to put under a profiler. `--profile-host N` does the same for the gradient step on
+//! host copies of the networks.
 
 use burn::tensor::{Device, Tensor, TensorData};
 use pbrl_envs::wrappers::{
@@ -24,6 +26,7 @@ use pbrl_envs::wrappers::{
 };
 use pbrl_envs::{Env, make};
 use pbrl_ppo::agent::{ActionSpec, Agent};
+use pbrl_ppo::host_step::HostNets;
 use pbrl_ppo::loss::Targets;
 use pbrl_ppo::ppo::{gradient_step, loss_gradients};
 use pbrl_ppo::{Ppo, PpoConfig, RewardSource};
@@ -138,6 +141,25 @@ fn time_gradient_steps(device: &Device, stock: bool, n: usize) -> (f64, f64) {
     (us, first.loss)
 }
 
+/// µs per gradient step on host copies of the networks ([`HostNets`], what a CPU backend's
+/// update runs), and the first step's loss.
+fn time_host_steps(device: &Device, n: usize) -> (f64, f64) {
+    let (agent, obs, actions, targets, cfg) = fixture(device);
+    let obs = pbrl_nn::floats(obs);
+    let mut nets = HostNets::from_agent(&agent).expect("tanh networks");
+    let mut adam = pbrl_nn::host_adam::HostAdam::new(1e-5);
+    let lr = cfg.learning_rate;
+    let first = nets.gradient_step(&mut adam, &obs, &actions, &targets, &cfg, lr);
+    for _ in 0..20 {
+        nets.gradient_step(&mut adam, &obs, &actions, &targets, &cfg, lr);
+    }
+    let start = Instant::now();
+    for _ in 0..n {
+        nets.gradient_step(&mut adam, &obs, &actions, &targets, &cfg, lr);
+    }
+    (start.elapsed().as_secs_f64() * 1e6 / n as f64, first.loss)
+}
+
 /// µs per half of the gradient step with pbrl's tanh: loss and gradients (forward and
 /// backward), then clipping and Adam.
 fn gradient_step_split(device: &Device, n: usize) -> [f64; 2] {
@@ -163,16 +185,24 @@ fn gradient_step_split(device: &Device, n: usize) -> [f64; 2] {
 fn gradient_step_table(name: &str, device: &Device) {
     println!("PPO gradient step (actor 17-128-128-6, critic 17-128-128-1, minibatch 64)");
     println!(
-        "{:<10} {:>16} {:>16} {:>9} {:>22}",
-        "backend", "stock tanh µs", "pbrl tanh µs", "speed-up", "loss stock / pbrl"
+        "{:<10} {:>16} {:>16} {:>9} {:>15} {:>22}",
+        "backend", "stock tanh µs", "pbrl tanh µs", "speed-up", "host pass µs", "loss stock / pbrl"
     );
-    // A GPU backend runs Burn's own tanh on the device either way (pbrl's is host code).
+    // A GPU backend runs Burn's own tanh on the device either way (pbrl's is host code), and
+    // has no host pass.
     let host = pbrl_nn::backend::is_host(device);
     let (stock, l_stock) = time_gradient_steps(device, true, 300);
     let (ours, l_ours) = time_gradient_steps(device, false, 300);
     let same = (l_stock - l_ours).abs() <= 1e-5 * l_stock.abs().max(1.0);
+    let host_pass = if host {
+        let (us, loss) = time_host_steps(device, 300);
+        assert_eq!(loss, l_ours, "the host pass's loss is the Burn path's");
+        format!("{us:.0}")
+    } else {
+        "—".to_string()
+    };
     println!(
-        "{name:<10} {stock:>16.0} {ours:>16.0} {:>8.1}× {:>10.6} / {:<10.6} {}{}",
+        "{name:<10} {stock:>16.0} {ours:>16.0} {:>8.1}× {host_pass:>15} {:>10.6} / {:<10.6} {}{}",
         stock / ours,
         l_stock,
         l_ours,
@@ -279,6 +309,14 @@ fn main() {
         println!("{n} PPO gradient steps with pbrl's tanh: {us:.0} µs each");
         let [g, o] = gradient_step_split(&device, n);
         println!("split: loss and gradients {g:.0} µs, clipping and Adam {o:.0} µs");
+        return;
+    }
+    // `--profile-host N`: only N gradient steps on host copies of the networks.
+    if let Some(n) = value("--profile-host") {
+        let n: usize = n.parse().expect("--profile-host N");
+        let (device, _) = pbrl_nn::select_device(Some(&backends[0])).expect("checked");
+        let (us, _) = time_host_steps(&device, n);
+        println!("{n} PPO gradient steps on host copies of the networks: {us:.0} µs each");
         return;
     }
     for name in &backends {

@@ -119,7 +119,11 @@ impl RewardModel {
     pub fn forward(&self, x: Tensor<2>) -> Tensor<1> {
         let y = self.net.forward(x);
         let [n, _] = y.dims();
-        let y = y.reshape([n]);
+        self.scaled(y.reshape([n]))
+    }
+
+    /// The output scaling applied to the network's raw outputs `y` (`[n]`).
+    pub fn scaled(&self, y: Tensor<1>) -> Tensor<1> {
         match self.scale {
             OutputScale::Sigmoid { min, max } => sigmoid(y).mul_scalar(max - min).add_scalar(min),
             OutputScale::NegSigmoid => sigmoid(y).neg(),

@@ -7,9 +7,11 @@ use crate::loss::{LossError, PreferenceLoss};
 use crate::model::{ActionEncoding, RewardModel};
 use crate::teacher::{LabeledPair, effective_flip_rate};
 use burn::module::Module;
-use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::optim::GradientsParams;
 use burn::tensor::{Device, Tensor, TensorData};
 use pbrl_nn::floats;
+use pbrl_nn::host_adam::Optimizer;
+use pbrl_nn::host_mlp::{HostMlp, Tape};
 use rand::RngExt;
 use rand::rngs::StdRng;
 use serde::{Deserialize, Serialize};
@@ -164,12 +166,15 @@ pub struct RewardTrainer {
     pub config: TrainConfig,
     encoding: ActionEncoding,
     obs_dim: usize,
-    optim: ModuleOptimizer,
+    optim: Optimizer,
     device: Device,
     rng: StdRng,
     /// On a GPU backend, a CPU copy of the model for [`RewardTrainer::reward`] on a few rows
     /// (SAC asks for one reward per step), made when first needed after each training call.
     small_batch: OnceLock<RewardModel>,
+    /// Whether a CPU backend trains the network on a host copy (the default) or through
+    /// Burn's graph ([`RewardTrainer::set_host_pass`]).
+    host_pass: bool,
 }
 
 /// [`RewardTrainer::reward`] on at most this many rows runs on the small-batch device.
@@ -206,7 +211,7 @@ impl RewardTrainer {
         config.validate()?;
         let device = device.clone().autodiff();
         let model = RewardModel::new(model_cfg, obs_dim + encoding.width(), &device, &mut rng);
-        let optim = pbrl_nn::optim::adam(config.adam_epsilon as f32).init();
+        let optim = Optimizer::adam(config.adam_epsilon as f32, &device);
         Ok(RewardTrainer {
             model,
             config,
@@ -216,7 +221,15 @@ impl RewardTrainer {
             device,
             rng,
             small_batch: OnceLock::new(),
+            host_pass: true,
         })
+    }
+
+    /// `false`: train through Burn's autodiff graph even on a CPU backend, instead of on a
+    /// host copy of the network (the same bits, slower): the reference the tests hold the
+    /// host pass to.
+    pub fn set_host_pass(&mut self, on: bool) {
+        self.host_pass = on;
     }
 
     pub fn input_dim(&self) -> usize {
@@ -289,6 +302,13 @@ impl RewardTrainer {
     /// Segment sums `[pairs, 2]` of the encoded pairs `idx`, by `model` on `device` (the
     /// autodiff device to train, the plain one to evaluate).
     fn sums(&self, model: &RewardModel, device: &Device, e: &Encoded, idx: &[usize]) -> Tensor<2> {
+        let (x, m) = self.gather(e, idx);
+        let x = Tensor::<2>::from_data(TensorData::new(x, [m.len(), self.input_dim()]), device);
+        self.segment_sums(model.forward(x), m, device)
+    }
+
+    /// The input rows and padding masks of the encoded pairs `idx`, in order.
+    fn gather(&self, e: &Encoded, idx: &[usize]) -> (Vec<f32>, Vec<f32>) {
         let (l, d) = (self.config.segment_len, self.input_dim());
         let rows = 2 * l;
         let mut x = Vec::with_capacity(idx.len() * rows * d);
@@ -297,15 +317,59 @@ impl RewardTrainer {
             x.extend_from_slice(&e.inputs[i * rows * d..(i + 1) * rows * d]);
             m.extend_from_slice(&e.mask[i * rows..(i + 1) * rows]);
         }
-        let n = idx.len();
-        let x = Tensor::<2>::from_data(TensorData::new(x, [n * rows, d]), device);
-        let r = model.forward(x).reshape([n, 2, l]);
+        (x, m)
+    }
+
+    /// `[pairs, 2]` sums of the rewards `r` (one per row of [`RewardTrainer::gather`]) over each
+    /// segment's rows, padding masked out when `mask_padding`.
+    fn segment_sums(&self, r: Tensor<1>, mask: Vec<f32>, device: &Device) -> Tensor<2> {
+        let l = self.config.segment_len;
+        let n = mask.len() / (2 * l);
+        let r = r.reshape([n, 2, l]);
         let r = if self.config.mask_padding {
-            r * Tensor::<3>::from_data(TensorData::new(m, [n, 2, l]), device)
+            r * Tensor::<3>::from_data(TensorData::new(mask, [n, 2, l]), device)
         } else {
             r
         };
         r.sum_dim(2).reshape([n, 2])
+    }
+
+    /// One training step on pairs `batch` with the network's layers on the host
+    /// ([`pbrl_nn::host_mlp`], a CPU backend): the network's forward and backward passes and
+    /// Adam on `host`, the output scaling, segment sums and loss in tensor operations on its
+    /// output (a leaf of the graph), as [`RewardTrainer::bt_loss`] computes them. The same bits
+    /// as the step through Burn's graph; returns the loss.
+    fn host_step(
+        &mut self,
+        host: &mut HostMlp,
+        tape: &mut Tape,
+        e: &Encoded,
+        batch: &[usize],
+    ) -> f64 {
+        let (x, mask) = self.gather(e, batch);
+        let y = host.forward(&x, tape);
+        let y = Tensor::<1>::from_data(TensorData::new(y.to_vec(), [y.len()]), &self.device)
+            .require_grad();
+        let sums = self.segment_sums(self.model.scaled(y.clone()), mask, &self.device);
+        let labels: Vec<f32> = batch.iter().map(|&i| e.labels[i]).collect();
+        let loss = self.config.loss.of(sums, &labels, &self.device);
+        let value = floats(loss.clone())[0] as f64;
+        let grads = loss.backward();
+        let dy = floats(
+            y.grad(&grads)
+                .expect("the network's output is on the graph"),
+        );
+        host.backward(tape, &dy);
+        let adam = self
+            .optim
+            .host_mut()
+            .expect("a CPU backend's optimiser is HostAdam");
+        adam.step_host(
+            self.config.learning_rate,
+            host.params_with_grads(tape),
+            None,
+        );
+        value
     }
 
     /// The training loss ([`TrainConfig::loss`]; the paper's Bradley–Terry cross-entropy by
@@ -330,14 +394,29 @@ impl RewardTrainer {
         )
     }
 
-    /// The current model's segment sums of pairs `idx`, `[A, B]` per pair (empty for none).
-    fn host_sums(&self, e: &Encoded, idx: &[usize]) -> Vec<f32> {
+    /// The current model's segment sums of pairs `idx`, `[A, B]` per pair (empty for none);
+    /// the network's pass on `host` (the training's host copy and a tape of its own) where
+    /// there is one (in `tape`), the same bits.
+    fn host_sums(
+        &self,
+        e: &Encoded,
+        idx: &[usize],
+        host: Option<&HostMlp>,
+        tape: &mut Tape,
+    ) -> Vec<f32> {
         if idx.is_empty() {
             return Vec::new();
         }
         // Off the autodiff graph: nothing backpropagates through these sums, and a tracked
         // forward would keep every layer's activations of all the pairs alive for nothing.
-        floats(self.sums(&self.model.valid(), &self.device.clone().inner(), e, idx))
+        let device = self.device.clone().inner();
+        let Some(h) = host else {
+            return floats(self.sums(&self.model.valid(), &device, e, idx));
+        };
+        let (x, mask) = self.gather(e, idx);
+        let y = h.forward(&x, tape);
+        let y = Tensor::<1>::from_data(TensorData::new(y.to_vec(), [y.len()]), &device);
+        floats(self.segment_sums(self.model.valid().scaled(y), mask, &device))
     }
 
     /// The authors' accuracy from segment sums `s` of pairs `idx`: per batch of `batch_size`
@@ -367,9 +446,6 @@ impl RewardTrainer {
 
     /// Accuracy of the model's preferences on pairs `idx` against `labels` (0.5 labels are
     /// not counted).
-    fn accuracy(&self, e: &Encoded, idx: &[usize], labels: &[f32]) -> f64 {
-        Self::pooled_accuracy(&self.host_sums(e, idx), idx, labels)
-    }
 
     /// [`RewardTrainer::accuracy`] from segment sums `s` of pairs `idx`.
     fn pooled_accuracy(s: &[f32], idx: &[usize], labels: &[f32]) -> f64 {
@@ -406,24 +482,40 @@ impl RewardTrainer {
         let (train_idx, val_idx) = order.split_at(pairs.len() - n_val);
         let (mut train_idx, val_idx) = (train_idx.to_vec(), val_idx.to_vec());
         let mut epochs = Vec::new();
+        // On a CPU backend the network trains on a host copy, written back after each epoch.
+        let mut host = if self.host_pass && pbrl_nn::backend::is_host(&self.device) {
+            HostMlp::from_mlp(&self.model.net).map(|h| (h, Tape::default()))
+        } else {
+            None
+        };
+        // The accuracy passes' buffers (apart from the training step's, whose sizes differ).
+        let mut eval_tape = Tape::default();
         for _ in 0..self.config.epochs {
             shuffle(&mut train_idx, &mut self.rng);
             let (mut loss_sum, mut batches) = (0.0, 0);
             for batch in train_idx.chunks(self.config.batch_size) {
+                batches += 1;
+                if let Some((h, tape)) = &mut host {
+                    loss_sum += self.host_step(h, tape, &e, batch);
+                    continue;
+                }
                 let loss = self.bt_loss(&self.model, &e, batch);
                 loss_sum += floats(loss.clone())[0] as f64;
-                batches += 1;
                 let grads = GradientsParams::from_grads(loss.backward(), &self.model);
-                self.model = self
-                    .optim
-                    .step(self.config.learning_rate, self.model.clone(), grads);
-                self.small_batch = OnceLock::new();
+                let lr = self.config.learning_rate;
+                self.model = self.optim.step(lr, self.model.clone(), grads, None).0;
             }
-            let val = self.host_sums(&e, &val_idx);
+            if let Some((h, _)) = &host {
+                self.model.net = h.write_into(self.model.net.clone());
+            }
+            self.small_batch = OnceLock::new();
+            let eval = host.as_ref().map(|(h, _)| h);
+            let val = self.host_sums(&e, &val_idx, eval, &mut eval_tape);
+            let train_sums = self.host_sums(&e, &train_idx, eval, &mut eval_tape);
             let b = self.config.batch_size;
             epochs.push(EpochStats {
                 loss: loss_sum / batches as f64,
-                train_accuracy: self.accuracy(&e, &train_idx, &e.labels),
+                train_accuracy: Self::pooled_accuracy(&train_sums, &train_idx, &e.labels),
                 val_accuracy: Self::pooled_accuracy(&val, &val_idx, &e.labels),
                 val_accuracy_true: Self::pooled_accuracy(&val, &val_idx, &e.true_labels),
                 val_accuracy_batch_mean: Self::batch_mean_accuracy(&val, &val_idx, &e.labels, b),

@@ -3,6 +3,7 @@
 use burn::module::Param;
 use burn::tensor::{Device, Tensor, TensorData};
 use pbrl_envs::{Action, make};
+use pbrl_nn::floats;
 use pbrl_reward::model::ActionEncoding;
 use pbrl_reward::teacher::effective_flip_rate;
 use pbrl_reward::train::TrainError;
@@ -485,6 +486,41 @@ fn learns_a_linear_reward_from_clean_labels() {
         report.spearman
     );
     assert_eq!(report.effective_flip_rate, 0.0);
+}
+
+#[test]
+fn the_host_pass_trains_the_same_bits_as_burns_graph() {
+    for mask in [false, true] {
+        let mut rng = StdRng::seed_from_u64(4);
+        let (first, second) = (pairs_of(&mut rng, 40), pairs_of(&mut rng, 30));
+        let weights = |tr: &RewardTrainer| -> Vec<Vec<f32>> {
+            tr.model
+                .net
+                .layers
+                .iter()
+                .flat_map(|l| {
+                    [
+                        floats(l.weight.val()),
+                        floats(l.bias.clone().unwrap().val()),
+                    ]
+                })
+                .collect()
+        };
+        let (mut host, mut graph) = (tiny_trainer(mask, 8), tiny_trainer(mask, 8));
+        graph.set_host_pass(false);
+        let before = weights(&host);
+        // Two calls: the second continues from the first's weights and Adam moments.
+        for pairs in [&first, &second] {
+            let (h, g) = (host.train(pairs).unwrap(), graph.train(pairs).unwrap());
+            assert_eq!(
+                format!("{:?}", h.epochs),
+                format!("{:?}", g.epochs),
+                "mask {mask}"
+            );
+            assert_eq!(weights(&host), weights(&graph), "mask {mask}");
+        }
+        assert_ne!(weights(&host), before, "training moved the weights");
+    }
 }
 
 #[test]
