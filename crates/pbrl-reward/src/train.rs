@@ -444,10 +444,8 @@ impl RewardTrainer {
         shares.iter().sum::<f64>() / shares.len() as f64
     }
 
-    /// Accuracy of the model's preferences on pairs `idx` against `labels` (0.5 labels are
-    /// not counted).
-
-    /// [`RewardTrainer::accuracy`] from segment sums `s` of pairs `idx`.
+    /// Accuracy of the preferences that segment sums `s` of pairs `idx` express, against
+    /// `labels` (0.5 labels are not counted).
     fn pooled_accuracy(s: &[f32], idx: &[usize], labels: &[f32]) -> f64 {
         if idx.is_empty() {
             return f64::NAN;
