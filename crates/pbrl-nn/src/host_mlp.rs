@@ -108,6 +108,24 @@ impl HostMlp {
         self.layers.last().expect("an MLP has layers").d_out
     }
 
+    /// The acting pass on the `x.len() / d_in` rows of `x`: each layer by
+    /// [`crate::dense::dense`], fast on a few rows, bit for bit the plain loop, which is not
+    /// the bits of [`HostMlp::forward`]'s `gemm` (its sums are blocked differently). Acting
+    /// and evaluation use this one; training the other.
+    pub fn infer(&self, x: &[f32]) -> Vec<f32> {
+        let rows = x.len() / self.d_in();
+        let mut x = x.to_vec();
+        for (i, l) in self.layers.iter().enumerate() {
+            let mut y = vec![0.0; rows * l.d_out];
+            crate::dense::dense(&l.w, &l.b, l.d_in, &x, &mut y);
+            if i + 1 < self.layers.len() {
+                crate::tanh::tanh_in_place(&mut y);
+            }
+            x = y;
+        }
+        x
+    }
+
     /// The forward pass on the `x.len() / d_in` rows of `x`, keeping what the backward pass
     /// needs in `tape`; returns the output (`rows × d_out`).
     pub fn forward<'t>(&self, x: &[f32], tape: &'t mut Tape) -> &'t [f32] {
@@ -147,6 +165,30 @@ impl HostMlp {
             }
         }
         &tape.out
+    }
+
+    /// [`HostMlp::forward`]'s output (the same bits) without keeping anything: scoring many
+    /// rows with the network.
+    pub fn predict(&self, x: &[f32]) -> Vec<f32> {
+        let rows = x.len() / self.d_in();
+        let mut x = x.to_vec();
+        let mut y = Vec::new();
+        for (i, l) in self.layers.iter().enumerate() {
+            y.clear();
+            y.resize(rows * l.d_out, 0.0);
+            matmul(
+                (rows, l.d_out, l.d_in),
+                &mut y,
+                (&x, l.d_in as isize, 1),
+                (&l.w, l.d_out as isize, 1),
+            );
+            add_bias(&mut y, &l.b);
+            if i + 1 < self.layers.len() {
+                crate::tanh::tanh_in_place(&mut y);
+            }
+            std::mem::swap(&mut x, &mut y);
+        }
+        x
     }
 
     /// The backward pass of the last [`HostMlp::forward`] on `tape`, from `d_out` = ∂L/∂output
@@ -364,6 +406,7 @@ mod tests {
         let host = HostMlp::from_mlp(&mlp).expect("a tanh MLP with biases");
         let mut tape = Tape::default();
         // Twice, so that the second pass runs in the first one's buffers.
+        assert_eq!(host.predict(&x), y_burn, "predict");
         for _ in 0..2 {
             assert_eq!(host.forward(&x, &mut tape), &y_burn[..], "output");
             host.backward(&mut tape, &d);

@@ -8,6 +8,7 @@ use burn::module::{Module, Param};
 use burn::tensor::activation::log_softmax;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use pbrl_envs::{Action, Space};
+use pbrl_nn::host_mlp::HostMlp;
 use pbrl_nn::{Activation, Mlp, MlpConfig, floats};
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
@@ -191,55 +192,13 @@ impl Agent {
     }
 }
 
-/// A plain-Rust copy of a `Linear` layer: `y = b + xᵀW` with W `[in, out]` row-major.
-#[derive(Debug, Clone)]
-struct HostLinear {
-    w: Vec<f32>,
-    b: Vec<f32>,
-    d_in: usize,
-    d_out: usize,
-}
-
-fn host_mlp(mlp: &Mlp) -> Vec<HostLinear> {
-    mlp.layers
-        .iter()
-        .map(|l| {
-            let [d_in, d_out] = l.weight.val().dims();
-            HostLinear {
-                w: floats(l.weight.val()),
-                b: l.bias
-                    .as_ref()
-                    .map_or(vec![0.0; d_out], |b| floats(b.val())),
-                d_in,
-                d_out,
-            }
-        })
-        .collect()
-}
-
-/// The MLP on every row of `x` (row-major, `layers[0].d_in` per row): each layer by
-/// [`pbrl_nn::dense::dense`], tanh between layers.
-fn host_forward(layers: &[HostLinear], x: &[f32]) -> Vec<f32> {
-    let rows = x.len() / layers[0].d_in;
-    let mut x = x.to_vec();
-    for (i, l) in layers.iter().enumerate() {
-        let mut y = vec![0.0; rows * l.d_out];
-        pbrl_nn::dense::dense(&l.w, &l.b, l.d_in, &x, &mut y);
-        if i + 1 < layers.len() {
-            pbrl_nn::tanh::tanh_in_place(&mut y);
-        }
-        x = y;
-    }
-    x
-}
-
 /// The agent's weights copied to plain vectors, for acting one observation at a time (batch-1
 /// inference through a tensor framework costs more than the forward pass itself). Refreshed
 /// after every update; checked against the Burn forward pass in the tests.
 #[derive(Debug, Clone)]
 pub struct HostAgent {
-    actor: Vec<HostLinear>,
-    critic: Vec<HostLinear>,
+    actor: HostMlp,
+    critic: HostMlp,
     log_std: Option<Vec<f32>>,
     spec: ActionSpec,
 }
@@ -252,24 +211,27 @@ pub struct Acted {
     pub value: f32,
 }
 
+/// What [`Agent::new`] builds, and what [`HostMlp`] copies.
+const TANH: &str = "PPO's networks are tanh MLPs with biases";
+
 impl HostAgent {
     pub fn from_agent(agent: &Agent, spec: ActionSpec) -> Self {
         HostAgent {
-            actor: host_mlp(&agent.actor),
-            critic: host_mlp(&agent.critic),
+            actor: HostMlp::from_mlp(&agent.actor).expect(TANH),
+            critic: HostMlp::from_mlp(&agent.critic).expect(TANH),
             log_std: agent.log_std.as_ref().map(|p| floats(p.val())),
             spec,
         }
     }
 
     pub fn value(&self, obs: &[f32]) -> f32 {
-        host_forward(&self.critic, obs)[0]
+        self.critic.infer(obs)[0]
     }
 
     /// Actor outputs (logits or means) for one observation, or for each of several (row-major),
     /// row by row the same values.
     pub fn actor_out(&self, obs: &[f32]) -> Vec<f32> {
-        host_forward(&self.actor, obs)
+        self.actor.infer(obs)
     }
 
     /// Logits or means per observation.

@@ -162,6 +162,8 @@ impl TrainReport {
 
 /// The reward model, its optimiser, and the stream its splits and shuffles are drawn from.
 pub struct RewardTrainer {
+    /// Read it freely; it changes only by [`RewardTrainer::train`], which also refreshes the
+    /// copies [`RewardTrainer::reward`] scores with.
     pub model: RewardModel,
     pub config: TrainConfig,
     encoding: ActionEncoding,
@@ -172,6 +174,9 @@ pub struct RewardTrainer {
     /// On a GPU backend, a CPU copy of the model for [`RewardTrainer::reward`] on a few rows
     /// (SAC asks for one reward per step), made when first needed after each training call.
     small_batch: OnceLock<RewardModel>,
+    /// On a CPU backend, a host copy of the network for [`RewardTrainer::reward`] (`None` where
+    /// [`HostMlp`] does not apply), made when first needed after each training call.
+    host_net: OnceLock<Option<HostMlp>>,
     /// Whether a CPU backend trains the network on a host copy (the default) or through
     /// Burn's graph ([`RewardTrainer::set_host_pass`]).
     host_pass: bool,
@@ -221,6 +226,7 @@ impl RewardTrainer {
             device,
             rng,
             small_batch: OnceLock::new(),
+            host_net: OnceLock::new(),
             host_pass: true,
         })
     }
@@ -253,6 +259,18 @@ impl RewardTrainer {
         // its nodes registered on the device's graph, and a learner calling this every step
         // (SAC) would slow down step after step.
         let device = self.device.clone().inner();
+        if self.host_pass
+            && pbrl_nn::backend::is_host(&device)
+            && let Some(h) = self
+                .host_net
+                .get_or_init(|| HostMlp::from_mlp(&self.model.net))
+        {
+            // The network on the host (the bits of its Burn forward pass), the scaling in
+            // tensor operations.
+            let y = h.predict(&rows);
+            let y = Tensor::<1>::from_data(TensorData::new(y.clone(), [y.len()]), &device);
+            return floats(self.model.valid().scaled(y));
+        }
         if actions.len() <= SMALL_BATCH_ROWS
             && let Some(host) = pbrl_nn::backend::small_batch_device(&device)
         {
@@ -507,6 +525,7 @@ impl RewardTrainer {
                 self.model.net = h.write_into(self.model.net.clone());
             }
             self.small_batch = OnceLock::new();
+            self.host_net = OnceLock::new();
             let eval = host.as_ref().map(|(h, _)| h);
             let val = self.host_sums(&e, &val_idx, eval, &mut eval_tape);
             let train_sums = self.host_sums(&e, &train_idx, eval, &mut eval_tape);

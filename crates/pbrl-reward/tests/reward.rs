@@ -518,6 +518,10 @@ fn the_host_pass_trains_the_same_bits_as_burns_graph() {
                 "mask {mask}"
             );
             assert_eq!(weights(&host), weights(&graph), "mask {mask}");
+            // Scoring many rows: the host copy's forward pass against Burn's.
+            let obs: Vec<f32> = (0..200).map(|i| (i as f32 * 0.37).sin()).collect();
+            let actions: Vec<Action> = (0..100).map(|i| Action::Discrete(i % 3)).collect();
+            assert_eq!(host.reward(&obs, &actions), graph.reward(&obs, &actions));
         }
         assert_ne!(weights(&host), before, "training moved the weights");
     }
