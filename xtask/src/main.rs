@@ -32,7 +32,7 @@ enum Task {
     /// full paper cell; `--task ID`, `--epsilon E`, `--no-baseline`), `sac` (the SAC learning
     /// benchmark; `--task ID`, `--seeds N`, `--steps N`), `floor` (each task's paper cell against
     /// the floor of its work at this machine's rates; `--tasks ID,ID`, `--runs N`, `--jobs J`,
-    /// `--fresh`).
+    /// `--rate-passes P`, `--fresh`).
     Bench {
         /// Which benchmark.
         #[arg(value_parser = ["envs", "ppo", "reward", "cell", "sac", "floor"])]

@@ -177,6 +177,9 @@ pub struct RewardTrainer {
     /// On a CPU backend, a host copy of the network for [`RewardTrainer::reward`] (`None` where
     /// [`HostMlp`] does not apply), made when first needed after each training call.
     host_net: OnceLock<Option<HostMlp>>,
+    /// The host pass's buffers: the training step's, and the accuracy passes' (their sizes
+    /// differ).
+    tapes: [Tape; 2],
     /// Whether a CPU backend trains the network on a host copy (the default) or through
     /// Burn's graph ([`RewardTrainer::set_host_pass`]).
     host_pass: bool,
@@ -227,6 +230,7 @@ impl RewardTrainer {
             rng,
             small_batch: OnceLock::new(),
             host_net: OnceLock::new(),
+            tapes: Default::default(),
             host_pass: true,
         })
     }
@@ -499,13 +503,14 @@ impl RewardTrainer {
         let (mut train_idx, val_idx) = (train_idx.to_vec(), val_idx.to_vec());
         let mut epochs = Vec::new();
         // On a CPU backend the network trains on a host copy, written back after each epoch.
+        // The buffers are the trainer's, kept from call to call: allocated afresh, tens of
+        // megabytes would be faulted in and zeroed by the kernel at every call.
+        let [train_tape, mut eval_tape] = std::mem::take(&mut self.tapes);
         let mut host = if self.host_pass && pbrl_nn::backend::is_host(&self.device) {
-            HostMlp::from_mlp(&self.model.net).map(|h| (h, Tape::default()))
+            HostMlp::from_mlp(&self.model.net).map(|h| (h, train_tape))
         } else {
             None
         };
-        // The accuracy passes' buffers (apart from the training step's, whose sizes differ).
-        let mut eval_tape = Tape::default();
         for _ in 0..self.config.epochs {
             shuffle(&mut train_idx, &mut self.rng);
             let (mut loss_sum, mut batches) = (0.0, 0);
@@ -544,6 +549,7 @@ impl RewardTrainer {
                 ),
             });
         }
+        self.tapes = [host.map(|(_, t)| t).unwrap_or_default(), eval_tape];
         // The first epoch reaching the best value (the authors keep the first epoch that beats
         // the best so far, strictly).
         let first_best = |score: fn(&EpochStats) -> f64| {

@@ -1,4 +1,4 @@
-//! `cargo xtask bench floor [--tasks ID,ID] [--runs N] [--jobs J] [--fresh]`: how far each
+//! `cargo xtask bench floor [--tasks ID,ID] [--runs N] [--jobs J] [--rate-passes P] [--fresh]`: how far each
 //! task's paper cell is from what this machine allows (docs/benchmarks.md, "The floor").
 //!
 //! 1. Runs the paper cell of each task (seed 0, ε = 0, the PbRL agent alone) `--runs` times
@@ -9,7 +9,8 @@
 //!    (MuJoCo: `mj_step` × frame skip + `mj_rnePostConstraint`; classic control: the step
 //!    function), on random actions with a reset whenever the episode would end; and the time
 //!    of every matrix product the cells compute, at its shape, with the kernel library Burn's
-//!    `flex` backend calls (`gemm`, no parallelism).
+//!    `flex` backend calls (`gemm`, no parallelism). Each rate is the fastest of
+//!    `--rate-passes` passes (default 3): the machine's speed drifts over minutes.
 //! 3. Counts each cell's work exactly (`pbrl_study::floor`), prices it, and prints per task
 //!    the floor per phase against the measured median, and the study's projected core-hours.
 
@@ -57,6 +58,9 @@ fn main() {
     let runs: usize = value("--runs").map_or(3, |v| v.parse().expect("--runs N"));
     let jobs: usize = value("--jobs").map_or(2, |v| v.parse().expect("--jobs J"));
     assert!(runs >= 1 && jobs >= 1, "--runs and --jobs must be ≥ 1");
+    let rate_passes: usize =
+        value("--rate-passes").map_or(3, |v| v.parse().expect("--rate-passes N"));
+    assert!(rate_passes >= 1, "--rate-passes must be ≥ 1");
     let fresh = args.iter().any(|a| a == "--fresh");
     let tasks: Vec<(&str, &str)> = match value("--tasks") {
         None => TASKS.to_vec(),
@@ -125,14 +129,28 @@ fn main() {
             }
         }
     }
-    eprintln!("timing {} matrix-product shapes…", shapes.len());
-    for (p, secs) in shapes.iter_mut() {
-        *secs = product_secs(*p);
+    // The machine's speed drifts by 10–30 % over minutes (a shared virtual machine): each
+    // rate is the fastest of `--rate-passes` passes, so that the floor is what the machine
+    // allows at its best, not at the moment of one pass.
+    let mut sim = vec![f64::INFINITY; cells.len()];
+    for pass in 1..=rate_passes {
+        eprintln!(
+            "rates, pass {pass}/{rate_passes}: {} matrix-product shapes, {} simulators…",
+            shapes.len(),
+            cells.len()
+        );
+        for (p, secs) in shapes.iter_mut() {
+            let t = product_secs(*p);
+            *secs = if pass == 1 { t } else { secs.min(t) };
+        }
+        for ((id, ..), best) in cells.iter().zip(&mut sim) {
+            *best = best.min(sim_secs_per_step(id));
+        }
     }
-    let sim: Vec<f64> = cells.iter().map(|(id, ..)| sim_secs_per_step(id)).collect();
 
     // 3. The report.
     println!("## The floor of each paper cell's PbRL agent (seed 0, ε = 0)\n");
+    println!("Rates: the fastest of {rate_passes} passes, single-threaded, after the runs.\n");
     println!(
         "Simulator cost per step (µs): {}",
         cells
