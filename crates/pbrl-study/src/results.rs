@@ -147,6 +147,13 @@ pub struct OuterTimes {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Meta {
     pub pbrl_version: String,
+    /// The commit of the code that computed the cell (`-dirty` with uncommitted changes;
+    /// absent in cells recorded before it was).
+    #[serde(default)]
+    pub commit: String,
+    /// The machine: CPU model and logical cores (absent in cells recorded before it was).
+    #[serde(default)]
+    pub machine: String,
     pub backend: String,
     pub device: String,
     pub threads: usize,
@@ -154,6 +161,22 @@ pub struct Meta {
     pub pbrl: PhaseTimes,
     pub baseline: Option<PhaseTimes>,
     pub outer: Vec<OuterTimes>,
+}
+
+/// "CPU model, N cores": `/proc/cpuinfo`'s model name where there is one, and the logical
+/// cores the process may use.
+fn machine() -> String {
+    let model = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, m)| m.trim().to_string())
+        })
+        .unwrap_or_else(|| std::env::consts::ARCH.to_string());
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    format!("{model}, {cores} cores")
 }
 
 /// Writes `bytes` to `path` through a temporary file and a rename, so that `path` is either
@@ -425,6 +448,8 @@ fn meta(
 ) -> Meta {
     Meta {
         pbrl_version: env!("CARGO_PKG_VERSION").to_string(),
+        commit: env!("PBRL_COMMIT").to_string(),
+        machine: machine(),
         backend: backend.backend.clone(),
         device: backend.device.clone(),
         threads: backend.threads,
