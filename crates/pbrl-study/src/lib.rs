@@ -8,7 +8,8 @@
 //! - [`streams`]: every random generator of a cell, named by task, seed, ε, agent, purpose.
 //! - [`sweep`]: all cells of a study in worker processes, resumable.
 //! - [`floor`]: the work a cell cannot avoid, for `cargo xtask bench floor` to price.
-//! - [`figures`], [`report`]: the paper's figures and the results table, from results alone.
+//! - [`figures`], [`report`]: the paper's figures and the results table, from results alone;
+//!   [`stats`]: the interquartile mean and slope with their bootstrap intervals.
 
 pub mod algorithm1;
 pub mod appendix_e;
@@ -19,5 +20,6 @@ pub mod floor;
 pub mod json;
 pub mod report;
 pub mod results;
+pub mod stats;
 pub mod streams;
 pub mod sweep;

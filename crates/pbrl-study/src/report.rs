@@ -2,6 +2,7 @@
 //! results directories alone.
 
 use crate::results::{CellRecord, read_study, write_atomic};
+use crate::stats::{self, Interval};
 use anyhow::Result;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -214,6 +215,99 @@ fn fmt_ms((m, s): (f64, f64)) -> String {
     }
 }
 
+/// Per series of `task`, the seeds' final evaluation returns.
+pub fn final_returns(records: &[CellRecord], task: &str) -> Vec<(Series, Vec<f64>)> {
+    curves(records, task)
+        .into_iter()
+        .map(|c| {
+            let last = c.steps.len() - 1;
+            (c.series, c.seeds.iter().map(|(_, v)| v[last]).collect())
+        })
+        .collect()
+}
+
+fn fmt_interval(i: Option<Interval>) -> String {
+    match i {
+        Some(i) if !i.estimate.is_nan() => {
+            format!("{:.1} [{:.1}, {:.1}]", i.estimate, i.low, i.high)
+        }
+        _ => "—".into(),
+    }
+}
+
+/// The interquartile-mean table and the slope of final return against ε, per task.
+fn write_intervals(
+    md: &mut String,
+    records: &[CellRecord],
+    tasks: &[String],
+    epsilons: &[f64],
+) -> Result<()> {
+    writeln!(
+        md,
+        "\nInterquartile mean of the final returns over seeds, with its 95 % bootstrap \
+         confidence interval ({} resamples of the seeds, seeded: the same on every run), as \
+         Agarwal et al. (2021) recommend for few runs:\n",
+        stats::REPS
+    )?;
+    let mut header = "| task |".to_string();
+    let mut rule = "|---|".to_string();
+    for e in epsilons {
+        write!(header, " ε = {e} |")?;
+        rule.push_str("---|");
+    }
+    write!(header, " {} with task reward |", learner(records))?;
+    rule.push_str("---|");
+    writeln!(md, "{header}\n{rule}")?;
+    for task in tasks {
+        let finals = final_returns(records, task);
+        let of = |s: Series| {
+            finals
+                .iter()
+                .find(|(x, _)| *x == s)
+                .and_then(|(_, v)| stats::iqm_interval(v))
+        };
+        let mut line = format!("| {task} |");
+        for e in epsilons {
+            write!(
+                line,
+                " {} |",
+                fmt_interval(of(Series::Pbrl { epsilon: *e }))
+            )?;
+        }
+        write!(line, " {} |", fmt_interval(of(Series::Baseline)))?;
+        writeln!(md, "{line}")?;
+    }
+    writeln!(
+        md,
+        "\nSlope of the PbRL agents' final return against ε (least squares over every seed and \
+         ε; return per unit of ε), with its 95 % bootstrap interval (seeds resampled within \
+         each ε). \"Falls\" or \"rises\" where the interval excludes 0:\n\n\
+         | task | slope [95 % CI] | verdict |\n|---|---|---|"
+    )?;
+    for task in tasks {
+        let groups: Vec<(f64, Vec<f64>)> = final_returns(records, task)
+            .into_iter()
+            .filter_map(|(s, v)| match s {
+                Series::Pbrl { epsilon } => Some((epsilon, v)),
+                Series::Baseline => None,
+            })
+            .collect();
+        let ci = if groups.len() >= 2 {
+            stats::slope_interval(&groups)
+        } else {
+            None
+        };
+        let verdict = match ci {
+            Some(i) if i.high < 0.0 => "falls with ε",
+            Some(i) if i.low > 0.0 => "rises with ε",
+            Some(i) if !i.estimate.is_nan() => "no trend shown",
+            _ => "—",
+        };
+        writeln!(md, "| {task} | {} | {verdict} |", fmt_interval(ci))?;
+    }
+    Ok(())
+}
+
 /// Writes `results.md` and `results.csv` into `root`; returns their paths.
 pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
     let records = read_study(root)?;
@@ -236,6 +330,9 @@ pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
         "final_return_mean",
         "final_return_std",
         "final_steps",
+        "final_return_iqm",
+        "iqm_ci_low",
+        "iqm_ci_high",
     ])?;
     writeln!(md, "# Results: {}\n", root.display())?;
     writeln!(
@@ -277,6 +374,10 @@ pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
         writeln!(md, "{line}")?;
         for c in &cs {
             let (m, s) = final_of(c);
+            let last = c.steps.len() - 1;
+            let finals: Vec<f64> = c.seeds.iter().map(|(_, v)| v[last]).collect();
+            let iqm = stats::iqm_interval(&finals);
+            let part = |f: fn(&Interval) -> f64| iqm.as_ref().map_or(f64::NAN, f).to_string();
             let (series, eps) = match c.series {
                 Series::Pbrl { epsilon } => ("pbrl", epsilon.to_string()),
                 Series::Baseline => ("baseline", String::new()),
@@ -289,9 +390,13 @@ pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
                 &m.to_string(),
                 &s.to_string(),
                 &c.steps.last().copied().unwrap_or(f64::NAN).to_string(),
+                &part(|i| i.estimate),
+                &part(|i| i.low),
+                &part(|i| i.high),
             ])?;
         }
     }
+    write_intervals(&mut md, &records, &tasks, &epsilons)?;
     writeln!(
         md,
         "\nReward model in the last outer iteration (mean ± std over seeds): the paper's Fig. 8 \
