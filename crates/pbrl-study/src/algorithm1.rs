@@ -14,7 +14,7 @@
 //! at any cell), and in the ε = 0 cell the baseline trains on it first in every outer
 //! iteration, continuing where the previous agent left it.
 
-use crate::config::CellSpec;
+use crate::config::{CellSpec, RewardSource as StudyReward};
 use crate::streams::{Agent, CellStreams, Purpose};
 use pbrl_envs::wrappers::{
     ClipAction, ClipObservation, ClipReward, NormalizeObservation, RecordEpisodeStatistics,
@@ -541,6 +541,15 @@ impl Trainee {
     }
 }
 
+/// The middle of the reward model's output range: the constant control's reward.
+pub fn midpoint(scale: OutputScale) -> f32 {
+    match scale {
+        OutputScale::Sigmoid { min, max } => ((min + max) / 2.0) as f32,
+        OutputScale::NegSigmoid => -0.5,
+        OutputScale::Raw => 0.0,
+    }
+}
+
 /// Runs one cell. `carry` is what the previous cell of its seed group left (§6.6; `None` for
 /// the first cell of a group, or without §6.6). `progress` hears a short phase description as
 /// the cell advances.
@@ -616,18 +625,21 @@ pub fn run_cell(
                 host.action(&o, false, &mut act_rng)
             }
         };
-        let row = preference_round(
-            task,
-            d,
-            &teacher,
-            &mut trainer,
-            &mut rngs,
-            &make_env,
-            &mut policy,
-            &mut pbrl.times,
-            progress,
-        )?;
-        outer_rows.push(row);
+        // A control cell collects no pairs and trains no reward model.
+        if spec.reward.is_learned() {
+            let row = preference_round(
+                task,
+                d,
+                &teacher,
+                &mut trainer,
+                &mut rngs,
+                &make_env,
+                &mut policy,
+                &mut pbrl.times,
+                progress,
+            )?;
+            outer_rows.push(row);
+        }
         let first = d * task.ppo_iterations + 1;
         if let Some(base) = &mut baseline {
             // The task-reward baseline trains first. Under §6.6 it continues on the shared
@@ -650,7 +662,12 @@ pub fn run_cell(
         }
         // The PbRL agent's training env is reset with the run seed every outer iteration.
         pbrl.ppo.reset_envs(seed);
-        let mut reward = |obs: &[f32], actions: &[Action]| trainer.reward(obs, actions);
+        let constant = midpoint(task.reward_model.scale);
+        let mut reward = |obs: &[f32], actions: &[Action]| match spec.reward {
+            // The untrained control's model is the learned cells' initial one, never trained.
+            StudyReward::Learned | StudyReward::Untrained => trainer.reward(obs, actions),
+            StudyReward::Constant => vec![constant; actions.len()],
+        };
         pbrl.train(
             spec,
             d,

@@ -176,6 +176,11 @@ pub struct StudyFile {
     pub teacher: Option<TeacherTable>,
     /// The reward-training loss (default: the paper's Bradley–Terry cross-entropy).
     pub reward_loss: Option<LossTable>,
+    /// Control series run beside the ε grid, one cell per task, control and seed (default:
+    /// none): PPO on an untrained reward model, or on a constant reward. They tell whether a
+    /// task's result depends on the preferences at all.
+    #[serde(default)]
+    pub controls: Vec<RewardSource>,
     /// `"ppo"` (the main study, default) or `"sac"` (appendix E; needs a `[sac]` table).
     #[serde(default)]
     pub learner: Learner,
@@ -192,6 +197,36 @@ pub enum Learner {
     #[default]
     Ppo,
     Sac,
+}
+
+/// What a cell's PPO agent is trained on.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RewardSource {
+    /// The reward model trained on the teacher's preferences (Algorithm 1).
+    #[default]
+    Learned,
+    /// The reward model as initialised, never trained: same architecture, scaling and
+    /// initial weights as the learned cells' (the same stream), no pair collected.
+    Untrained,
+    /// The midpoint of the reward model's output range at every step (0.5 for CartPole's
+    /// sigmoid, −0.5 for Acrobot's, 0 for the MuJoCo tasks' [−10, 10]).
+    Constant,
+}
+
+impl RewardSource {
+    pub fn is_learned(&self) -> bool {
+        *self == RewardSource::Learned
+    }
+
+    /// The control's name (`untrained`, `constant`), as in study files and directories.
+    pub fn name(self) -> &'static str {
+        match self {
+            RewardSource::Learned => "learned",
+            RewardSource::Untrained => "untrained",
+            RewardSource::Constant => "constant",
+        }
+    }
 }
 
 /// A study's `[sac]` table: the appendix-E settings, with per-task step budgets.
@@ -253,6 +288,10 @@ pub struct CellSpec {
     /// The reward-training loss; absent (and not written) for the paper's `bt`.
     #[serde(default, skip_serializing_if = "PreferenceLoss::is_bt")]
     pub loss: PreferenceLoss,
+    /// What the PPO agent trains on; absent (and not written) for the learned reward. A
+    /// control cell has no teacher draws and no baseline; its ε is 0 and unused.
+    #[serde(default, skip_serializing_if = "RewardSource::is_learned")]
+    pub reward: RewardSource,
     /// Independent or common random numbers across the ε cells of a seed.
     #[serde(default)]
     pub draws: Draws,
@@ -270,7 +309,12 @@ pub struct CellSpec {
 impl CellSpec {
     /// `ENV_ID/eps-ε/seed-N`, the cell's directory under a study's `cells/`.
     pub fn rel_dir(&self) -> PathBuf {
-        cell_rel_dir(&self.task.env_id, self.epsilon, self.seed)
+        match self.reward {
+            RewardSource::Learned => cell_rel_dir(&self.task.env_id, self.epsilon, self.seed),
+            control => PathBuf::from(&self.task.env_id)
+                .join(control.name())
+                .join(format!("seed-{}", self.seed)),
+        }
     }
 
     /// A lone PPO cell of `task` under `protocol` (study "run", no baseline, the paper's
@@ -285,6 +329,7 @@ impl CellSpec {
             quirks: protocol.quirks(),
             teacher: TeacherSpec::paper(),
             loss: PreferenceLoss::Bt,
+            reward: RewardSource::Learned,
             draws: Draws::Independent,
             continues: None,
             task,
@@ -463,11 +508,27 @@ pub fn load_task(path: &Path) -> Result<TaskConfig> {
 pub fn load_study(path: &Path) -> Result<Study> {
     let file: StudyFile = parse_toml(path, &read(path)?)?;
     let at = |key: &str| format!("{}: {key}", path.display());
-    if file.tasks.is_empty() || file.epsilons.is_empty() || file.seeds.is_empty() {
+    if file.tasks.is_empty()
+        || (file.epsilons.is_empty() && file.controls.is_empty())
+        || file.seeds.is_empty()
+    {
         bail!(
-            "{}: tasks, epsilons and seeds must each list at least one value",
+            "{}: tasks and seeds must each list at least one value, and epsilons or controls \
+             at least one",
             path.display()
         );
+    }
+    if let Some(c) = file.controls.iter().find(|c| c.is_learned()) {
+        bail!(
+            "{}: {:?} is not a control (untrained, constant; the learned reward is the ε grid)",
+            at("controls"),
+            c.name()
+        );
+    }
+    for (i, c) in file.controls.iter().enumerate() {
+        if file.controls[..i].contains(c) {
+            bail!("{}: {} is listed twice", at("controls"), c.name());
+        }
     }
     for (i, &e) in file.epsilons.iter().enumerate() {
         if !(0.0..=1.0).contains(&e) {
@@ -591,10 +652,38 @@ pub fn load_study(path: &Path) -> Result<Study> {
                         None => PreferenceLoss::Bt,
                         Some(t) => t.resolve(epsilon).with_context(|| at("reward_loss"))?,
                     },
+                    reward: RewardSource::Learned,
                     draws,
                     continues: (quirks.shared_training_env && j > 0).then(|| file.epsilons[j - 1]),
                     task: task.clone(),
                     sac: sac.map(|s| s.cell(&task.env_id)),
+                });
+            }
+        }
+        // The controls: each cell on a training environment of its own (§6.6 chains the ε
+        // cells of a seed; a control is not one of them).
+        for &control in &file.controls {
+            if sac.is_some() {
+                bail!("{}: controls apply to PPO studies only", at("controls"));
+            }
+            for &seed in &file.seeds {
+                cells.push(CellSpec {
+                    study: file.name.clone(),
+                    protocol: file.protocol,
+                    seed,
+                    epsilon: 0.0,
+                    baseline: false,
+                    quirks: Quirks {
+                        shared_training_env: false,
+                        ..quirks.clone()
+                    },
+                    teacher: teacher.clone(),
+                    loss: PreferenceLoss::Bt,
+                    reward: control,
+                    draws,
+                    continues: None,
+                    task: task.clone(),
+                    sac: None,
                 });
             }
         }

@@ -16,6 +16,7 @@
 //! Text is rendered with `ab_glyph` from a system TrueType font ([`load_font`]); no font file
 //! is shipped.
 
+use crate::config::RewardSource;
 use crate::report::{Curve, Series, TASK_ORDER, accuracies, curves, tasks, tie_shares};
 use crate::results::{CellRecord, read_study};
 use anyhow::{Context, Result, anyhow};
@@ -82,6 +83,8 @@ fn colour(series: Series, rank: usize) -> RGBColor {
     ];
     match series {
         Series::Baseline => RGBColor(0, 0, 0),
+        Series::Control(RewardSource::Constant) => RGBColor(150, 100, 40),
+        Series::Control(_) => RGBColor(130, 130, 130),
         Series::Pbrl { .. } => PBRL[rank % PBRL.len()],
     }
 }

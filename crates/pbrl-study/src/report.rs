@@ -1,6 +1,7 @@
 //! Aggregation of completed cells into curves and the results table (`pbrl report`), from the
 //! results directories alone.
 
+use crate::config::RewardSource;
 use crate::results::{CellRecord, read_study, write_atomic};
 use crate::stats::{self, Interval};
 use anyhow::Result;
@@ -19,7 +20,11 @@ pub const TASK_ORDER: &[&str] = &[
 /// A curve of the figures: the PbRL agent at one ε, or the task-reward baseline.
 #[derive(Debug, Clone, Copy, PartialEq, PartialOrd)]
 pub enum Series {
-    Pbrl { epsilon: f64 },
+    Pbrl {
+        epsilon: f64,
+    },
+    /// A control: PPO on the untrained reward model, or on a constant reward.
+    Control(RewardSource),
     Baseline,
 }
 
@@ -28,7 +33,18 @@ impl Series {
     pub fn name(self, learner: &str) -> String {
         match self {
             Series::Pbrl { epsilon } => format!("ε = {epsilon}"),
+            Series::Control(RewardSource::Constant) => format!("{learner} on a constant reward"),
+            Series::Control(_) => format!("{learner} on an untrained reward model"),
             Series::Baseline => format!("{learner} with task reward"),
+        }
+    }
+
+    /// Figures' and tables' order: ε ascending, the controls, the baseline.
+    fn order(self) -> (u8, f64) {
+        match self {
+            Series::Pbrl { epsilon } => (0, epsilon),
+            Series::Control(c) => (1, c as u8 as f64),
+            Series::Baseline => (2, 0.0),
         }
     }
 }
@@ -96,15 +112,18 @@ fn key(e: f64) -> u64 {
 pub fn curves(records: &[CellRecord], task: &str) -> Vec<Curve> {
     let mut by: BTreeMap<(u8, u64), Curve> = BTreeMap::new();
     for r in records.iter().filter(|r| r.spec.task.env_id == task) {
-        for (agent, series, k) in [
-            (
-                "pbrl",
+        let (agent_series, k) = match r.spec.reward {
+            RewardSource::Learned => (
                 Series::Pbrl {
                     epsilon: r.spec.epsilon,
                 },
                 (0, key(r.spec.epsilon)),
             ),
-            ("baseline", Series::Baseline, (1, 0)),
+            control => (Series::Control(control), (1, control as u64)),
+        };
+        for (agent, series, k) in [
+            ("pbrl", agent_series, k),
+            ("baseline", Series::Baseline, (2, 0)),
         ] {
             let rows: Vec<_> = r.evals.iter().filter(|p| p.agent == agent).collect();
             if rows.is_empty() {
@@ -125,11 +144,9 @@ pub fn curves(records: &[CellRecord], task: &str) -> Vec<Curve> {
     for c in &mut out {
         c.seeds.sort_by_key(|s| s.0);
     }
-    out.sort_by(|a, b| match (a.series, b.series) {
-        (Series::Pbrl { epsilon: x }, Series::Pbrl { epsilon: y }) => x.total_cmp(&y),
-        (Series::Pbrl { .. }, Series::Baseline) => std::cmp::Ordering::Less,
-        (Series::Baseline, Series::Pbrl { .. }) => std::cmp::Ordering::Greater,
-        _ => std::cmp::Ordering::Equal,
+    out.sort_by(|a, b| {
+        let (x, y) = (a.series.order(), b.series.order());
+        x.0.cmp(&y.0).then(x.1.total_cmp(&y.1))
     });
     out
 }
@@ -154,7 +171,10 @@ pub struct Accuracy {
 
 pub fn accuracies(records: &[CellRecord], task: &str) -> Vec<Accuracy> {
     let mut by: BTreeMap<u64, Vec<&CellRecord>> = BTreeMap::new();
-    for r in records.iter().filter(|r| r.spec.task.env_id == task) {
+    for r in records
+        .iter()
+        .filter(|r| r.spec.task.env_id == task && r.spec.reward.is_learned())
+    {
         by.entry(key(r.spec.epsilon)).or_default().push(r);
     }
     let mut out: Vec<Accuracy> = by
@@ -183,7 +203,10 @@ pub fn accuracies(records: &[CellRecord], task: &str) -> Vec<Accuracy> {
 /// seeds per outer iteration, in ε order.
 pub fn tie_shares(records: &[CellRecord], task: &str) -> Vec<(f64, Vec<(f64, f64)>)> {
     let mut by: BTreeMap<u64, (f64, Vec<Vec<f64>>)> = BTreeMap::new();
-    for r in records.iter().filter(|r| r.spec.task.env_id == task) {
+    for r in records
+        .iter()
+        .filter(|r| r.spec.task.env_id == task && r.spec.reward.is_learned())
+    {
         let e = by
             .entry(key(r.spec.epsilon))
             .or_insert((r.spec.epsilon, Vec::new()));
@@ -213,6 +236,18 @@ fn fmt_ms((m, s): (f64, f64)) -> String {
     } else {
         format!("{m:.1} ± {s:.1}")
     }
+}
+
+/// The control series present in `records`, in their order.
+pub fn controls(records: &[CellRecord]) -> Vec<RewardSource> {
+    let mut c: Vec<RewardSource> = records
+        .iter()
+        .map(|r| r.spec.reward)
+        .filter(|r| !r.is_learned())
+        .collect();
+    c.sort();
+    c.dedup();
+    c
 }
 
 /// Per series of `task`, the seeds' final evaluation returns.
@@ -255,6 +290,11 @@ fn write_intervals(
         write!(header, " ε = {e} |")?;
         rule.push_str("---|");
     }
+    let controls = controls(records);
+    for c in &controls {
+        write!(header, " {} |", Series::Control(*c).name(learner(records)))?;
+        rule.push_str("---|");
+    }
     write!(header, " {} with task reward |", learner(records))?;
     rule.push_str("---|");
     writeln!(md, "{header}\n{rule}")?;
@@ -274,6 +314,9 @@ fn write_intervals(
                 fmt_interval(of(Series::Pbrl { epsilon: *e }))
             )?;
         }
+        for c in &controls {
+            write!(line, " {} |", fmt_interval(of(Series::Control(*c))))?;
+        }
         write!(line, " {} |", fmt_interval(of(Series::Baseline)))?;
         writeln!(md, "{line}")?;
     }
@@ -289,7 +332,7 @@ fn write_intervals(
             .into_iter()
             .filter_map(|(s, v)| match s {
                 Series::Pbrl { epsilon } => Some((epsilon, v)),
-                Series::Baseline => None,
+                Series::Control(_) | Series::Baseline => None,
             })
             .collect();
         let ci = if groups.len() >= 2 {
@@ -317,7 +360,11 @@ pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
         root.display()
     );
     let tasks = tasks(&records);
-    let mut epsilons: Vec<f64> = records.iter().map(|r| r.spec.epsilon).collect();
+    let mut epsilons: Vec<f64> = records
+        .iter()
+        .filter(|r| r.spec.reward.is_learned())
+        .map(|r| r.spec.epsilon)
+        .collect();
     epsilons.sort_by(f64::total_cmp);
     epsilons.dedup();
     let mut md = String::new();
@@ -346,6 +393,11 @@ pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
         write!(header, " ε = {e} |")?;
         rule.push_str("---|");
     }
+    let controls = controls(&records);
+    for c in &controls {
+        write!(header, " {} |", Series::Control(*c).name(learner(&records)))?;
+        rule.push_str("---|");
+    }
     write!(header, " {} with task reward | seeds |", learner(&records))?;
     rule.push_str("---|---|");
     writeln!(md, "{header}\n{rule}")?;
@@ -365,6 +417,14 @@ pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
                 seeds = seeds.max(c.seeds.len());
             }
         }
+        for k in &controls {
+            let c = cs.iter().find(|c| c.series == Series::Control(*k));
+            write!(
+                line,
+                " {} |",
+                fmt_ms(c.map_or((f64::NAN, f64::NAN), &mut final_of))
+            )?;
+        }
         let b = cs.iter().find(|c| c.series == Series::Baseline);
         write!(
             line,
@@ -380,6 +440,7 @@ pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
             let part = |f: fn(&Interval) -> f64| iqm.as_ref().map_or(f64::NAN, f).to_string();
             let (series, eps) = match c.series {
                 Series::Pbrl { epsilon } => ("pbrl", epsilon.to_string()),
+                Series::Control(c) => (c.name(), String::new()),
                 Series::Baseline => ("baseline", String::new()),
             };
             csv.write_record([

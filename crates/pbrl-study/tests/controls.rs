@@ -1,0 +1,176 @@
+//! A study's `controls`: PPO on an untrained reward model and on a constant reward, as cells of
+//! their own beside the ε grid, run by a sweep and shown by the report; bad values refused
+//! with an error naming the key.
+
+use pbrl_reward::OutputScale;
+use pbrl_study::algorithm1::midpoint;
+use pbrl_study::config::{RewardSource, load_study, to_toml};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+mod common;
+use common::tiny_task;
+
+const PBRL: &str = env!("CARGO_BIN_EXE_pbrl");
+
+/// A scratch directory with a tiny CartPole `task.toml` and a paper-protocol `study.toml`
+/// (§6.6 on) ending in `extra`.
+fn setup(name: &str, extra: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pbrl-controls-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    std::fs::write(
+        d.join("task.toml"),
+        to_toml(&tiny_task("CartPole-v1")).unwrap(),
+    )
+    .unwrap();
+    std::fs::write(
+        d.join("study.toml"),
+        format!(
+            "name = \"c\"\nprotocol = \"paper\"\ntasks = [\"task.toml\"]\nseeds = [0]\n\
+             baseline = false\n{extra}"
+        ),
+    )
+    .unwrap();
+    d
+}
+
+fn error(d: &Path) -> String {
+    format!("{:#}", load_study(&d.join("study.toml")).unwrap_err())
+}
+
+#[test]
+fn controls_are_cells_of_their_own_and_leave_the_grid_unchanged() {
+    let d = setup(
+        "cells",
+        "epsilons = [0.0, 0.5]\ncontrols = [\"untrained\", \"constant\"]\n",
+    );
+    let study = load_study(&d.join("study.toml")).unwrap();
+    let dirs: Vec<String> = study
+        .cells
+        .iter()
+        .map(|c| c.rel_dir().display().to_string())
+        .collect();
+    assert_eq!(
+        dirs,
+        [
+            "CartPole-v1/eps-0/seed-0",
+            "CartPole-v1/eps-0.5/seed-0",
+            "CartPole-v1/untrained/seed-0",
+            "CartPole-v1/constant/seed-0",
+        ]
+    );
+    // The grid's cells are what a study without controls gives, and say nothing of a reward.
+    let plain = setup("plain", "epsilons = [0.0, 0.5]\n");
+    let grid = load_study(&plain.join("study.toml")).unwrap();
+    for (a, b) in study.cells.iter().zip(&grid.cells) {
+        let (ta, tb) = (to_toml(a).unwrap(), to_toml(b).unwrap());
+        assert_eq!(
+            ta.replace("name = \"c\"", ""),
+            tb.replace("name = \"c\"", "")
+        );
+        assert!(!ta.contains("reward = "), "{ta}");
+    }
+    // A control trains on an environment of its own: its own unit of work, not the seed
+    // group's (§6.6 chains the two ε cells).
+    for c in &study.cells[2..] {
+        assert!(!c.quirks.shared_training_env && c.continues.is_none() && !c.baseline);
+        assert!(
+            to_toml(c)
+                .unwrap()
+                .contains(&format!("reward = \"{}\"", c.reward.name()))
+        );
+    }
+    assert_eq!(study.units().len(), 3, "one seed group and two controls");
+}
+
+#[test]
+fn the_constant_is_the_middle_of_the_output_range() {
+    assert_eq!(midpoint(OutputScale::Sigmoid { min: 0.0, max: 1.0 }), 0.5);
+    assert_eq!(
+        midpoint(OutputScale::Sigmoid {
+            min: -10.0,
+            max: 10.0
+        }),
+        0.0
+    );
+    assert_eq!(midpoint(OutputScale::NegSigmoid), -0.5);
+}
+
+#[test]
+fn a_sweep_runs_the_controls_and_the_report_shows_them() {
+    let d = setup(
+        "sweep",
+        "epsilons = [0.0]\ncontrols = [\"untrained\", \"constant\"]\n",
+    );
+    let out = d.join("out");
+    let run = || {
+        let o = Command::new(PBRL)
+            .arg("sweep")
+            .arg(d.join("study.toml"))
+            .arg("--out")
+            .arg(&out)
+            .args(["--jobs", "2", "--plot"])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    run();
+    let cells = out.join("cells/CartPole-v1");
+    let ppo = |c: &str| std::fs::read(cells.join(c).join("ppo.csv")).unwrap();
+    for c in ["eps-0/seed-0", "untrained/seed-0", "constant/seed-0"] {
+        assert!(cells.join(c).join("DONE").is_file(), "{c} not done");
+    }
+    // A control collects no pairs: its outer.csv holds no row (the learned cell's two).
+    let rows = |c: &str| {
+        let outer = std::fs::read_to_string(cells.join(c).join("outer.csv")).unwrap();
+        outer.lines().count().saturating_sub(1)
+    };
+    assert_eq!(rows("eps-0/seed-0"), 2);
+    assert_eq!((rows("untrained/seed-0"), rows("constant/seed-0")), (0, 0));
+    // The three rewards train three different agents.
+    let (learned, untrained, constant) = (
+        ppo("eps-0/seed-0"),
+        ppo("untrained/seed-0"),
+        ppo("constant/seed-0"),
+    );
+    assert_ne!(learned, untrained);
+    assert_ne!(untrained, constant);
+    assert_ne!(learned, constant);
+    // Deterministic: the same study in a fresh directory gives the same bytes.
+    std::fs::rename(&out, d.join("first")).unwrap();
+    run();
+    assert_eq!(
+        std::fs::read(d.join("first/cells/CartPole-v1/constant/seed-0/ppo.csv")).unwrap(),
+        constant
+    );
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    for s in [
+        "PPO on an untrained reward model",
+        "PPO on a constant reward",
+    ] {
+        assert!(md.contains(s), "results.md lacks {s}:\n{md}");
+    }
+    let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
+    assert!(csv.contains("CartPole-v1,untrained,") && csv.contains("CartPole-v1,constant,"));
+}
+
+#[test]
+fn bad_controls_are_errors_naming_the_key() {
+    let d = setup("learned", "epsilons = [0.0]\ncontrols = [\"learned\"]\n");
+    assert!(error(&d).contains("controls"), "{}", error(&d));
+    let d = setup(
+        "twice",
+        "epsilons = [0.0]\ncontrols = [\"constant\", \"constant\"]\n",
+    );
+    assert!(error(&d).contains("listed twice"), "{}", error(&d));
+    let d = setup("unknown", "epsilons = [0.0]\ncontrols = [\"random\"]\n");
+    assert!(error(&d).contains("random"), "{}", error(&d));
+    let d = setup("none", "epsilons = []\n");
+    assert!(error(&d).contains("epsilons or controls"), "{}", error(&d));
+    // Controls alone are a study.
+    let d = setup("alone", "epsilons = []\ncontrols = [\"constant\"]\n");
+    let s = load_study(&d.join("study.toml")).unwrap();
+    assert_eq!(s.cells.len(), 1);
+    assert_eq!(s.cells[0].reward, RewardSource::Constant);
+}
