@@ -11,7 +11,9 @@
 //!   per task and a line per ε (a tie is labelled "A preferred" by the paper's teacher and no
 //!   corruption changes it, so where every pair is a tie ε cannot act);
 //! - `fig9` (appendix-E results only, instead of the above): SAC on the two MuJoCo tasks, two
-//!   panels in Fig. 1's style.
+//!   panels in Fig. 1's style;
+//! - and, from several directories (`pbrl compare`, [`plot_comparison`]): their final returns
+//!   side by side, a panel per task, a bar per directory in each series' group.
 //!
 //! Text is rendered with `ab_glyph` from a system TrueType font ([`load_font`]); no font file
 //! is shipped.
@@ -124,6 +126,8 @@ struct BarPanel {
     title: String,
     groups: Vec<String>,
     series: Vec<BarSeries>,
+    /// The value axis: accuracies (0 to 1.05) unless given.
+    y: Option<(String, f64, f64)>,
 }
 
 enum Figure {
@@ -246,18 +250,21 @@ fn draw_curves<DB: DrawingBackend>(
 
 fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &BarPanel) -> Result<()> {
     let n = p.groups.len().max(1);
+    let (y_desc, y_lo, y_hi) =
+        p.y.clone()
+            .unwrap_or_else(|| ("validation accuracy".to_string(), 0.0, 1.05));
     let mut chart = ChartBuilder::on(area)
         .caption(&p.title, ("sans-serif", 26))
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(70)
-        .build_cartesian_2d(0f64..n as f64, 0f64..1.05)
+        .build_cartesian_2d(0f64..n as f64, y_lo..y_hi)
         .map_err(ge)?;
     let groups = p.groups.clone();
     chart
         .configure_mesh()
         .disable_x_mesh()
-        .y_desc("validation accuracy")
+        .y_desc(y_desc)
         // Tick marks fall every half group; only the group centres are named.
         .x_labels(2 * n + 1)
         .x_label_formatter(&|x| {
@@ -282,7 +289,8 @@ fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &BarPanel) ->
             .filter(|(_, v)| v.0.is_finite())
             .map(|(i, &(m, _))| {
                 let x0 = i as f64 + 0.1 + j as f64 * width;
-                Rectangle::new([(x0, 0.0), (x0 + width * 0.9, m)], col.filled())
+                let base = 0f64.clamp(y_lo, y_hi);
+                Rectangle::new([(x0, base), (x0 + width * 0.9, m)], col.filled())
             });
         chart
             .draw_series(bars)
@@ -296,7 +304,7 @@ fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &BarPanel) ->
             .map(|(i, &(m, s))| {
                 let xc = i as f64 + 0.1 + (j as f64 + 0.45) * width;
                 PathElement::new(
-                    vec![(xc, (m - s).max(0.0)), (xc, (m + s).min(1.05))],
+                    vec![(xc, (m - s).max(y_lo)), (xc, (m + s).min(y_hi))],
                     BLACK.stroke_width(1),
                 )
             });
@@ -456,6 +464,7 @@ pub fn plot_all(root: &Path) -> Result<Vec<PathBuf>> {
                 )
             })
             .collect(),
+        y: None,
     };
     let fig8 = Figure::Bars(vec![
         bars("paper: mean of batch accuracies, delivered labels", |a| {
@@ -489,6 +498,85 @@ pub fn plot_all(root: &Path) -> Result<Vec<PathBuf>> {
     };
     out.extend(render(&dir, "fig8-ties", (1600, 1200), &ties)?);
     Ok(out)
+}
+
+/// Final returns of several results directories side by side (`pbrl compare`): a panel per
+/// task, a group of bars per series (each ε, the controls, the baseline), a bar per directory
+/// (mean ± std over seeds of the last evaluation). Written as `NAME.png` and `NAME.svg` in
+/// `out`; `studies` pairs a label with a directory.
+pub fn plot_comparison(
+    studies: &[(String, PathBuf)],
+    out: &Path,
+    name: &str,
+) -> Result<Vec<PathBuf>> {
+    anyhow::ensure!(!studies.is_empty(), "compare: no results directory given");
+    let _ = load_font();
+    let records: Vec<Vec<crate::results::CellRecord>> = studies
+        .iter()
+        .map(|(_, d)| crate::results::read_study(d))
+        .collect::<Result<_>>()?;
+    let all: Vec<crate::results::CellRecord> = records.iter().flatten().cloned().collect();
+    let tasks = tasks(&all);
+    let learner = crate::report::learner(&all);
+    let mut panels = Vec::new();
+    for task in &tasks {
+        let per_dir: Vec<Vec<(Series, (f64, f64))>> = records
+            .iter()
+            .map(|rs| {
+                crate::report::final_returns(rs, task)
+                    .into_iter()
+                    .map(|(s, v)| (s, crate::report::mean_std(v.into_iter())))
+                    .collect()
+            })
+            .collect();
+        let mut series: Vec<Series> = per_dir.iter().flatten().map(|(s, _)| *s).collect();
+        series.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
+        series.dedup();
+        let values = |d: &Vec<(Series, (f64, f64))>| -> Vec<(f64, f64)> {
+            series
+                .iter()
+                .map(|s| {
+                    d.iter()
+                        .find(|(x, _)| x == s)
+                        .map_or((f64::NAN, 0.0), |(_, v)| *v)
+                })
+                .collect()
+        };
+        let (lo, hi) = per_dir
+            .iter()
+            .flatten()
+            .fold((0f64, 0f64), |(lo, hi), (_, (m, s))| {
+                (lo.min(m - s), hi.max(m + s))
+            });
+        let pad = 0.08 * (hi - lo).max(1.0);
+        panels.push(BarPanel {
+            title: short(task),
+            groups: series
+                .iter()
+                .map(|s| match s {
+                    Series::Pbrl { epsilon } => format!("ε = {epsilon}"),
+                    Series::Control(c) => c.name().to_string(),
+                    Series::Baseline => "task reward".to_string(),
+                })
+                .collect(),
+            series: studies
+                .iter()
+                .zip(&per_dir)
+                .enumerate()
+                .map(|(j, ((label, _), d))| {
+                    (
+                        label.clone(),
+                        SEED_COLOURS[j % SEED_COLOURS.len()],
+                        values(d),
+                    )
+                })
+                .collect(),
+            y: Some((format!("final return ({learner})"), lo - pad, hi + pad)),
+        });
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let width = 800 * panels.len().max(1) as u32;
+    render(out, name, (width, 700), &Figure::Bars(panels))
 }
 
 /// The PPO learning benchmark's thresholds (issue 4), drawn as a reference line.

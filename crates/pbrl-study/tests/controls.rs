@@ -153,6 +153,29 @@ fn a_sweep_runs_the_controls_and_the_report_shows_them() {
     }
     let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
     assert!(csv.contains("CartPole-v1,untrained,") && csv.contains("CartPole-v1,constant,"));
+    // `pbrl compare` draws two directories side by side, and names a malformed argument.
+    let compare = |args: &[&str]| {
+        Command::new(PBRL)
+            .arg("compare")
+            .args(args)
+            .arg("--out")
+            .arg(d.join("cmp"))
+            .output()
+            .unwrap()
+    };
+    let first = format!("first={}", d.join("first").display());
+    let again = format!("again={}", out.display());
+    let o = compare(&[&first, &again]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in ["compare.png", "compare.svg"] {
+        assert!(
+            d.join("cmp").join(f).metadata().unwrap().len() > 1000,
+            "{f}"
+        );
+    }
+    let o = compare(&[out.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("LABEL=DIR"));
 }
 
 #[test]

@@ -38,6 +38,9 @@ enum Command {
     Plot(OutArgs),
     /// Write the results table of a results directory (Markdown and CSV).
     Report(OutArgs),
+    /// Draw the final returns of several results directories side by side (e.g. the paper's
+    /// and the clean protocol's), a panel per task and a bar per directory.
+    Compare(CompareArgs),
     /// Draw the PPO learning benchmark's curves from its episode files
     /// (`cargo xtask bench ppo` writes them to target/bench/ppo).
     PlotLearning(OutArgs),
@@ -101,6 +104,30 @@ struct SweepArgs {
 struct OutArgs {
     /// A results root written by `pbrl sweep`.
     dir: PathBuf,
+}
+
+#[derive(Args, Debug)]
+struct CompareArgs {
+    /// `LABEL=DIR`: a results root written by `pbrl sweep`, and its name in the legend.
+    #[arg(required = true, value_parser = label_dir)]
+    studies: Vec<(String, PathBuf)>,
+    /// Where the figure goes.
+    #[arg(long)]
+    out: PathBuf,
+    /// The figure's file name, without extension.
+    #[arg(long, default_value = "compare")]
+    name: String,
+}
+
+fn label_dir(s: &str) -> std::result::Result<(String, PathBuf), String> {
+    match s.split_once('=') {
+        Some((label, dir)) if !label.is_empty() && !dir.is_empty() => {
+            Ok((label.to_string(), PathBuf::from(dir)))
+        }
+        _ => Err(format!(
+            "{s:?}: expected LABEL=DIR, e.g. paper=docs/results/paper"
+        )),
+    }
 }
 
 #[derive(Args, Debug)]
@@ -177,6 +204,11 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::PlotLearning(a) => {
             for f in figures::plot_learning_curves(&a.dir)? {
+                writeln!(out, "{}", f.display())?;
+            }
+        }
+        Command::Compare(a) => {
+            for f in figures::plot_comparison(&a.studies, &a.out, &a.name)? {
                 writeln!(out, "{}", f.display())?;
             }
         }
