@@ -381,7 +381,10 @@ pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
         "iqm_ci_low",
         "iqm_ci_high",
     ])?;
-    writeln!(md, "# Results: {}\n", root.display())?;
+    // The study's name, not the directory's path: a table regenerated from a copy of the
+    // cells elsewhere is the same file.
+    let study = records[0].spec.study.clone();
+    writeln!(md, "# Results: {study}\n")?;
     writeln!(
         md,
         "Final evaluation return (mean ± std over seeds of each agent's last evaluation), \
