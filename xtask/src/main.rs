@@ -71,6 +71,20 @@ struct ReproduceArgs {
     /// Burn backend: flex (default), ndarray, wgpu, cuda; builds with its feature.
     #[arg(long)]
     backend: Option<String>,
+    /// Submit the study to SLURM as a job array instead of running it here (docs/cluster.md);
+    /// the options below are `pbrl sweep --slurm`'s.
+    #[arg(long)]
+    slurm: bool,
+    #[arg(long, requires = "slurm")]
+    partition: Option<String>,
+    #[arg(long, requires = "slurm")]
+    time: Option<String>,
+    #[arg(long, requires = "slurm")]
+    max_parallel: Option<usize>,
+    #[arg(long, requires = "slurm", allow_hyphen_values = true)]
+    sbatch_arg: Vec<String>,
+    #[arg(long, requires = "slurm")]
+    dry_run: bool,
 }
 
 fn root() -> PathBuf {
@@ -234,6 +248,30 @@ fn reproduce(a: &ReproduceArgs, appendix_e: bool) -> Result<()> {
     }
     if let Some(b) = &a.backend {
         sweep.args(["--backend", b]);
+    }
+    if a.slurm {
+        sweep.arg("--slurm");
+        if let Some(p) = &a.partition {
+            sweep.args(["--partition", p]);
+        }
+        if let Some(t) = &a.time {
+            sweep.args(["--time", t]);
+        }
+        if let Some(n) = a.max_parallel {
+            sweep.args(["--max-parallel", &n.to_string()]);
+        }
+        for s in &a.sbatch_arg {
+            sweep.arg(format!("--sbatch-arg={s}"));
+        }
+        if a.dry_run {
+            sweep.arg("--dry-run");
+        }
+        run(&mut sweep)?;
+        eprintln!(
+            "xtask: {name} submitted to SLURM; `target/release/pbrl status {}` follows it",
+            out.display()
+        );
+        return Ok(());
     }
     run(&mut sweep)?;
     let out = if out.is_absolute() {

@@ -6,7 +6,8 @@
 //! - [`config`]: task and study TOML files, resolved into cells.
 //! - [`results`]: a cell's results directory (CSVs, timings, completion marker).
 //! - [`streams`]: every random generator of a cell, named by task, seed, ε, agent, purpose.
-//! - [`sweep`]: all cells of a study in worker processes, resumable.
+//! - [`sweep`]: all cells of a study in worker processes, resumable; [`slurm`]: the same as a
+//!   SLURM job array, and `pbrl status`.
 //! - [`floor`]: the work a cell cannot avoid, for `cargo xtask bench floor` to price.
 //! - [`figures`], [`report`]: the paper's figures and the results table, from results alone;
 //!   [`stats`]: the interquartile mean and slope with their bootstrap intervals.
@@ -20,6 +21,7 @@ pub mod floor;
 pub mod json;
 pub mod report;
 pub mod results;
+pub mod slurm;
 pub mod stats;
 pub mod streams;
 pub mod sweep;

@@ -64,7 +64,7 @@ fn label(spec: &CellSpec) -> String {
 
 /// Checks that a completed cell was computed from the same configuration, on the same
 /// backend, device and thread count.
-fn check_same(dir: &Path, spec: &CellSpec, backend: &BackendInfo) -> Result<()> {
+pub fn check_same(dir: &Path, spec: &CellSpec, backend: &BackendInfo) -> Result<()> {
     let on_disk = load_cell(&dir.join(CONFIG))?;
     if &on_disk != spec {
         bail!(
@@ -136,6 +136,12 @@ pub fn sweep(study: &Study, out: &Path, opts: &SweepOptions) -> Result<SweepSumm
     anyhow::ensure!(opts.jobs >= 1, "--jobs must be at least 1");
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     results::write_atomic(&out.join("study.toml"), to_toml(&study.file)?.as_bytes())?;
+    // The units, as `pbrl status` reads them (the same table a SLURM submission writes).
+    crate::slurm::write_units(
+        &out.join("units.tsv"),
+        &crate::slurm::unit_dirs(study, out),
+        out,
+    )?;
     let cells_root = out.join("cells");
     let mut pending: Vec<Vec<(PathBuf, &CellSpec)>> = Vec::new();
     let mut skipped = 0;

@@ -121,6 +121,13 @@ fn a_sweep_runs_the_controls_and_the_report_shows_them() {
     for c in ["eps-0/seed-0", "untrained/seed-0", "constant/seed-0"] {
         assert!(cells.join(c).join("DONE").is_file(), "{c} not done");
     }
+    // `pbrl status` reads the local sweep's units.
+    let st = Command::new(PBRL).arg("status").arg(&out).output().unwrap();
+    let st = String::from_utf8_lossy(&st.stdout).to_string();
+    assert!(
+        st.contains("3 units of work: 3 done, 0 running, 0 failed, 0 missing"),
+        "{st}"
+    );
     // A control collects no pairs: its outer.csv holds no row (the learned cell's two).
     let rows = |c: &str| {
         let outer = std::fs::read_to_string(cells.join(c).join("outer.csv")).unwrap();

@@ -4,7 +4,7 @@ use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
 use pbrl_study::config::{self, CellSpec, Protocol};
 use pbrl_study::env_cmd::{self, Start};
-use pbrl_study::{figures, report, results, sweep};
+use pbrl_study::{figures, report, results, slurm, sweep};
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -38,6 +38,9 @@ enum Command {
     Plot(OutArgs),
     /// Write the results table of a results directory (Markdown and CSV).
     Report(OutArgs),
+    /// Say of every unit of work of a sweep (local or SLURM) whether it is done, running,
+    /// failed (with the last lines of its log) or missing.
+    Status(OutArgs),
     /// Draw the final returns of several results directories side by side (e.g. the paper's
     /// and the clean protocol's), a panel per task and a bar per directory.
     Compare(CompareArgs),
@@ -98,6 +101,26 @@ struct SweepArgs {
     /// Also draw the figures and write the table when the sweep completes.
     #[arg(long)]
     plot: bool,
+    /// Submit the study to SLURM as a job array (one task per unit of work) and a dependent
+    /// job that draws the figures and writes the table, instead of running it here.
+    #[arg(long)]
+    slurm: bool,
+    /// SLURM partition (with --slurm).
+    #[arg(long, requires = "slurm")]
+    partition: Option<String>,
+    /// Time limit per array task, e.g. 02:00:00 (with --slurm).
+    #[arg(long, requires = "slurm")]
+    time: Option<String>,
+    /// At most N array tasks at once (with --slurm).
+    #[arg(long, requires = "slurm")]
+    max_parallel: Option<usize>,
+    /// An argument for every sbatch call, e.g. --sbatch-arg=--account=lab (repeatable; with
+    /// --slurm).
+    #[arg(long, requires = "slurm", allow_hyphen_values = true)]
+    sbatch_arg: Vec<String>,
+    /// Write OUT/slurm/units.tsv and sweep.sbatch, submit nothing (with --slurm).
+    #[arg(long, requires = "slurm")]
+    dry_run: bool,
 }
 
 #[derive(Args, Debug)]
@@ -212,6 +235,7 @@ fn run(cli: Cli) -> Result<()> {
                 writeln!(out, "{}", f.display())?;
             }
         }
+        Command::Status(a) => status(&a.dir, &mut out)?,
         Command::Report(a) => {
             for f in report::write_report(&a.dir)? {
                 writeln!(out, "{}", f.display())?;
@@ -303,6 +327,14 @@ fn cell(a: CellArgs) -> Result<()> {
     }
     let (device, info) = device(a.backend.as_deref())?;
     for dir in &a.dirs {
+        // A unit run again (a requeued or resubmitted SLURM task) skips what is complete.
+        if results::is_done(dir) {
+            eprintln!("pbrl: {} is already complete", dir.display());
+            continue;
+        }
+        // Who computes the cell, for `pbrl status`; not a result (only DONE is one).
+        let lock = dir.join(slurm::RUNNING);
+        results::write_atomic(&lock, slurm::Holder::this().line().as_bytes())?;
         if a.progress_lines {
             let mut last = std::time::Instant::now() - std::time::Duration::from_secs(1);
             results::run_cell_dir(dir, &device, &info, &mut |m| {
@@ -319,6 +351,7 @@ fn cell(a: CellArgs) -> Result<()> {
             bar.finish_and_clear();
             r?;
         }
+        let _ = std::fs::remove_file(&lock);
     }
     Ok(())
 }
@@ -327,6 +360,7 @@ fn run_sweep(a: SweepArgs) -> Result<()> {
     let study = config::load_study(&a.study)?;
     let out = a
         .out
+        .clone()
         .unwrap_or_else(|| PathBuf::from("results").join(&study.name));
     let jobs = match a.jobs {
         Some(j) => j,
@@ -335,6 +369,9 @@ fn run_sweep(a: SweepArgs) -> Result<()> {
     // Fail here, not in every worker, when the backend is not compiled in or its adapter is
     // missing; say which one the workers will use.
     let (_, backend_info) = device(a.backend.as_deref())?;
+    if a.slurm {
+        return submit_slurm(&study, &out, a, backend_info);
+    }
     sweep::install_interrupt_handler()?;
     let opts = sweep::SweepOptions {
         jobs,
@@ -367,6 +404,89 @@ fn run_sweep(a: SweepArgs) -> Result<()> {
             .chain(report::write_report(&out)?)
         {
             println!("{}", f.display());
+        }
+    }
+    Ok(())
+}
+
+fn submit_slurm(
+    study: &config::Study,
+    out: &std::path::Path,
+    a: SweepArgs,
+    backend_info: pbrl_nn::BackendInfo,
+) -> Result<()> {
+    let opts = slurm::SlurmOptions {
+        partition: a.partition,
+        time: a.time,
+        max_parallel: a.max_parallel,
+        sbatch_args: a.sbatch_arg,
+        dry_run: a.dry_run,
+        exe: std::env::current_exe()?,
+        backend: a.backend,
+        backend_info,
+    };
+    let sub = slurm::submit(study, out, &opts)?;
+    let n = study.units().len();
+    eprintln!(
+        "pbrl sweep {} --slurm: {} of {n} units of work to run; units: {}; script: {}",
+        study.name,
+        sub.indices.len(),
+        sub.units.display(),
+        sub.script.display()
+    );
+    if sub.indices.is_empty() {
+        eprintln!("pbrl: every unit is complete; nothing submitted");
+    } else if opts.dry_run {
+        eprintln!(
+            "pbrl: dry run, nothing submitted; the array would be --array={}",
+            slurm::array_list(&sub.indices)
+        );
+    } else {
+        eprintln!(
+            "pbrl: submitted array job(s) {} and the plot-and-report job {}; follow them with \
+             `squeue -j {}` and `pbrl status {}`",
+            sub.array_jobs.join(", "),
+            sub.report_job.as_deref().unwrap_or("?"),
+            sub.array_jobs.join(","),
+            out.display()
+        );
+        for j in &sub.array_jobs {
+            println!("{j}");
+        }
+        if let Some(j) = &sub.report_job {
+            println!("{j}");
+        }
+    }
+    Ok(())
+}
+
+fn status(dir: &std::path::Path, out: &mut impl Write) -> Result<()> {
+    let units = slurm::status(dir)?;
+    let count = |f: fn(&slurm::UnitState) -> bool| units.iter().filter(|(_, s)| f(s)).count();
+    writeln!(
+        out,
+        "{}: {} units of work: {} done, {} running, {} failed, {} missing",
+        dir.display(),
+        units.len(),
+        count(|s| matches!(s, slurm::UnitState::Done)),
+        count(|s| matches!(s, slurm::UnitState::Running { .. })),
+        count(|s| matches!(s, slurm::UnitState::Failed { .. })),
+        count(|s| matches!(s, slurm::UnitState::Missing)),
+    )?;
+    let abs = std::path::absolute(dir)?;
+    let rel = |c: &std::path::Path| c.strip_prefix(&abs).unwrap_or(c).display().to_string();
+    for (i, (cells, state)) in units.iter().enumerate() {
+        let first = cells.first().map(|c| rel(c)).unwrap_or_default();
+        match state {
+            slurm::UnitState::Done => {}
+            slurm::UnitState::Running { cell } => writeln!(out, "  {i}: running {}", rel(cell))?,
+            slurm::UnitState::Missing => writeln!(out, "  {i}: missing ({first}…)")?,
+            slurm::UnitState::Failed { cell, log_tail } => {
+                writeln!(out, "  {i}: failed at {}", rel(cell))?;
+                for l in log_tail {
+                    writeln!(out, "      | {l}")?;
+                }
+            }
         }
     }
     Ok(())
