@@ -64,6 +64,18 @@ pub fn is_host(device: &Device) -> bool {
     }
 }
 
+/// Whether `device` (or the device an autodiff device wraps) is the flex backend's: where
+/// [`crate::host_mlp`]'s training pass computes exactly what Burn computes, so the learners
+/// train on host copies there. On ndarray (another matrix kernel) they keep Burn's pass.
+pub fn is_flex(device: &Device) -> bool {
+    #[allow(unreachable_patterns)]
+    match device.clone().inner().as_dispatch() {
+        #[cfg(feature = "flex")]
+        DispatchDevice::Flex(_) => true,
+        _ => false,
+    }
+}
+
 /// Where small-batch work (acting one observation at a time, a learned reward per step) runs
 /// when the networks train on `device`: `device` itself on a CPU backend; on a GPU backend the
 /// first compiled CPU backend, because a batch-1 forward pass there costs a kernel launch and a

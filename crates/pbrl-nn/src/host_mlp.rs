@@ -1,5 +1,5 @@
 //! A tanh MLP's training pass — forward with its activations kept, backward to the weight and
-//! bias gradients — on plain host buffers: the learners' gradient steps on a CPU backend.
+//! bias gradients — on plain host buffers: the learners' gradient steps on the flex backend.
 //!
 //! Written by hand because at the learners' sizes (64 to a few thousand rows, layers of 128
 //! or 256) Burn's per-operation cost is larger than the arithmetic: a PPO gradient step through
@@ -9,7 +9,8 @@
 //! in a [`Tape`] reused from step to step, each layer is one `gemm` call, and the bias and tanh
 //! passes are fused loops.
 //!
-//! It computes exactly what Burn's flex backend computes on the same network: every product is
+//! It computes exactly what Burn's flex backend computes on the same network (so the learners
+//! use it on flex only, [`crate::backend::is_flex`]; ndarray's matrix kernel sums otherwise): every product is
 //! the `gemm` 0.19 call flex's `matmul` makes (same shapes, strides and arguments, flex being
 //! built without rayon, so single-threaded), the bias is added after the product, the bias
 //! gradient sums the rows in order, and the tanh and its gradient are [`crate::tanh`]'s. The
@@ -372,7 +373,7 @@ fn gemm_f32(
     }
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "flex"))]
 mod tests {
     use super::*;
     use crate::MlpConfig;
@@ -390,7 +391,7 @@ mod tests {
     /// The host pass against Burn's on the same network, inputs and output gradient: the
     /// output and every parameter gradient equal bit for bit.
     fn same_as_burn(sizes: Vec<usize>, rows: usize) {
-        let device = Device::default().autodiff();
+        let device = Device::flex().autodiff();
         let mut rng = StdRng::seed_from_u64(7);
         let mlp = MlpConfig::new(sizes.clone()).init(&device, &mut rng);
         let x = uniform(rows * sizes[0], &mut rng);
@@ -439,7 +440,7 @@ mod tests {
 
     #[test]
     fn written_back_values_are_the_modules() {
-        let device = Device::default().autodiff();
+        let device = Device::flex().autodiff();
         let mut rng = StdRng::seed_from_u64(3);
         let mlp = MlpConfig::new(vec![3, 8, 2]).init(&device, &mut rng);
         let mut host = HostMlp::from_mlp(&mlp).expect("tanh");

@@ -1,5 +1,5 @@
 //! PPO's gradient step on host copies of the actor and critic: what [`crate::ppo`]'s update
-//! runs on a CPU backend.
+//! runs on the flex backend (where its bits are Burn's).
 //!
 //! The same step as [`crate::ppo::gradient_step`] — forward, [`host_loss_head`], backward,
 //! global-norm clipping and Adam — with the networks' passes by [`pbrl_nn::host_mlp`] instead

@@ -395,8 +395,8 @@ pub struct StepStats {
     pub logratio: Vec<f32>,
 }
 
-/// The networks an update trains: host copies on a CPU backend ([`HostNets`], the same bits as
-/// Burn's pass, without its per-operation cost), the agent's tensors on a GPU one.
+/// The networks an update trains: host copies on flex ([`HostNets`], the same bits as Burn's
+/// pass there, without its per-operation cost), the agent's tensors on the other backends.
 enum Trainee {
     Host(Box<HostNets>),
     /// Moved through the steps, so that after the first step no other copy shares its
@@ -406,7 +406,7 @@ enum Trainee {
 
 impl Trainee {
     fn of(agent: Agent, device: &Device) -> Self {
-        if pbrl_nn::backend::is_host(device)
+        if pbrl_nn::backend::is_flex(device)
             && let Some(h) = HostNets::from_agent(&agent)
         {
             return Trainee::Host(Box::new(h));

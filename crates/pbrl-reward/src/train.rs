@@ -174,13 +174,13 @@ pub struct RewardTrainer {
     /// On a GPU backend, a CPU copy of the model for [`RewardTrainer::reward`] on a few rows
     /// (SAC asks for one reward per step), made when first needed after each training call.
     small_batch: OnceLock<RewardModel>,
-    /// On a CPU backend, a host copy of the network for [`RewardTrainer::reward`] (`None` where
+    /// On flex, a host copy of the network for [`RewardTrainer::reward`] (`None` where
     /// [`HostMlp`] does not apply), made when first needed after each training call.
     host_net: OnceLock<Option<HostMlp>>,
     /// The host pass's buffers: the training step's, and the accuracy passes' (their sizes
     /// differ).
     tapes: [Tape; 2],
-    /// Whether a CPU backend trains the network on a host copy (the default) or through
+    /// Whether flex trains the network on a host copy (the default) or through
     /// Burn's graph ([`RewardTrainer::set_host_pass`]).
     host_pass: bool,
 }
@@ -235,7 +235,7 @@ impl RewardTrainer {
         })
     }
 
-    /// `false`: train through Burn's autodiff graph even on a CPU backend, instead of on a
+    /// `false`: train through Burn's autodiff graph even on flex, instead of on a
     /// host copy of the network (the same bits, slower): the reference the tests hold the
     /// host pass to.
     pub fn set_host_pass(&mut self, on: bool) {
@@ -264,7 +264,7 @@ impl RewardTrainer {
         // (SAC) would slow down step after step.
         let device = self.device.clone().inner();
         if self.host_pass
-            && pbrl_nn::backend::is_host(&device)
+            && pbrl_nn::backend::is_flex(&device)
             && let Some(h) = self
                 .host_net
                 .get_or_init(|| HostMlp::from_mlp(&self.model.net))
@@ -357,7 +357,7 @@ impl RewardTrainer {
     }
 
     /// One training step on pairs `batch` with the network's layers on the host
-    /// ([`pbrl_nn::host_mlp`], a CPU backend): the network's forward and backward passes and
+    /// ([`pbrl_nn::host_mlp`], on flex): the network's forward and backward passes and
     /// Adam on `host`, the output scaling, segment sums and loss in tensor operations on its
     /// output (a leaf of the graph), as [`RewardTrainer::bt_loss`] computes them. The same bits
     /// as the step through Burn's graph; returns the loss.
@@ -502,11 +502,12 @@ impl RewardTrainer {
         let (train_idx, val_idx) = order.split_at(pairs.len() - n_val);
         let (mut train_idx, val_idx) = (train_idx.to_vec(), val_idx.to_vec());
         let mut epochs = Vec::new();
-        // On a CPU backend the network trains on a host copy, written back after each epoch.
+        // On flex the network trains on a host copy (Burn's bits there), written back after each
+        // epoch.
         // The buffers are the trainer's, kept from call to call: allocated afresh, tens of
         // megabytes would be faulted in and zeroed by the kernel at every call.
         let [train_tape, mut eval_tape] = std::mem::take(&mut self.tapes);
-        let mut host = if self.host_pass && pbrl_nn::backend::is_host(&self.device) {
+        let mut host = if self.host_pass && pbrl_nn::backend::is_flex(&self.device) {
             HostMlp::from_mlp(&self.model.net).map(|h| (h, train_tape))
         } else {
             None
