@@ -270,6 +270,41 @@ fn fmt_interval(i: Option<Interval>) -> String {
     }
 }
 
+/// Per task and series, the first evaluation (after the first PPO iteration: the agent near
+/// its starting point) against the last, and how many seeds ended below where they started: a
+/// protocol that leaves an agent worse than it began on clean labels fails for another reason
+/// than corruption.
+fn write_start_vs_final(md: &mut String, records: &[CellRecord], tasks: &[String]) -> Result<()> {
+    writeln!(
+        md,
+        "\nFirst evaluation (after the first PPO iteration) against the last, mean ± std over \
+         seeds, and the seeds that ended below their first evaluation:\n\n\
+         | task | series | first | last | change | seeds ending lower |\n|---|---|---|---|---|---|"
+    )?;
+    let learner = learner(records);
+    for task in tasks {
+        for c in curves(records, task) {
+            if c.steps.is_empty() {
+                continue;
+            }
+            let last = c.steps.len() - 1;
+            let first = mean_std(c.seeds.iter().map(|(_, v)| v[0]));
+            let end = mean_std(c.seeds.iter().map(|(_, v)| v[last]));
+            let lower = c.seeds.iter().filter(|(_, v)| v[last] < v[0]).count();
+            writeln!(
+                md,
+                "| {task} | {} | {} | {} | {:+.1} | {lower} of {} |",
+                c.series.name(learner),
+                fmt_ms(first),
+                fmt_ms(end),
+                end.0 - first.0,
+                c.seeds.len()
+            )?;
+        }
+    }
+    Ok(())
+}
+
 /// The interquartile-mean table and the slope of final return against ε, per task.
 fn write_intervals(
     md: &mut String,
@@ -461,6 +496,7 @@ pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
         }
     }
     write_intervals(&mut md, &records, &tasks, &epsilons)?;
+    write_start_vs_final(&mut md, &records, &tasks)?;
     writeln!(
         md,
         "\nReward model in the last outer iteration (mean ± std over seeds): the paper's Fig. 8 \
