@@ -51,6 +51,10 @@ enum Task {
     /// The paper's appendix E (SAC instead of PPO on InvertedPendulum and HalfCheetah), like
     /// `reproduce`: figure 9 and the results table.
     AppendixE(ReproduceArgs),
+    /// The robust reward-learning study (configs/studies/robust.toml: methods side by side on
+    /// InvertedPendulum and HalfCheetah, clean protocol), like `reproduce`; `--profile quick`
+    /// runs every method on all four tasks briefly.
+    Robust(ReproduceArgs),
 }
 
 #[derive(clap::Args, Debug)]
@@ -215,7 +219,7 @@ fn bench(what: &str, args: &[String]) -> Result<()> {
     }
 }
 
-fn reproduce(a: &ReproduceArgs, appendix_e: bool) -> Result<()> {
+fn reproduce(a: &ReproduceArgs, appendix_e: bool, robust: bool) -> Result<()> {
     let t = std::time::Instant::now();
     deps::setup(&root())?;
     let mut build = cargo();
@@ -231,6 +235,11 @@ fn reproduce(a: &ReproduceArgs, appendix_e: bool) -> Result<()> {
         (true, "paper", "paper") => "configs/studies/appendix-e.toml".to_string(),
         (true, "paper", p) => format!("configs/studies/appendix-e-{p}.toml"),
         (true, _, p) => format!("configs/studies/appendix-e-quick-{p}.toml"),
+    };
+    let study = match (robust, a.profile.as_str()) {
+        (true, "paper") => "configs/studies/robust.toml".to_string(),
+        (true, _) => "configs/studies/quick-robust.toml".to_string(),
+        (false, _) => study,
     };
     let name = Path::new(&study)
         .file_stem()
@@ -311,8 +320,14 @@ fn main() -> ExitCode {
         Task::Setup => deps::setup(&root()),
         Task::Bench { what, args } => bench(&what, &args),
         Task::Fixtures => fixtures(),
-        Task::Reproduce(a) => reproduce(&a, false),
-        Task::AppendixE(a) => reproduce(&a, true),
+        Task::Reproduce(a) => reproduce(&a, false, false),
+        Task::AppendixE(a) => reproduce(&a, true, false),
+        // The methods study's protocol is its file's (clean); --protocol has no say.
+        Task::Robust(a) if a.protocol != "paper" => Err(anyhow::anyhow!(
+            "xtask robust: the methods study is defined under the clean protocol (its file \
+             says so); drop --protocol"
+        )),
+        Task::Robust(a) => reproduce(&a, false, true),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

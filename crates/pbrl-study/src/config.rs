@@ -83,6 +83,9 @@ pub enum LossKind {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LossTable {
+    /// The method's name in a study's `[[methods]]` (default: the kind's name); its cells sit
+    /// in `cells/ENV/NAME/…`.
+    pub name: Option<String>,
     pub kind: LossKind,
     pub margin: Option<f64>,
     pub epsilon_hat: Option<f64>,
@@ -90,6 +93,16 @@ pub struct LossTable {
 }
 
 impl LossTable {
+    /// The method's name: `name`, or the kind's.
+    pub fn method_name(&self) -> String {
+        self.name.clone().unwrap_or_else(|| {
+            serde_json::to_string(&self.kind)
+                .unwrap_or_default()
+                .trim_matches('"')
+                .to_string()
+        })
+    }
+
     /// The loss of a cell with corruption `epsilon`; errors name the table's key.
     pub fn resolve(&self, epsilon: f64) -> Result<PreferenceLoss> {
         let name = serde_json::to_string(&self.kind).unwrap_or_default();
@@ -176,6 +189,11 @@ pub struct StudyFile {
     pub teacher: Option<TeacherTable>,
     /// The reward-training loss (default: the paper's Bradley–Terry cross-entropy).
     pub reward_loss: Option<LossTable>,
+    /// A methods axis instead (`[[methods]]`, each a `[reward_loss]` table with an optional
+    /// `name`): every (task, ε, seed) cell once per method, on the same random streams (the
+    /// same pairs, labels and initial weights), in `cells/ENV/METHOD/eps-ε/seed-N`.
+    #[serde(default)]
+    pub methods: Vec<LossTable>,
     /// Control series run beside the ε grid, one cell per task, control and seed (default:
     /// none): PPO on an untrained reward model, or on a constant reward. They tell whether a
     /// task's result depends on the preferences at all.
@@ -288,6 +306,9 @@ pub struct CellSpec {
     /// The reward-training loss; absent (and not written) for the paper's `bt`.
     #[serde(default, skip_serializing_if = "PreferenceLoss::is_bt")]
     pub loss: PreferenceLoss,
+    /// The method's name in a study with a methods axis; absent (and not written) otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub method: Option<String>,
     /// What the PPO agent trains on; absent (and not written) for the learned reward. A
     /// control cell has no teacher draws and no baseline; its ε is 0 and unused.
     #[serde(default, skip_serializing_if = "RewardSource::is_learned")]
@@ -310,7 +331,10 @@ impl CellSpec {
     /// `ENV_ID/eps-ε/seed-N`, the cell's directory under a study's `cells/`.
     pub fn rel_dir(&self) -> PathBuf {
         match self.reward {
-            RewardSource::Learned => cell_rel_dir(&self.task.env_id, self.epsilon, self.seed),
+            RewardSource::Learned => {
+                self.method_dir(&self.task.env_id)
+                    .join(cell_rel_dir("", self.epsilon, self.seed))
+            }
             control => PathBuf::from(&self.task.env_id)
                 .join(control.name())
                 .join(format!("seed-{}", self.seed)),
@@ -329,6 +353,7 @@ impl CellSpec {
             quirks: protocol.quirks(),
             teacher: TeacherSpec::paper(),
             loss: PreferenceLoss::Bt,
+            method: None,
             reward: RewardSource::Learned,
             draws: Draws::Independent,
             continues: None,
@@ -351,9 +376,17 @@ impl CellSpec {
     /// The results directory of the cell this one continues (§6.6), given this cell's.
     pub fn previous_dir(&self, dir: &Path) -> Option<PathBuf> {
         let e = self.continues?;
-        // `dir` is CELLS/ENV_ID/eps-ε/seed-N.
-        let cells = dir.parent()?.parent()?.parent()?;
-        Some(cells.join(cell_rel_dir(&self.task.env_id, e, self.seed)))
+        // `dir` is CELLS/ENV_ID[/METHOD]/eps-ε/seed-N: the previous cell is its sibling.
+        let method_dir = dir.parent()?.parent()?;
+        Some(method_dir.join(cell_rel_dir("", e, self.seed)))
+    }
+
+    /// `ENV_ID`, or `ENV_ID/METHOD` in a study with a methods axis.
+    fn method_dir(&self, env_id: &str) -> PathBuf {
+        match &self.method {
+            Some(m) => PathBuf::from(env_id).join(m),
+            None => PathBuf::from(env_id),
+        }
     }
 
     pub fn validate(&self, origin: &Path) -> Result<()> {
@@ -436,10 +469,10 @@ impl Study {
     /// `cells`.
     pub fn units(&self) -> Vec<Vec<usize>> {
         let mut units: Vec<Vec<usize>> = Vec::new();
-        let mut group_of: BTreeMap<(String, u64), usize> = BTreeMap::new();
+        let mut group_of: BTreeMap<(String, Option<String>, u64), usize> = BTreeMap::new();
         for (i, c) in self.cells.iter().enumerate() {
             if c.quirks.shared_training_env {
-                let key = (c.task.env_id.clone(), c.seed);
+                let key = (c.task.env_id.clone(), c.method.clone(), c.seed);
                 if let Some(&u) = group_of.get(&key) {
                     units[u].push(i);
                     continue;
@@ -517,6 +550,33 @@ pub fn load_study(path: &Path) -> Result<Study> {
              at least one",
             path.display()
         );
+    }
+    if !file.methods.is_empty() && file.reward_loss.is_some() {
+        bail!(
+            "{}: give either [reward_loss] (one loss for every cell) or [[methods]] (a methods \
+             axis), not both",
+            path.display()
+        );
+    }
+    for (i, m) in file.methods.iter().enumerate() {
+        let name = m.method_name();
+        if name.is_empty()
+            || !name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+        {
+            bail!(
+                "{}: methods[{i}].name = {name:?}: use letters, digits, '_' and '-' (it names \
+                 a directory)",
+                path.display()
+            );
+        }
+        if file.methods[..i].iter().any(|o| o.method_name() == name) {
+            bail!(
+                "{}: two methods are named {name:?}; give them distinct names",
+                at("methods")
+            );
+        }
     }
     if let Some(c) = file.controls.iter().find(|c| c.is_learned()) {
         bail!(
@@ -638,26 +698,44 @@ pub fn load_study(path: &Path) -> Result<Study> {
         if !seen.insert(task.env_id.clone()) {
             bail!("{}: {} is listed twice", at("tasks"), task.env_id);
         }
-        for (j, &epsilon) in file.epsilons.iter().enumerate() {
-            for &seed in &file.seeds {
-                cells.push(CellSpec {
-                    study: file.name.clone(),
-                    protocol: file.protocol,
-                    seed,
-                    epsilon,
-                    baseline: file.baseline && epsilon == 0.0,
-                    quirks: quirks.clone(),
-                    teacher: teacher.clone(),
-                    loss: match &file.reward_loss {
-                        None => PreferenceLoss::Bt,
-                        Some(t) => t.resolve(epsilon).with_context(|| at("reward_loss"))?,
-                    },
-                    reward: RewardSource::Learned,
-                    draws,
-                    continues: (quirks.shared_training_env && j > 0).then(|| file.epsilons[j - 1]),
-                    task: task.clone(),
-                    sac: sac.map(|s| s.cell(&task.env_id)),
-                });
+        // Without a methods axis, one pass with the study's loss; with one, a pass per method.
+        let passes: Vec<(Option<String>, Option<&LossTable>)> = if file.methods.is_empty() {
+            vec![(None, file.reward_loss.as_ref())]
+        } else {
+            file.methods
+                .iter()
+                .map(|m| (Some(m.method_name()), Some(m)))
+                .collect()
+        };
+        for (method, loss_table) in &passes {
+            let key = if method.is_some() {
+                "methods"
+            } else {
+                "reward_loss"
+            };
+            for (j, &epsilon) in file.epsilons.iter().enumerate() {
+                for &seed in &file.seeds {
+                    cells.push(CellSpec {
+                        study: file.name.clone(),
+                        protocol: file.protocol,
+                        seed,
+                        epsilon,
+                        baseline: file.baseline && epsilon == 0.0,
+                        quirks: quirks.clone(),
+                        teacher: teacher.clone(),
+                        loss: match loss_table {
+                            None => PreferenceLoss::Bt,
+                            Some(t) => t.resolve(epsilon).with_context(|| at(key))?,
+                        },
+                        method: method.clone(),
+                        reward: RewardSource::Learned,
+                        draws,
+                        continues: (quirks.shared_training_env && j > 0)
+                            .then(|| file.epsilons[j - 1]),
+                        task: task.clone(),
+                        sac: sac.map(|s| s.cell(&task.env_id)),
+                    });
+                }
             }
         }
         // The controls: each cell on a training environment of its own (§6.6 chains the ε
@@ -679,6 +757,7 @@ pub fn load_study(path: &Path) -> Result<Study> {
                     },
                     teacher: teacher.clone(),
                     loss: PreferenceLoss::Bt,
+                    method: None,
                     reward: control,
                     draws,
                     continues: None,

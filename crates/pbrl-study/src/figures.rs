@@ -110,6 +110,8 @@ struct Line {
     x: Vec<f64>,
     /// (mean, std); std 0 draws no band.
     y: Vec<(f64, f64)>,
+    /// An interval per point instead of mean ± std (low, high), e.g. a bootstrap interval.
+    band: Option<Vec<(f64, f64)>>,
 }
 
 struct CurvePanel {
@@ -152,6 +154,7 @@ fn curve_lines(cs: &[Curve], learner: &str) -> Vec<Line> {
                 colour: col,
                 x: c.steps.clone(),
                 y: c.mean_std(),
+                band: None,
             }
         })
         .collect()
@@ -177,6 +180,12 @@ fn draw_curves<DB: DrawingBackend>(
                 ymax = ymax.max(m + s);
             }
         }
+        for &(lo, hi) in l.band.iter().flatten() {
+            if lo.is_finite() && hi.is_finite() {
+                ymin = ymin.min(lo);
+                ymax = ymax.max(hi);
+            }
+        }
     }
     if !ymin.is_finite() {
         (ymin, ymax) = (0.0, 1.0);
@@ -195,7 +204,9 @@ fn draw_curves<DB: DrawingBackend>(
         .y_desc(p.y_desc.as_str())
         .x_label_formatter(&|x| {
             let k = x / 1000.0;
-            if x.abs() < 1000.0 && (x - x.round()).abs() > 1e-9 {
+            if x.abs() < 1.0 && (x - x.round()).abs() > 1e-9 {
+                format!("{x:.2}")
+            } else if x.abs() < 1000.0 && (x - x.round()).abs() > 1e-9 {
                 format!("{x:.1}")
             } else if x.abs() < 1000.0 {
                 format!("{x:.0}")
@@ -217,7 +228,22 @@ fn draw_curves<DB: DrawingBackend>(
                 .filter(|(x, (m, _))| x.is_finite() && m.is_finite())
                 .map(|(&x, &(m, s))| (x, m, s))
                 .collect();
-        if pts.iter().any(|p| p.2 > 0.0) {
+        if let Some(band) = &l.band {
+            let pts: Vec<(f64, (f64, f64))> =
+                l.x.iter()
+                    .zip(band)
+                    .filter(|(x, (lo, hi))| x.is_finite() && lo.is_finite() && hi.is_finite())
+                    .map(|(&x, &b)| (x, b))
+                    .collect();
+            let mut poly: Vec<(f64, f64)> = pts.iter().map(|&(x, (_, hi))| (x, hi)).collect();
+            poly.extend(pts.iter().rev().map(|&(x, (lo, _))| (x, lo)));
+            chart
+                .draw_series(std::iter::once(Polygon::new(
+                    poly,
+                    l.colour.mix(0.15).filled(),
+                )))
+                .map_err(ge)?;
+        } else if pts.iter().any(|p| p.2 > 0.0) {
             let mut poly: Vec<(f64, f64)> = pts.iter().map(|&(x, m, s)| (x, m + s)).collect();
             poly.extend(pts.iter().rev().map(|&(x, m, s)| (x, m - s)));
             chart
@@ -373,7 +399,9 @@ fn task_panel(records: &[CellRecord], task: &str) -> CurvePanel {
     }
 }
 
-/// Draws every figure the results allow into `root/figures`; returns the files written.
+/// Draws every figure the results allow into `root/figures`; returns the files written. In a
+/// study with a methods axis: each method's figures in `figures/METHOD/`, and `methods` (final
+/// return against ε, a line per method, per task) in `figures/`.
 pub fn plot_all(root: &Path) -> Result<Vec<PathBuf>> {
     load_font()?;
     let records = read_study(root)?;
@@ -382,7 +410,73 @@ pub fn plot_all(root: &Path) -> Result<Vec<PathBuf>> {
         "{} holds no completed cell",
         root.display()
     );
-    let dir = root.join("figures");
+    let methods = crate::report::methods(&records);
+    if methods.is_empty() {
+        return plot_records(&root.join("figures"), &records);
+    }
+    let mut out = Vec::new();
+    for m in &methods {
+        let dir = root.join("figures").join(m);
+        out.extend(plot_records(&dir, &crate::report::of_method(&records, m))?);
+    }
+    out.extend(plot_methods(&root.join("figures"), &records, &methods)?);
+    Ok(out)
+}
+
+/// Per task, the interquartile mean of the final returns against ε, a line per method with its
+/// 95 % bootstrap interval as a band.
+fn plot_methods(
+    dir: &Path,
+    records: &[crate::results::CellRecord],
+    methods: &[String],
+) -> Result<Vec<PathBuf>> {
+    let tasks = tasks(records);
+    let panels = tasks
+        .iter()
+        .map(|task| CurvePanel {
+            title: short(task),
+            x_desc: "ε (label flip rate)",
+            y_desc: "final return (IQM, 95 % CI)".into(),
+            lines: methods
+                .iter()
+                .enumerate()
+                .map(|(j, m)| {
+                    let mut pts: Vec<(f64, crate::stats::Interval)> =
+                        crate::report::final_returns(&crate::report::of_method(records, m), task)
+                            .into_iter()
+                            .filter_map(|(s, v)| match s {
+                                Series::Pbrl { epsilon } => {
+                                    crate::stats::iqm_interval(&v).map(|i| (epsilon, i))
+                                }
+                                _ => None,
+                            })
+                            .collect();
+                    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+                    Line {
+                        label: m.clone(),
+                        colour: SEED_COLOURS[j % SEED_COLOURS.len()],
+                        x: pts.iter().map(|p| p.0).collect(),
+                        y: pts.iter().map(|p| (p.1.estimate, 0.0)).collect(),
+                        band: Some(pts.iter().map(|p| (p.1.low, p.1.high)).collect()),
+                    }
+                })
+                .collect(),
+        })
+        .collect();
+    let fig = Figure::Curves {
+        title: Some("Final return against the label flip rate, per method".into()),
+        cols: tasks.len().clamp(1, 2),
+        panels,
+    };
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let rows = tasks.len().div_ceil(2).max(1) as u32;
+    render(dir, "methods", (1600, 600 * rows), &fig)
+}
+
+/// The figures of one set of cells (a study, or one method of it) into `dir`.
+fn plot_records(dir: &Path, records: &[crate::results::CellRecord]) -> Result<Vec<PathBuf>> {
+    let records = records.to_vec();
+    let dir = dir.to_path_buf();
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let tasks = tasks(&records);
     let mut out = Vec::new();
@@ -429,6 +523,7 @@ pub fn plot_all(root: &Path) -> Result<Vec<PathBuf>> {
                         colour: SEED_COLOURS[i % SEED_COLOURS.len()],
                         x: c.steps.clone(),
                         y: v.iter().map(|&m| (m, 0.0)).collect(),
+                        band: None,
                     })
                     .collect(),
             })
@@ -491,6 +586,7 @@ pub fn plot_all(root: &Path) -> Result<Vec<PathBuf>> {
                         colour: colour(Series::Pbrl { epsilon: e }, j),
                         x: (1..=per.len()).map(|d| d as f64).collect(),
                         y: per,
+                        band: None,
                     })
                     .collect(),
             })
@@ -662,6 +758,7 @@ pub fn plot_learning_curves(dir: &Path) -> Result<Vec<PathBuf>> {
                 colour: RGBColor(31, 119, 180),
                 x: x.clone(),
                 y,
+                band: None,
             }];
             if let Some(&(_, th)) = THRESHOLDS.iter().find(|(t, _)| t == task) {
                 lines.push(Line {
@@ -669,6 +766,7 @@ pub fn plot_learning_curves(dir: &Path) -> Result<Vec<PathBuf>> {
                     colour: RGBColor(214, 39, 40),
                     x: vec![0.0, max_step],
                     y: vec![(th, 0.0), (th, 0.0)],
+                    band: None,
                 });
             }
             CurvePanel {

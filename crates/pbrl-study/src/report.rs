@@ -386,7 +386,8 @@ fn write_intervals(
     Ok(())
 }
 
-/// Writes `results.md` and `results.csv` into `root`; returns their paths.
+/// Writes `results.md` and `results.csv` into `root`; returns their paths. In a study with a
+/// methods axis, a comparison of the methods first, then each method's tables.
 pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
     let records = read_study(root)?;
     anyhow::ensure!(
@@ -394,14 +395,6 @@ pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
         "{} holds no completed cell",
         root.display()
     );
-    let tasks = tasks(&records);
-    let mut epsilons: Vec<f64> = records
-        .iter()
-        .filter(|r| r.spec.reward.is_learned())
-        .map(|r| r.spec.epsilon)
-        .collect();
-    epsilons.sort_by(f64::total_cmp);
-    epsilons.dedup();
     let mut md = String::new();
     let mut csv = csv::Writer::from_writer(Vec::new());
     csv.write_record([
@@ -415,11 +408,100 @@ pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
         "final_return_iqm",
         "iqm_ci_low",
         "iqm_ci_high",
+        "method",
     ])?;
     // The study's name, not the directory's path: a table regenerated from a copy of the
     // cells elsewhere is the same file.
     let study = records[0].spec.study.clone();
     writeln!(md, "# Results: {study}\n")?;
+    let methods = methods(&records);
+    if methods.is_empty() {
+        md.push_str(&tables(&records, &mut csv, "")?);
+    } else {
+        write_methods(&mut md, &records, &methods)?;
+        for m in &methods {
+            writeln!(md, "\n## Method `{m}`\n")?;
+            md.push_str(&tables(&of_method(&records, m), &mut csv, m)?);
+        }
+    }
+    let md_path = root.join("results.md");
+    let csv_path = root.join("results.csv");
+    write_atomic(&md_path, md.as_bytes())?;
+    write_atomic(&csv_path, &csv.into_inner().map_err(|e| e.into_error())?)?;
+    Ok(vec![md_path, csv_path])
+}
+
+/// The methods of a study with a methods axis, in their order of appearance; empty otherwise.
+pub fn methods(records: &[CellRecord]) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for m in records.iter().filter_map(|r| r.spec.method.as_ref()) {
+        if !out.contains(m) {
+            out.push(m.clone());
+        }
+    }
+    out
+}
+
+/// The cells of method `m`.
+pub fn of_method(records: &[CellRecord], m: &str) -> Vec<CellRecord> {
+    records
+        .iter()
+        .filter(|r| r.spec.method.as_deref() == Some(m))
+        .cloned()
+        .collect()
+}
+
+/// Per task, the interquartile mean of the final returns with its interval, a row per method
+/// and a column per ε.
+fn write_methods(md: &mut String, records: &[CellRecord], methods: &[String]) -> Result<()> {
+    let mut epsilons: Vec<f64> = records.iter().map(|r| r.spec.epsilon).collect();
+    epsilons.sort_by(f64::total_cmp);
+    epsilons.dedup();
+    writeln!(
+        md,
+        "Methods compared: interquartile mean of the final returns over seeds, with its 95 % \
+         bootstrap interval. Every method trains on the same pairs and labels from the same \
+         initial weights (the cells' random streams do not depend on the method).\n"
+    )?;
+    for task in tasks(records) {
+        writeln!(md, "### {task}\n")?;
+        let mut header = "| method |".to_string();
+        let mut rule = "|---|".to_string();
+        for e in &epsilons {
+            write!(header, " ε = {e} |")?;
+            rule.push_str("---|");
+        }
+        writeln!(md, "{header}\n{rule}")?;
+        for m in methods {
+            let finals = final_returns(&of_method(records, m), &task);
+            let mut line = format!("| {m} |");
+            for e in &epsilons {
+                let i = finals
+                    .iter()
+                    .find(|(s, _)| *s == Series::Pbrl { epsilon: *e })
+                    .and_then(|(_, v)| stats::iqm_interval(v));
+                write!(line, " {} |", fmt_interval(i))?;
+            }
+            writeln!(md, "{line}")?;
+        }
+        writeln!(md)?;
+    }
+    Ok(())
+}
+
+/// The tables of one set of cells (a study, or one method of it) in Markdown, and its rows of
+/// `results.csv` (their `method` column `method`).
+fn tables(records: &[CellRecord], csv: &mut csv::Writer<Vec<u8>>, method: &str) -> Result<String> {
+    let mut md = String::new();
+    let tasks = tasks(records);
+    let mut epsilons: Vec<f64> = records
+        .iter()
+        .filter(|r| r.spec.reward.is_learned())
+        .map(|r| r.spec.epsilon)
+        .collect();
+    epsilons.sort_by(f64::total_cmp);
+    epsilons.dedup();
+
     writeln!(
         md,
         "Final evaluation return (mean ± std over seeds of each agent's last evaluation), \
@@ -431,16 +513,16 @@ pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
         write!(header, " ε = {e} |")?;
         rule.push_str("---|");
     }
-    let controls = controls(&records);
+    let controls = controls(records);
     for c in &controls {
-        write!(header, " {} |", Series::Control(*c).name(learner(&records)))?;
+        write!(header, " {} |", Series::Control(*c).name(learner(records)))?;
         rule.push_str("---|");
     }
-    write!(header, " {} with task reward | seeds |", learner(&records))?;
+    write!(header, " {} with task reward | seeds |", learner(records))?;
     rule.push_str("---|---|");
     writeln!(md, "{header}\n{rule}")?;
     for task in &tasks {
-        let cs = curves(&records, task);
+        let cs = curves(records, task);
         let mut line = format!("| {task} |");
         let mut seeds = 0;
         let mut final_of = |c: &Curve| -> (f64, f64) {
@@ -492,11 +574,12 @@ pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
                 &part(|i| i.estimate),
                 &part(|i| i.low),
                 &part(|i| i.high),
+                method,
             ])?;
         }
     }
-    write_intervals(&mut md, &records, &tasks, &epsilons)?;
-    write_start_vs_final(&mut md, &records, &tasks)?;
+    write_intervals(&mut md, records, &tasks, &epsilons)?;
+    write_start_vs_final(&mut md, records, &tasks)?;
     writeln!(
         md,
         "\nReward model in the last outer iteration (mean ± std over seeds): the paper's Fig. 8 \
@@ -513,7 +596,7 @@ pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
     )?;
     let mut pearson_nan = false;
     for task in &tasks {
-        for a in accuracies(&records, task) {
+        for a in accuracies(records, task) {
             writeln!(
                 md,
                 "| {task} | {} | {:.3} ± {:.3} | {:.3} ± {:.3} | {:.3} ± {:.3} | {:.2} | {:.3} | {:.3} |",
@@ -588,14 +671,10 @@ pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
             "\nThis directory holds cells of {} backends; per cell:\n\n| cell | backend |\n|---|---|",
             machines.len()
         )?;
-        for r in &records {
+        for r in records {
             let rel = r.spec.rel_dir();
             writeln!(md, "| {} | {} |", rel.display(), machine(r))?;
         }
     }
-    let md_path = root.join("results.md");
-    let csv_path = root.join("results.csv");
-    write_atomic(&md_path, md.as_bytes())?;
-    write_atomic(&csv_path, &csv.into_inner().map_err(|e| e.into_error())?)?;
-    Ok(vec![md_path, csv_path])
+    Ok(md)
 }

@@ -1,0 +1,151 @@
+//! A study's methods axis (`[[methods]]`): every cell once per reward-learning method, on the
+//! same random streams, in `cells/ENV/METHOD/…`; the report compares the methods and the
+//! figures draw each method's set and a comparison; bad method lists are errors naming why.
+
+use pbrl_study::config::{load_study, to_toml};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+mod common;
+use common::tiny_task;
+
+const PBRL: &str = env!("CARGO_BIN_EXE_pbrl");
+
+const METHODS: &str = "[[methods]]\nkind = \"bt\"\n\n[[methods]]\nkind = \"flip_aware\"\n";
+
+fn setup(name: &str, protocol: &str, extra: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pbrl-methods-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    std::fs::write(
+        d.join("task.toml"),
+        to_toml(&tiny_task("CartPole-v1")).unwrap(),
+    )
+    .unwrap();
+    std::fs::write(
+        d.join("study.toml"),
+        format!(
+            "name = \"m\"\nprotocol = \"{protocol}\"\ntasks = [\"task.toml\"]\n\
+             epsilons = [0.0, 0.2]\nseeds = [0]\nbaseline = false\n{extra}"
+        ),
+    )
+    .unwrap();
+    d
+}
+
+fn error(d: &Path) -> String {
+    format!("{:#}", load_study(&d.join("study.toml")).unwrap_err())
+}
+
+#[test]
+fn each_method_has_its_cells_and_under_6_6_its_own_seed_groups() {
+    let d = setup("cells", "paper", METHODS);
+    let study = load_study(&d.join("study.toml")).unwrap();
+    let dirs: Vec<String> = study
+        .cells
+        .iter()
+        .map(|c| c.rel_dir().display().to_string())
+        .collect();
+    assert_eq!(
+        dirs,
+        [
+            "CartPole-v1/bt/eps-0/seed-0",
+            "CartPole-v1/bt/eps-0.2/seed-0",
+            "CartPole-v1/flip_aware/eps-0/seed-0",
+            "CartPole-v1/flip_aware/eps-0.2/seed-0",
+        ]
+    );
+    // §6.6 chains each method's ε cells, not the methods into one another.
+    assert_eq!(study.units(), vec![vec![0, 1], vec![2, 3]]);
+    let prev = study.cells[3]
+        .previous_dir(&Path::new("/r/cells").join(study.cells[3].rel_dir()))
+        .unwrap();
+    assert_eq!(
+        prev,
+        Path::new("/r/cells/CartPole-v1/flip_aware/eps-0/seed-0")
+    );
+    // The cells say which method they belong to; a study without the axis says nothing.
+    assert!(
+        to_toml(&study.cells[2])
+            .unwrap()
+            .contains("method = \"flip_aware\"")
+    );
+    let plain = setup("plain", "paper", "");
+    let s = load_study(&plain.join("study.toml")).unwrap();
+    assert!(!to_toml(&s.cells[0]).unwrap().contains("method"));
+}
+
+#[test]
+fn a_sweep_compares_the_methods_on_the_same_draws() {
+    let d = setup("sweep", "clean", METHODS);
+    let out = d.join("out");
+    let o = Command::new(PBRL)
+        .arg("sweep")
+        .arg(d.join("study.toml"))
+        .arg("--out")
+        .arg(&out)
+        .args(["--jobs", "2", "--plot"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let ppo =
+        |c: &str| std::fs::read(out.join("cells/CartPole-v1").join(c).join("ppo.csv")).unwrap();
+    // At ε = 0 the flip-aware likelihood (ε̂ = ε = 0) is the paper's loss: on the same draws,
+    // the same agent, byte for byte. At ε = 0.2 it is another loss.
+    assert_eq!(ppo("bt/eps-0/seed-0"), ppo("flip_aware/eps-0/seed-0"));
+    assert_ne!(ppo("bt/eps-0.2/seed-0"), ppo("flip_aware/eps-0.2/seed-0"));
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    for s in [
+        "Methods compared",
+        "## Method `bt`",
+        "## Method `flip_aware`",
+    ] {
+        assert!(md.contains(s), "results.md lacks {s:?}:\n{md}");
+    }
+    for f in [
+        "figures/methods.svg",
+        "figures/bt/fig1.svg",
+        "figures/flip_aware/fig1.svg",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
+    assert!(csv.lines().next().unwrap().ends_with(",method"));
+    assert!(csv.lines().any(|l| l.ends_with(",flip_aware")));
+}
+
+#[test]
+fn bad_method_lists_are_errors_naming_why() {
+    let both = setup(
+        "both",
+        "clean",
+        &format!("[reward_loss]\nkind = \"bt\"\n\n{METHODS}"),
+    );
+    assert!(error(&both).contains("not both"), "{}", error(&both));
+    let twice = setup(
+        "twice",
+        "clean",
+        "[[methods]]\nkind = \"bt\"\n\n[[methods]]\nkind = \"bt\"\n",
+    );
+    assert!(
+        error(&twice).contains("two methods are named \"bt\""),
+        "{}",
+        error(&twice)
+    );
+    let named = setup(
+        "named",
+        "clean",
+        "[[methods]]\nkind = \"bt\"\n\n[[methods]]\nname = \"a/b\"\nkind = \"bt\"\n",
+    );
+    assert!(
+        error(&named).contains("methods[1].name"),
+        "{}",
+        error(&named)
+    );
+    let param = setup("param", "clean", "[[methods]]\nkind = \"gce\"\n");
+    assert!(
+        error(&param).contains("methods") && error(&param).contains("q"),
+        "{}",
+        error(&param)
+    );
+}
