@@ -3,36 +3,8 @@
 use crate::agent::HostAgent;
 use pbrl_envs::{Action, Env, EpisodeBatch};
 use rand::Rng;
-use serde::Serialize;
 
-/// Returns of the evaluation episodes and their summary (std as NumPy's, population).
-#[derive(Debug, Clone, Serialize)]
-pub struct EvalStats {
-    pub returns: Vec<f64>,
-    pub lengths: Vec<usize>,
-    pub mean: f64,
-    pub std: f64,
-    pub min: f64,
-    pub max: f64,
-}
-
-impl EvalStats {
-    pub fn from_returns(returns: Vec<f64>, lengths: Vec<usize>) -> Self {
-        let n = returns.len().max(1) as f64;
-        let mean = returns.iter().sum::<f64>() / n;
-        let std = (returns.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n).sqrt();
-        let min = returns.iter().copied().fold(f64::INFINITY, f64::min);
-        let max = returns.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        EvalStats {
-            returns,
-            lengths,
-            mean,
-            std,
-            min,
-            max,
-        }
-    }
-}
+pub use pbrl_learner::EvalStats;
 
 /// Runs one episode in each of `envs` (reset with `seeds[i]`) together, the policy acting on
 /// every running one each step: stochastic, or its mode when `deterministic`.

@@ -1,29 +1,9 @@
-//! Where PPO's reward comes from, and the storage of one rollout.
+//! The storage of one rollout (where its reward comes from is [`pbrl_learner::RewardSource`],
+//! re-exported here).
 
 use pbrl_envs::Action;
 
-/// r̂ of a rollout: (observations row-major `n × obs_dim`, actions) → `n` rewards.
-pub type LearnedReward<'a> = &'a mut dyn FnMut(&[f32], &[Action]) -> Vec<f32>;
-
-/// The reward PPO is trained on. Whatever it is, the episode statistics record the
-/// environment's own return.
-pub enum RewardSource<'a> {
-    /// The environment's reward (the task-reward baseline).
-    Env,
-    /// A learned reward r̂(s_t, a_t) of the observation *before* each step and its action:
-    /// called once per rollout with every observation (row-major, `n × obs_dim`) and the `n`
-    /// actions; returns `n` rewards.
-    Learned(LearnedReward<'a>),
-}
-
-impl std::fmt::Debug for RewardSource<'_> {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            RewardSource::Env => "RewardSource::Env",
-            RewardSource::Learned(_) => "RewardSource::Learned",
-        })
-    }
-}
+pub use pbrl_learner::{LearnedReward, RewardSource};
 
 /// `num_steps × num_envs` transitions, index `t * num_envs + e`.
 #[derive(Debug, Clone, Default)]

@@ -8,7 +8,7 @@
 //! are written to `target/bench/sac/<task>-seed<k>.csv` (`step,eval_mean`).
 
 use pbrl_envs::make;
-use pbrl_ppo::RewardSource;
+use pbrl_learner::RewardSource;
 use pbrl_sac::{Sac, SacConfig};
 use std::io::Write;
 use std::time::Instant;

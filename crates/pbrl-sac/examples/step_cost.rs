@@ -1,7 +1,7 @@
 //! Prints the mean cost of a SAC training step over consecutive windows (a growing cost means
 //! state accumulates across steps).
 use pbrl_envs::make;
-use pbrl_ppo::RewardSource;
+use pbrl_learner::RewardSource;
 use pbrl_sac::{Sac, SacConfig};
 use std::time::Instant;
 

@@ -2,7 +2,7 @@
 //! Polyak-averaged targets, a tanh-squashed Gaussian actor (log-std squashed into [−5, 2],
 //! actions rescaled to the bounds), automatic entropy tuning towards −|A|, delayed policy
 //! updates repeated to compensate, a replay buffer. The reward is pluggable exactly like
-//! PPO's ([`pbrl_ppo::RewardSource`]).
+//! PPO's ([`pbrl_learner::RewardSource`]).
 //!
 //! Read in order: [`config`] → [`nets`] → [`buffer`] → [`polyak`] → [`sac`].
 

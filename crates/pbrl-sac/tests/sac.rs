@@ -5,8 +5,8 @@
 use burn::module::Module;
 use burn::tensor::{Device, Tensor, TensorData};
 use pbrl_envs::make;
+use pbrl_learner::RewardSource;
 use pbrl_nn::floats;
-use pbrl_ppo::RewardSource;
 use pbrl_sac::nets::{Actor, SoftQ};
 use pbrl_sac::polyak::polyak;
 use pbrl_sac::{Sac, SacConfig, ScalarAdam, alpha_loss, soft_bellman_target};
