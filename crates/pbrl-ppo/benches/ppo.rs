@@ -264,15 +264,14 @@ fn learn(t: &Task, seed: u64, device: &Device) -> (f64, usize, f64) {
     let iterations = t.steps / cfg.batch_size();
     let mut episodes: Vec<(usize, f64)> = Vec::new();
     let start = Instant::now();
-    for k in 1..=iterations {
-        let lr = if cfg.anneal_lr {
-            pbrl_nn::optim::annealed_lr(cfg.learning_rate, k, iterations)
-        } else {
-            cfg.learning_rate
-        };
-        let log = ppo.iteration(&mut RewardSource::Env, lr);
-        episodes.extend(log.episodes.iter().map(|&(r, _)| (log.global_step, r)));
-    }
+    ppo.train(
+        1..iterations + 1,
+        iterations,
+        &mut RewardSource::Env,
+        |_, _, log| {
+            episodes.extend(log.episodes.iter().map(|&(r, _)| (log.global_step, r)));
+        },
+    );
     let secs = start.elapsed().as_secs_f64();
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/bench/ppo");
     std::fs::create_dir_all(&dir).unwrap();

@@ -233,6 +233,24 @@ impl Ppo {
         (r, episodes, (env_secs, policy_secs))
     }
 
+    /// Iterations `iterations` (global, 1-based) of a run of `total`, each at
+    /// [`PpoConfig::learning_rate_at`] (CleanRL's linear annealing when `anneal_lr`), on
+    /// `reward`; `each` hears every iteration's log with the learner after it (to evaluate it,
+    /// record it). The loop every caller of PPO runs: the study's cells, the benches, the tests.
+    pub fn train(
+        &mut self,
+        iterations: std::ops::Range<usize>,
+        total: usize,
+        reward: &mut RewardSource<'_>,
+        mut each: impl FnMut(&Ppo, usize, IterationLog),
+    ) {
+        for k in iterations {
+            let lr = self.config.learning_rate_at(k, total);
+            let log = self.iteration(reward, lr);
+            each(self, k, log);
+        }
+    }
+
     /// One iteration: rollout, rewards from `reward`, GAE, and the update at learning rate `lr`.
     pub fn iteration(&mut self, reward: &mut RewardSource<'_>, lr: f64) -> IterationLog {
         let start = Instant::now();

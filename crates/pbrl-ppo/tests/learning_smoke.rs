@@ -29,16 +29,19 @@ fn cartpole_training_clearly_beats_random() {
     .unwrap();
     let mut first = Vec::new();
     let mut last = Vec::new();
-    for k in 1..=iterations {
-        let lr = pbrl_nn::optim::annealed_lr(cfg.learning_rate, k, iterations);
-        let log = ppo.iteration(&mut RewardSource::Env, lr);
-        let rets = log.episodes.iter().map(|e| e.0);
-        if k <= 3 {
-            first.extend(rets);
-        } else if k > iterations - 10 {
-            last.extend(rets);
-        }
-    }
+    ppo.train(
+        1..iterations + 1,
+        iterations,
+        &mut RewardSource::Env,
+        |_, k, log| {
+            let rets = log.episodes.iter().map(|e| e.0);
+            if k <= 3 {
+                first.extend(rets);
+            } else if k > iterations - 10 {
+                last.extend(rets);
+            }
+        },
+    );
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     let eval = evaluate(
         ppo.host_agent(),

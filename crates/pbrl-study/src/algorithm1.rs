@@ -509,35 +509,46 @@ impl Trainee {
     ) {
         let task = &spec.task;
         let total = task.outer_iterations * task.ppo_iterations;
-        for k in first..first + task.ppo_iterations {
-            progress(&format!(
-                "outer {}/{}: {} PPO iteration {k}/{total}",
-                d + 1,
-                task.outer_iterations,
-                self.name
-            ));
-            let lr = task.ppo.learning_rate_at(k, total);
-            let log = self.ppo.iteration(reward, lr);
-            let (eval, eval_secs) = eval_agent(
-                task,
-                &self.ppo,
-                self.rms.as_ref(),
-                spec.seed,
-                &spec.quirks,
-                &mut self.eval_rng,
-            );
-            let row = PpoRow {
-                agent: self.name,
-                outer: d,
-                iteration: k,
-                steps: log.global_step,
-                eval,
-                log,
-                eval_secs,
-            };
-            self.times.add_iteration(&row);
-            rows.push(row);
-        }
+        let Trainee {
+            name,
+            ppo,
+            rms,
+            eval_rng,
+            times,
+        } = self;
+        progress(&format!(
+            "outer {}/{}: {name} PPO iteration {first}/{total}",
+            d + 1,
+            task.outer_iterations,
+        ));
+        ppo.train(
+            first..first + task.ppo_iterations,
+            total,
+            reward,
+            |ppo, k, log| {
+                let (eval, eval_secs) =
+                    eval_agent(task, ppo, rms.as_ref(), spec.seed, &spec.quirks, eval_rng);
+                let row = PpoRow {
+                    agent: name,
+                    outer: d,
+                    iteration: k,
+                    steps: log.global_step,
+                    eval,
+                    log,
+                    eval_secs,
+                };
+                times.add_iteration(&row);
+                rows.push(row);
+                if k + 1 < first + task.ppo_iterations {
+                    progress(&format!(
+                        "outer {}/{}: {name} PPO iteration {}/{total}",
+                        d + 1,
+                        task.outer_iterations,
+                        k + 1
+                    ));
+                }
+            },
+        );
     }
 }
 
