@@ -238,6 +238,25 @@ fn fmt_ms((m, s): (f64, f64)) -> String {
     }
 }
 
+/// A table's header and rule: a column per ε, per control and for the baseline, then `extra`.
+fn series_header(
+    records: &[CellRecord],
+    epsilons: &[f64],
+    controls: &[RewardSource],
+    extra: &[&str],
+) -> String {
+    let learner = learner(records);
+    let mut cols: Vec<String> = epsilons.iter().map(|e| format!("ε = {e}")).collect();
+    cols.extend(controls.iter().map(|c| Series::Control(*c).name(learner)));
+    cols.push(format!("{learner} with task reward"));
+    cols.extend(extra.iter().map(|x| x.to_string()));
+    format!(
+        "| task | {} |\n|---|{}",
+        cols.join(" | "),
+        "---|".repeat(cols.len())
+    )
+}
+
 /// The control series present in `records`, in their order.
 pub fn controls(records: &[CellRecord]) -> Vec<RewardSource> {
     let mut c: Vec<RewardSource> = records
@@ -319,20 +338,8 @@ fn write_intervals(
          Agarwal et al. (2021) recommend for few runs:\n",
         stats::REPS
     )?;
-    let mut header = "| task |".to_string();
-    let mut rule = "|---|".to_string();
-    for e in epsilons {
-        write!(header, " ε = {e} |")?;
-        rule.push_str("---|");
-    }
     let controls = controls(records);
-    for c in &controls {
-        write!(header, " {} |", Series::Control(*c).name(learner(records)))?;
-        rule.push_str("---|");
-    }
-    write!(header, " {} with task reward |", learner(records))?;
-    rule.push_str("---|");
-    writeln!(md, "{header}\n{rule}")?;
+    writeln!(md, "{}", series_header(records, epsilons, &controls, &[]))?;
     for task in tasks {
         let finals = final_returns(records, task);
         let of = |s: Series| {
@@ -507,20 +514,12 @@ fn tables(records: &[CellRecord], csv: &mut csv::Writer<Vec<u8>>, method: &str) 
         "Final evaluation return (mean ± std over seeds of each agent's last evaluation), \
          from the recorded results.\n"
     )?;
-    let mut header = "| task |".to_string();
-    let mut rule = "|---|".to_string();
-    for e in &epsilons {
-        write!(header, " ε = {e} |")?;
-        rule.push_str("---|");
-    }
     let controls = controls(records);
-    for c in &controls {
-        write!(header, " {} |", Series::Control(*c).name(learner(records)))?;
-        rule.push_str("---|");
-    }
-    write!(header, " {} with task reward | seeds |", learner(records))?;
-    rule.push_str("---|---|");
-    writeln!(md, "{header}\n{rule}")?;
+    writeln!(
+        md,
+        "{}",
+        series_header(records, &epsilons, &controls, &["seeds"])
+    )?;
     for task in &tasks {
         let cs = curves(records, task);
         let mut line = format!("| {task} |");

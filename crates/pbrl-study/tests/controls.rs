@@ -9,30 +9,21 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 mod common;
-use common::tiny_task;
+use common::scratch_study;
 
 const PBRL: &str = env!("CARGO_BIN_EXE_pbrl");
 
 /// A scratch directory with a tiny CartPole `task.toml` and a paper-protocol `study.toml`
 /// (§6.6 on) ending in `extra`.
 fn setup(name: &str, extra: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pbrl-controls-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    std::fs::write(
-        d.join("task.toml"),
-        to_toml(&tiny_task("CartPole-v1")).unwrap(),
-    )
-    .unwrap();
-    std::fs::write(
-        d.join("study.toml"),
-        format!(
+    scratch_study(
+        "controls",
+        name,
+        &format!(
             "name = \"c\"\nprotocol = \"paper\"\ntasks = [\"task.toml\"]\nseeds = [0]\n\
              baseline = false\n{extra}"
         ),
     )
-    .unwrap();
-    d
 }
 
 fn error(d: &Path) -> String {

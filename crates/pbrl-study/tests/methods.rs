@@ -7,30 +7,21 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 mod common;
-use common::tiny_task;
+use common::scratch_study;
 
 const PBRL: &str = env!("CARGO_BIN_EXE_pbrl");
 
 const METHODS: &str = "[[methods]]\nkind = \"bt\"\n\n[[methods]]\nkind = \"flip_aware\"\n";
 
 fn setup(name: &str, protocol: &str, extra: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pbrl-methods-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    std::fs::write(
-        d.join("task.toml"),
-        to_toml(&tiny_task("CartPole-v1")).unwrap(),
-    )
-    .unwrap();
-    std::fs::write(
-        d.join("study.toml"),
-        format!(
+    scratch_study(
+        "methods",
+        name,
+        &format!(
             "name = \"m\"\nprotocol = \"{protocol}\"\ntasks = [\"task.toml\"]\n\
              epsilons = [0.0, 0.2]\nseeds = [0]\nbaseline = false\n{extra}"
         ),
     )
-    .unwrap();
-    d
 }
 
 fn error(d: &Path) -> String {

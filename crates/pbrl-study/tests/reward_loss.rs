@@ -3,34 +3,25 @@
 //! an error naming the key when a parameter is missing, misplaced or out of range.
 
 use pbrl_reward::PreferenceLoss;
-use pbrl_study::config::{load_study, to_toml};
+use pbrl_study::config::load_study;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 mod common;
-use common::tiny_task;
+use common::scratch_study;
 
 const PBRL: &str = env!("CARGO_BIN_EXE_pbrl");
 
 /// A scratch directory with a tiny CartPole `task.toml` and a `study.toml` ending in `extra`.
 fn setup(name: &str, epsilons: &str, extra: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pbrl-loss-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    std::fs::write(
-        d.join("task.toml"),
-        to_toml(&tiny_task("CartPole-v1")).unwrap(),
-    )
-    .unwrap();
-    std::fs::write(
-        d.join("study.toml"),
-        format!(
+    scratch_study(
+        "loss",
+        name,
+        &format!(
             "name = \"l\"\nprotocol = \"clean\"\ntasks = [\"task.toml\"]\nepsilons = {epsilons}\n\
              seeds = [0]\nbaseline = false\n{extra}"
         ),
     )
-    .unwrap();
-    d
 }
 
 fn losses(d: &Path) -> Vec<PreferenceLoss> {

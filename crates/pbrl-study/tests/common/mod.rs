@@ -17,3 +17,19 @@ pub fn tiny_task(id: &str) -> TaskConfig {
     t.reward_train.epochs = 2;
     t
 }
+
+/// A fresh scratch directory `pbrl-PREFIX-PID-NAME` holding a tiny CartPole `task.toml` and a
+/// `study.toml` of `study` (which names `task.toml`).
+#[allow(dead_code)] // not every test binary that includes this module uses it
+pub fn scratch_study(prefix: &str, name: &str, study: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("pbrl-{prefix}-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    std::fs::write(
+        d.join("task.toml"),
+        pbrl_study::config::to_toml(&tiny_task("CartPole-v1")).unwrap(),
+    )
+    .unwrap();
+    std::fs::write(d.join("study.toml"), study).unwrap();
+    d
+}
