@@ -171,7 +171,13 @@ fn draw_curves<DB: DrawingBackend>(
         .iter()
         .flat_map(|l| l.x.iter().copied())
         .filter(|v| finite(*v))
-        .fold(1.0, f64::max);
+        .fold(0.0, f64::max);
+    // Data ending below 1 (an ε axis) is drawn to its end; an empty panel to 1.
+    let xmax = match xmax {
+        x if x <= 0.0 => 1.0,
+        x if x < 1.0 => x * 1.05,
+        x => x,
+    };
     let (mut ymin, mut ymax) = (f64::INFINITY, f64::NEG_INFINITY);
     for l in &p.lines {
         for &(m, s) in &l.y {
@@ -190,7 +196,10 @@ fn draw_curves<DB: DrawingBackend>(
     if !ymin.is_finite() {
         (ymin, ymax) = (0.0, 1.0);
     }
-    let pad = ((ymax - ymin) * 0.05).max(1e-3);
+    // A flat line (Acrobot at −500) still gets a readable range: 1 % of its level.
+    let pad = ((ymax - ymin) * 0.05)
+        .max(0.01 * ymin.abs().max(ymax.abs()))
+        .max(1e-3);
     let mut chart = ChartBuilder::on(area)
         .caption(&p.title, ("sans-serif", font + 6))
         .margin(12)
