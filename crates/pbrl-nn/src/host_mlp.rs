@@ -33,6 +33,26 @@ pub struct HostLayer {
     pub b_id: ParamId,
 }
 
+impl HostLayer {
+    /// `y = x·W + b` on `rows` rows (then the tanh where `hidden`), in `y`'s buffer: x `[rows,
+    /// d_in]` and W `[d_in, d_out]` contiguous, the product first and the bias after it, as
+    /// Burn's `linear` computes it.
+    fn forward(&self, x: &[f32], rows: usize, y: &mut Vec<f32>, hidden: bool) {
+        // Not cleared: the product overwrites every value (gemm does not read `y`).
+        y.resize(rows * self.d_out, 0.0);
+        matmul(
+            (rows, self.d_out, self.d_in),
+            y,
+            (x, self.d_in as isize, 1),
+            (&self.w, self.d_out as isize, 1),
+        );
+        add_bias(y, &self.b);
+        if hidden {
+            crate::tanh::tanh_in_place(y);
+        }
+    }
+}
+
 /// A tanh MLP's parameters copied to the host ([`HostMlp::from_mlp`]), written back with
 /// [`HostMlp::write_into`].
 #[derive(Debug, Clone)]
@@ -143,23 +163,14 @@ impl HostMlp {
         tape.inputs.resize_with(n, Vec::new);
         fill(&mut tape.inputs[0], x);
         for (i, l) in self.layers.iter().enumerate() {
-            let mut y = if i + 1 < n {
+            let hidden = i + 1 < n;
+            let mut y = if hidden {
                 std::mem::take(&mut tape.inputs[i + 1])
             } else {
                 std::mem::take(&mut tape.out)
             };
-            y.resize(rows * l.d_out, 0.0);
-            let x = &tape.inputs[i];
-            // x [rows, d_in] · W [d_in, d_out], both contiguous.
-            matmul(
-                (rows, l.d_out, l.d_in),
-                &mut y,
-                (x, l.d_in as isize, 1),
-                (&l.w, l.d_out as isize, 1),
-            );
-            add_bias(&mut y, &l.b);
-            if i + 1 < n {
-                crate::tanh::tanh_in_place(&mut y);
+            l.forward(&tape.inputs[i], rows, &mut y, hidden);
+            if hidden {
                 tape.inputs[i + 1] = y;
             } else {
                 tape.out = y;
@@ -172,21 +183,9 @@ impl HostMlp {
     /// rows with the network.
     pub fn predict(&self, x: &[f32]) -> Vec<f32> {
         let rows = x.len() / self.d_in();
-        let mut x = x.to_vec();
-        let mut y = Vec::new();
+        let (mut x, mut y) = (x.to_vec(), Vec::new());
         for (i, l) in self.layers.iter().enumerate() {
-            y.clear();
-            y.resize(rows * l.d_out, 0.0);
-            matmul(
-                (rows, l.d_out, l.d_in),
-                &mut y,
-                (&x, l.d_in as isize, 1),
-                (&l.w, l.d_out as isize, 1),
-            );
-            add_bias(&mut y, &l.b);
-            if i + 1 < self.layers.len() {
-                crate::tanh::tanh_in_place(&mut y);
-            }
+            l.forward(&x, rows, &mut y, i + 1 < self.layers.len());
             std::mem::swap(&mut x, &mut y);
         }
         x
