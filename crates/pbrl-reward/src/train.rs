@@ -272,7 +272,8 @@ impl RewardTrainer {
             // The network on the host (the bits of its Burn forward pass), the scaling in
             // tensor operations.
             let y = h.predict(&rows);
-            let y = Tensor::<1>::from_data(TensorData::new(y.clone(), [y.len()]), &device);
+            let n = y.len();
+            let y = Tensor::<1>::from_data(TensorData::new(y, [n]), &device);
             return floats(self.model.valid().scaled(y));
         }
         if actions.len() <= SMALL_BATCH_ROWS
