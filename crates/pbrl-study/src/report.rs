@@ -421,6 +421,13 @@ pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
     // cells elsewhere is the same file.
     let study = records[0].spec.study.clone();
     writeln!(md, "# Results: {study}\n")?;
+    if let Some((secs, n)) = crate::sweep::sweeps_wall_secs(root) {
+        writeln!(
+            md,
+            "{n} sweep(s) of `pbrl sweep` computed these cells in {:.2} h of wall time.\n",
+            secs / 3600.0
+        )?;
+    }
     let methods = methods(&records);
     if methods.is_empty() {
         md.push_str(&tables(&records, &mut csv, "")?);
@@ -675,5 +682,40 @@ fn tables(records: &[CellRecord], csv: &mut csv::Writer<Vec<u8>>, method: &str) 
             writeln!(md, "| {} | {} |", rel.display(), machine(r))?;
         }
     }
+    write_provenance(&mut md, records)?;
     Ok(md)
+}
+
+/// Which code computed the cells, where, and what they cost in all (from their `meta.json`).
+fn write_provenance(md: &mut String, records: &[CellRecord]) -> Result<()> {
+    let distinct = |f: fn(&CellRecord) -> String| {
+        let mut v: Vec<String> = records.iter().map(f).collect();
+        v.sort();
+        v.dedup();
+        v
+    };
+    let commits = distinct(|r| {
+        if r.meta.commit.is_empty() {
+            "not recorded".into()
+        } else {
+            r.meta.commit.clone()
+        }
+    });
+    let machines = distinct(|r| {
+        if r.meta.machine.is_empty() {
+            "not recorded".into()
+        } else {
+            r.meta.machine.clone()
+        }
+    });
+    let core_hours = records.iter().map(|r| r.meta.wall_secs).sum::<f64>() / 3600.0;
+    writeln!(
+        md,
+        "\nComputed by commit {} on {} ({} cells, {core_hours:.2} core-hours of cell wall time \
+         in all).",
+        commits.join(", "),
+        machines.join("; "),
+        records.len()
+    )?;
+    Ok(())
 }

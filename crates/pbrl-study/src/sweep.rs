@@ -131,6 +131,35 @@ impl Running {
     }
 }
 
+/// The file in a results directory that lists its sweeps: `commit  wall_secs  cells computed
+/// interrupted`, a line each.
+pub const SWEEPS: &str = "sweeps.tsv";
+
+/// Appends this sweep's line to `out/sweeps.tsv`.
+pub fn record_sweep(out: &Path, wall_secs: f64, summary: &SweepSummary) -> Result<()> {
+    let path = out.join(SWEEPS);
+    let mut text = std::fs::read_to_string(&path)
+        .unwrap_or_else(|_| "commit\twall_secs\tcomputed\tinterrupted\n".into());
+    text.push_str(&format!(
+        "{}\t{wall_secs:.1}\t{}\t{}\n",
+        env!("PBRL_COMMIT"),
+        summary.computed,
+        summary.interrupted
+    ));
+    results::write_atomic(&path, text.as_bytes())
+}
+
+/// The sweeps' total wall time in seconds from `out/sweeps.tsv`, and how many there were.
+pub fn sweeps_wall_secs(out: &Path) -> Option<(f64, usize)> {
+    let text = std::fs::read_to_string(out.join(SWEEPS)).ok()?;
+    let secs: Vec<f64> = text
+        .lines()
+        .skip(1)
+        .filter_map(|l| l.split('\t').nth(1)?.parse().ok())
+        .collect();
+    Some((secs.iter().sum(), secs.len()))
+}
+
 /// Runs (or resumes) `study` into `out`.
 pub fn sweep(study: &Study, out: &Path, opts: &SweepOptions) -> Result<SweepSummary> {
     anyhow::ensure!(opts.jobs >= 1, "--jobs must be at least 1");
