@@ -309,6 +309,52 @@ pub fn submit(study: &Study, out: &Path, opts: &SlurmOptions) -> Result<Submissi
     if opts.dry_run || indices.is_empty() {
         return Ok(sub);
     }
+    // An earlier submission whose tasks are still queued or running would compute the same
+    // units: wait for it (or cancel it) first.
+    if let Ok(jobs) = std::fs::read_to_string(slurm.join("jobs.tsv")) {
+        for job in jobs
+            .lines()
+            .skip(1)
+            .filter_map(|l| l.split('\t').next())
+            .flat_map(|j| j.split(','))
+            .filter(|j| !j.is_empty())
+        {
+            let queued = Command::new("squeue")
+                .args(["-h", "-r", "-j", job, "-o", "%i"])
+                .output()
+                .map(|o| String::from_utf8_lossy(&o.stdout).lines().count())
+                .unwrap_or(0);
+            if queued > 0 {
+                bail!(
+                    "the earlier submission's array job {job} still has {queued} task(s) queued \
+                     or running; wait for it to end (`squeue -j {job}`), or `scancel {job}`, \
+                     before submitting again"
+                );
+            }
+        }
+    }
+    // A unit a live worker still computes (a local sweep, say) is not cleared under it.
+    for &i in &indices {
+        for (dir, _) in &units[i] {
+            if let Some(h) = std::fs::read_to_string(dir.join(RUNNING))
+                .ok()
+                .and_then(|s| Holder::parse(&s))
+                && h.alive()
+            {
+                bail!(
+                    "{} is being computed by {} (pid {}{}); wait for the earlier submission to \
+                     end, or cancel it, before submitting again",
+                    dir.display(),
+                    h.host,
+                    h.pid,
+                    h.job
+                        .as_deref()
+                        .map(|j| format!(", SLURM task {j}"))
+                        .unwrap_or_default()
+                );
+            }
+        }
+    }
     // The cells to compute are cleared and given their config.toml now, before any task runs.
     for &i in &indices {
         for (dir, spec) in &units[i] {

@@ -43,6 +43,24 @@ struct Cluster {
 
 impl Drop for Cluster {
     fn drop(&mut self) {
+        // Jobs first (a failed assertion can leave tasks running), then the daemons.
+        if let Ok(o) = Command::new("squeue")
+            .args(["-h", "-o", "%A"])
+            .env("SLURM_CONF", &self.conf)
+            .output()
+        {
+            let ids: Vec<String> = String::from_utf8_lossy(&o.stdout)
+                .split_whitespace()
+                .map(str::to_string)
+                .collect();
+            if !ids.is_empty() {
+                let _ = Command::new("scancel")
+                    .args(&ids)
+                    .env("SLURM_CONF", &self.conf)
+                    .status();
+                std::thread::sleep(Duration::from_secs(1));
+            }
+        }
         for pid in ["slurmd.pid", "slurmctld.pid", "munge/munged.pid"] {
             if let Ok(p) = std::fs::read_to_string(self.dir.join(pid)) {
                 let _ = Command::new("kill").arg(p.trim()).status();
@@ -291,6 +309,21 @@ fn a_study_runs_as_a_slurm_array_resumes_after_a_cancel_and_matches_a_local_swee
         assert!(t.elapsed() < Duration::from_secs(300), "{victim} never ran");
         std::thread::sleep(Duration::from_millis(50));
     }
+    // Submitting again while the array is still queued or running is refused.
+    let o = Command::new(PBRL)
+        .arg("sweep")
+        .arg(&study)
+        .arg("--out")
+        .arg(&out)
+        .arg("--slurm")
+        .env("SLURM_CONF", &c.conf)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("still has"),
+        "a second submission during the first: {err}"
+    );
     output(
         Command::new("scancel")
             .arg(&victim)
