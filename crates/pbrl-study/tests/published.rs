@@ -1,6 +1,7 @@
 //! The published results (`docs/results/<study>/`) are what `pbrl report` and `pbrl plot`
 //! make of their committed cells: each directory's tables and SVG figures, regenerated from a
-//! copy of its cells, are byte-identical to the committed ones. (The PNGs are rasterised with
+//! copy of its cells (those its `published.txt` lists, where it has one), are byte-identical to
+//! the committed ones. (The PNGs are rasterised with
 //! the machine's system font, so only their presence is checked.)
 
 use pbrl_study::{figures, report};
@@ -39,7 +40,20 @@ fn published_tables_and_figures_regenerate_byte_for_byte() {
         let scratch =
             std::env::temp_dir().join(format!("pbrl-published-{}-{name}", std::process::id()));
         let _ = std::fs::remove_dir_all(&scratch);
-        copy_tree(&dir.join("cells"), &scratch.join("cells"));
+        // The cells the tables were made of: those `published.txt` lists (a sweep still
+        // running into the directory adds others), else every cell there.
+        match std::fs::read_to_string(dir.join("published.txt")) {
+            Ok(list) => {
+                for rel in list.lines().filter(|l| !l.is_empty()) {
+                    assert!(
+                        dir.join(rel).join("DONE").is_file(),
+                        "{name}: {rel} is listed as published but is not a complete cell"
+                    );
+                    copy_tree(&dir.join(rel), &scratch.join(rel));
+                }
+            }
+            Err(_) => copy_tree(&dir.join("cells"), &scratch.join("cells")),
+        }
         // The sweeps' wall times, which the report's provenance line reads.
         if dir.join("sweeps.tsv").is_file() {
             std::fs::copy(dir.join("sweeps.tsv"), scratch.join("sweeps.tsv")).unwrap();
