@@ -131,7 +131,7 @@ fn start_cluster(dir: &Path) -> Cluster {
              StateSaveLocation={d}/state\nSlurmdSpoolDir={d}/spool\n\
              SlurmctldPidFile={d}/slurmctld.pid\nSlurmdPidFile={d}/slurmd.pid\n\
              SlurmctldLogFile={d}/log/slurmctld.log\nSlurmdLogFile={d}/log/slurmd.log\n\
-             SlurmctldPort=16917\nSlurmdPort=16918\n{node} State=UNKNOWN\n\
+             SlurmctldPort=16917\nSlurmdPort=16918\nMaxArraySize=3\n{node} State=UNKNOWN\n\
              PartitionName=debug Nodes=ALL Default=YES MaxTime=INFINITE State=UP\n"
         ),
     )
@@ -292,9 +292,10 @@ fn a_study_runs_as_a_slurm_array_resumes_after_a_cancel_and_matches_a_local_swee
     assert!(script.contains("#SBATCH --requeue") && script.contains("#SBATCH --cpus-per-task=1"));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--array=0-3"));
 
-    // Submit, and cancel the second task while it runs.
+    // Submit (MaxArraySize = 3: units 0–2 in one array, unit 3 in another, offset by 3), and
+    // cancel the second task while it runs.
     let (jobs, _) = submit(&c, &study, &out);
-    assert_eq!(jobs.len(), 2, "the array and the report job: {jobs:?}");
+    assert_eq!(jobs.len(), 3, "two arrays and the report job: {jobs:?}");
     let victim = format!("{}_1", jobs[0]);
     let t = Instant::now();
     loop {
