@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 mod common;
-use common::scratch_study;
+use common::{scratch_study, sweep_ok};
 
 const PBRL: &str = env!("CARGO_BIN_EXE_pbrl");
 
@@ -95,17 +95,7 @@ fn a_sweep_runs_the_controls_and_the_report_shows_them() {
         "epsilons = [0.0]\ncontrols = [\"untrained\", \"constant\"]\n",
     );
     let out = d.join("out");
-    let run = || {
-        let o = Command::new(PBRL)
-            .arg("sweep")
-            .arg(d.join("study.toml"))
-            .arg("--out")
-            .arg(&out)
-            .args(["--jobs", "2", "--plot"])
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    };
+    let run = || sweep_ok(&d, &out, &["--jobs", "2", "--plot"]);
     run();
     let cells = out.join("cells/CartPole-v1");
     let ppo = |c: &str| std::fs::read(cells.join(c).join("ppo.csv")).unwrap();

@@ -4,12 +4,9 @@
 
 use pbrl_study::config::{load_study, to_toml};
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 mod common;
-use common::scratch_study;
-
-const PBRL: &str = env!("CARGO_BIN_EXE_pbrl");
+use common::{scratch_study, sweep_ok};
 
 const METHODS: &str = "[[methods]]\nkind = \"bt\"\n\n[[methods]]\nkind = \"flip_aware\"\n";
 
@@ -70,15 +67,7 @@ fn each_method_has_its_cells_and_under_6_6_its_own_seed_groups() {
 fn a_sweep_compares_the_methods_on_the_same_draws() {
     let d = setup("sweep", "clean", METHODS);
     let out = d.join("out");
-    let o = Command::new(PBRL)
-        .arg("sweep")
-        .arg(d.join("study.toml"))
-        .arg("--out")
-        .arg(&out)
-        .args(["--jobs", "2", "--plot"])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    sweep_ok(&d, &out, &["--jobs", "2", "--plot"]);
     let ppo =
         |c: &str| std::fs::read(out.join("cells/CartPole-v1").join(c).join("ppo.csv")).unwrap();
     // At ε = 0 the flip-aware likelihood (ε̂ = ε = 0) is the paper's loss: on the same draws,

@@ -5,12 +5,9 @@
 use pbrl_reward::PreferenceLoss;
 use pbrl_study::config::load_study;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 mod common;
-use common::scratch_study;
-
-const PBRL: &str = env!("CARGO_BIN_EXE_pbrl");
+use common::{scratch_study, sweep_ok};
 
 /// A scratch directory with a tiny CartPole `task.toml` and a `study.toml` ending in `extra`.
 fn setup(name: &str, epsilons: &str, extra: &str) -> PathBuf {
@@ -99,15 +96,7 @@ fn cells_record_and_train_with_their_loss() {
     let run = |name: &str, extra: &str| -> PathBuf {
         let d = setup(name, "[0.2]", extra);
         let out = d.join("out");
-        let o = Command::new(PBRL)
-            .arg("sweep")
-            .arg(d.join("study.toml"))
-            .arg("--out")
-            .arg(&out)
-            .args(["--jobs", "1"])
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        sweep_ok(&d, &out, &["--jobs", "1"]);
         out.join("cells/CartPole-v1/eps-0.2/seed-0")
     };
     let bt = run("bt", "");

@@ -33,3 +33,17 @@ pub fn scratch_study(prefix: &str, name: &str, study: &str) -> std::path::PathBu
     std::fs::write(d.join("study.toml"), study).unwrap();
     d
 }
+
+/// `pbrl sweep DIR/study.toml --out OUT ARGS…`, which must succeed (its stderr shown if not).
+#[allow(dead_code)] // not every test binary that includes this module uses it
+pub fn sweep_ok(dir: &std::path::Path, out: &std::path::Path, args: &[&str]) {
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_pbrl"))
+        .arg("sweep")
+        .arg(dir.join("study.toml"))
+        .arg("--out")
+        .arg(out)
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
