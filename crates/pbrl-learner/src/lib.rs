@@ -28,14 +28,22 @@ impl std::fmt::Debug for RewardSource<'_> {
     }
 }
 
-/// Returns of the evaluation episodes and their summary (std as NumPy's, population).
+/// Returns of the evaluation episodes and their summary (std as NumPy's, population). It
+/// serialises as the summary's columns of the study's curves (`eval_mean`, `eval_std`,
+/// `eval_min`, `eval_max`).
 #[derive(Debug, Clone, Serialize)]
 pub struct EvalStats {
+    #[serde(skip)]
     pub returns: Vec<f64>,
+    #[serde(skip)]
     pub lengths: Vec<usize>,
+    #[serde(rename = "eval_mean")]
     pub mean: f64,
+    #[serde(rename = "eval_std")]
     pub std: f64,
+    #[serde(rename = "eval_min")]
     pub min: f64,
+    #[serde(rename = "eval_max")]
     pub max: f64,
 }
 

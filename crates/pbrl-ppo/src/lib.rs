@@ -19,5 +19,5 @@ pub mod rollout;
 pub use agent::{ActionSpec, Agent, HostAgent};
 pub use config::PpoConfig;
 pub use eval::{EvalStats, evaluate};
-pub use ppo::{IterationLog, Ppo};
+pub use ppo::{IterationLog, IterationTimes, Ppo, UpdateStats};
 pub use rollout::RewardSource;

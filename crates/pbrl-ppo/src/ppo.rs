@@ -19,12 +19,21 @@ use serde::Serialize;
 use std::path::Path;
 use std::time::Instant;
 
-/// What one PPO iteration logs (CleanRL's scalars, from its last minibatch where CleanRL's
-/// are), plus the episodes that ended during its rollout.
+/// What one PPO iteration logs: CleanRL's scalars ([`UpdateStats`]), its wall times
+/// ([`IterationTimes`]), and the episodes that ended during its rollout. The two parts are
+/// the columns the study writes (`ppo.csv` and `timing.csv`), serialised as they are.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct IterationLog {
     pub global_step: usize,
-    pub learning_rate: f64,
+    pub stats: UpdateStats,
+    pub times: IterationTimes,
+    /// (true return, length) of every episode that ended in this iteration's rollout.
+    pub episodes: Vec<(f64, usize)>,
+}
+
+/// CleanRL's logged scalars of one iteration, from its last minibatch where CleanRL's are.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct UpdateStats {
     pub policy_loss: f64,
     pub value_loss: f64,
     pub entropy: f64,
@@ -32,6 +41,14 @@ pub struct IterationLog {
     pub approx_kl: f64,
     pub clip_fraction: f64,
     pub explained_variance: f64,
+    pub learning_rate: f64,
+    /// Gradient steps taken (fewer than epochs × minibatches after a target-KL stop).
+    pub gradient_steps: usize,
+}
+
+/// Wall times of one iteration, in seconds.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct IterationTimes {
     /// Environment steps per second over the whole iteration.
     pub sps: f64,
     pub rollout_secs: f64,
@@ -41,10 +58,6 @@ pub struct IterationLog {
     pub rollout_policy_secs: f64,
     pub reward_secs: f64,
     pub update_secs: f64,
-    /// Gradient steps taken (fewer than epochs × minibatches after a target-KL stop).
-    pub gradient_steps: usize,
-    /// (true return, length) of every episode that ended in this iteration's rollout.
-    pub episodes: Vec<(f64, usize)>,
 }
 
 /// A PPO learner with its vector of training environments.
@@ -295,34 +308,33 @@ impl Ppo {
             self.config.gae_lambda,
         );
         let t_update = Instant::now();
-        let mut log = self.update(&rollout, &advantages, &returns, lr);
-        log.update_secs = t_update.elapsed().as_secs_f64();
-        log.rollout_secs = rollout_secs;
-        log.rollout_env_secs = env_secs;
-        log.rollout_policy_secs = policy_secs;
-        log.reward_secs = reward_secs;
-        log.global_step = self.global_step;
-        log.learning_rate = lr;
-        log.episodes = episodes;
-        log.explained_variance = explained_variance(&rollout.values, &returns);
-        log.sps = self.config.batch_size() as f64 / start.elapsed().as_secs_f64();
-        log
+        let mut stats = self.update(&rollout, &advantages, &returns, lr);
+        let update_secs = t_update.elapsed().as_secs_f64();
+        stats.learning_rate = lr;
+        stats.explained_variance = explained_variance(&rollout.values, &returns);
+        IterationLog {
+            global_step: self.global_step,
+            stats,
+            times: IterationTimes {
+                sps: self.config.batch_size() as f64 / start.elapsed().as_secs_f64(),
+                rollout_secs,
+                rollout_env_secs: env_secs,
+                rollout_policy_secs: policy_secs,
+                reward_secs,
+                update_secs,
+            },
+            episodes,
+        }
     }
 
-    fn update(
-        &mut self,
-        r: &Rollout,
-        advantages: &[f32],
-        returns: &[f32],
-        lr: f64,
-    ) -> IterationLog {
+    fn update(&mut self, r: &Rollout, advantages: &[f32], returns: &[f32], lr: f64) -> UpdateStats {
         let cfg = self.config.clone();
         let b = cfg.batch_size();
         let obs_dim = self.obs_dim;
         let width = self.spec.action_width();
         let act_f = r.action_floats();
         let mut inds: Vec<usize> = (0..b).collect();
-        let mut log = IterationLog::default();
+        let mut log = UpdateStats::default();
         let mut clipfracs = Vec::new();
         let mut nets = Trainee::of(self.agent.clone(), &self.device);
         'epochs: for _ in 0..cfg.update_epochs {

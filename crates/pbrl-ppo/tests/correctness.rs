@@ -515,12 +515,12 @@ fn same_seed_gives_identical_training_metrics() {
             .map(|_| {
                 let l = ppo.iteration(&mut RewardSource::Env, cfg.learning_rate);
                 (
-                    l.policy_loss,
-                    l.value_loss,
-                    l.entropy,
-                    l.approx_kl,
-                    l.clip_fraction,
-                    l.explained_variance,
+                    l.stats.policy_loss,
+                    l.stats.value_loss,
+                    l.stats.entropy,
+                    l.stats.approx_kl,
+                    l.stats.clip_fraction,
+                    l.stats.explained_variance,
                     l.episodes,
                 )
             })

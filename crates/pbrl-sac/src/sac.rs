@@ -74,6 +74,21 @@ pub struct Losses {
     pub alpha_loss: f64,
 }
 
+impl Losses {
+    /// Every loss NaN: the row of an evaluation before the first update.
+    pub fn nan() -> Self {
+        Losses {
+            qf1_loss: f64::NAN,
+            qf2_loss: f64::NAN,
+            qf1_value: f64::NAN,
+            qf2_value: f64::NAN,
+            actor_loss: f64::NAN,
+            alpha: f64::NAN,
+            alpha_loss: f64::NAN,
+        }
+    }
+}
+
 /// What one environment step produced.
 #[derive(Debug, Clone, Default)]
 pub struct StepLog {

@@ -3,8 +3,9 @@
 //! ε > 0 cell runs as the first of its seed group (fresh training environment): the cost is
 //! the same, the numbers are not those of a study's cell.
 
-use pbrl_study::algorithm1::{TaskConfig, run_cell};
+use pbrl_study::cell::run_cell;
 use pbrl_study::config::{CellSpec, Protocol};
+use pbrl_study::task::TaskConfig;
 use std::time::Instant;
 
 /// mimalloc, as `pbrl` itself uses (see the workspace's Cargo.toml).
@@ -36,14 +37,7 @@ fn main() {
     })
     .unwrap();
     let secs = start.elapsed().as_secs_f64();
-    let final_eval = |agent: &str| {
-        result
-            .ppo
-            .iter()
-            .rev()
-            .find(|r| r.agent == agent)
-            .map(|r| r.eval.mean)
-    };
+    let final_eval = |agent: &str| result.evals_of(agent).last().map(|r| r.eval.mean);
     println!(
         "{id} paper cell (ε = {epsilon}, seed 0, backend {}{}): {secs:.0} s; final evaluation PbRL {:?}, baseline {:?}; \
          last reward-model accuracy {:.3}",

@@ -6,10 +6,10 @@
 //! Unknown keys and wrong types are errors naming the file, the key and the expected type
 //! (serde's `deny_unknown_fields` and the `toml` crate's spans).
 
-use crate::algorithm1::{Quirks, TaskConfig, TeacherSpec};
-use crate::appendix_e::SacCell;
 use crate::streams::{CellStreams, Draws};
+pub use crate::task::{Quirks, SacCell, TaskConfig, TeacherSpec};
 use anyhow::{Context, Result, bail};
+pub use pbrl_results::{RewardSource, cell_rel_dir};
 use pbrl_reward::{OutputScale, PreferenceLoss, TieRule};
 use pbrl_sac::SacConfig;
 use serde::{Deserialize, Serialize};
@@ -217,36 +217,6 @@ pub enum Learner {
     Sac,
 }
 
-/// What a cell's PPO agent is trained on.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum RewardSource {
-    /// The reward model trained on the teacher's preferences (Algorithm 1).
-    #[default]
-    Learned,
-    /// The reward model as initialised, never trained: same architecture, scaling and
-    /// initial weights as the learned cells' (the same stream), no pair collected.
-    Untrained,
-    /// The midpoint of the reward model's output range at every step (0.5 for CartPole's
-    /// sigmoid, −0.5 for Acrobot's, 0 for the MuJoCo tasks' [−10, 10]).
-    Constant,
-}
-
-impl RewardSource {
-    pub fn is_learned(&self) -> bool {
-        *self == RewardSource::Learned
-    }
-
-    /// The control's name (`untrained`, `constant`), as in study files and directories.
-    pub fn name(self) -> &'static str {
-        match self {
-            RewardSource::Learned => "learned",
-            RewardSource::Untrained => "untrained",
-            RewardSource::Constant => "constant",
-        }
-    }
-}
-
 /// A study's `[sac]` table: the appendix-E settings, with per-task step budgets.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -330,15 +300,13 @@ pub struct CellSpec {
 impl CellSpec {
     /// `ENV_ID/eps-ε/seed-N`, the cell's directory under a study's `cells/`.
     pub fn rel_dir(&self) -> PathBuf {
-        match self.reward {
-            RewardSource::Learned => {
-                self.method_dir(&self.task.env_id)
-                    .join(cell_rel_dir("", self.epsilon, self.seed))
-            }
-            control => PathBuf::from(&self.task.env_id)
-                .join(control.name())
-                .join(format!("seed-{}", self.seed)),
-        }
+        pbrl_results::cell_dir(
+            &self.task.env_id,
+            self.method.as_deref(),
+            self.reward,
+            self.epsilon,
+            self.seed,
+        )
     }
 
     /// A lone PPO cell of `task` under `protocol` (study "run", no baseline, the paper's
@@ -381,14 +349,6 @@ impl CellSpec {
         Some(method_dir.join(cell_rel_dir("", e, self.seed)))
     }
 
-    /// `ENV_ID`, or `ENV_ID/METHOD` in a study with a methods axis.
-    fn method_dir(&self, env_id: &str) -> PathBuf {
-        match &self.method {
-            Some(m) => PathBuf::from(env_id).join(m),
-            None => PathBuf::from(env_id),
-        }
-    }
-
     pub fn validate(&self, origin: &Path) -> Result<()> {
         let e = self.epsilon;
         if !(0.0..=1.0).contains(&e) {
@@ -421,12 +381,6 @@ impl CellSpec {
         }
         Ok(())
     }
-}
-
-pub fn cell_rel_dir(env_id: &str, epsilon: f64, seed: u64) -> PathBuf {
-    PathBuf::from(env_id)
-        .join(format!("eps-{epsilon}"))
-        .join(format!("seed-{seed}"))
 }
 
 /// A resolved study: its name, where it came from, and its cells in grid order.

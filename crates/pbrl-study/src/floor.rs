@@ -11,9 +11,10 @@
 //! bookkeeping, making environments, sampling actions) is left out: it is what the bench
 //! reports as the gap between a measured cell and its floor.
 
-use crate::algorithm1::{PhaseTimes, TaskConfig};
-use crate::results::{Meta, TimingCsvRow};
+use crate::task::TaskConfig;
 use anyhow::{Context, Result};
+use pbrl_results::PhaseTimes;
+use pbrl_results::{Meta, TimingCsvRow};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -118,7 +119,7 @@ pub fn phase_secs(t: &PhaseTimes) -> [f64; 5] {
         t.pair_collection,
         t.reward_training,
         t.rollout,
-        t.ppo_update,
+        t.update,
         t.evaluation,
     ]
 }

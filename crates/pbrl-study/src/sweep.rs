@@ -133,7 +133,7 @@ impl Running {
 
 /// The file in a results directory that lists its sweeps: `commit  wall_secs  cells computed
 /// interrupted`, a line each.
-pub const SWEEPS: &str = "sweeps.tsv";
+pub use pbrl_results::{SWEEPS, sweeps_wall_secs};
 
 /// Appends this sweep's line to `out/sweeps.tsv`.
 pub fn record_sweep(out: &Path, wall_secs: f64, summary: &SweepSummary) -> Result<()> {
@@ -147,17 +147,6 @@ pub fn record_sweep(out: &Path, wall_secs: f64, summary: &SweepSummary) -> Resul
         summary.interrupted
     ));
     results::write_atomic(&path, text.as_bytes())
-}
-
-/// The sweeps' total wall time in seconds from `out/sweeps.tsv`, and how many there were.
-pub fn sweeps_wall_secs(out: &Path) -> Option<(f64, usize)> {
-    let text = std::fs::read_to_string(out.join(SWEEPS)).ok()?;
-    let secs: Vec<f64> = text
-        .lines()
-        .skip(1)
-        .filter_map(|l| l.split('\t').nth(1)?.parse().ok())
-        .collect();
-    Some((secs.iter().sum(), secs.len()))
 }
 
 /// Runs (or resumes) `study` into `out`.

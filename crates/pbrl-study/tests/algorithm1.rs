@@ -1,8 +1,9 @@
 //! Algorithm 1 on a tiny cell, and the paper's numbers in the task configurations (the
 //! presets in code and the files under configs/tasks, which must agree).
 
-use pbrl_study::algorithm1::{TaskConfig, run_cell};
+use pbrl_study::cell::run_cell;
 use pbrl_study::config::{CellSpec, Protocol, load_task};
+use pbrl_study::task::TaskConfig;
 use std::path::Path;
 
 fn task_file(name: &str) -> TaskConfig {
@@ -121,10 +122,16 @@ fn a_tiny_cell_runs_algorithm_1_and_the_baseline_deterministically() {
     .unwrap();
     // 2 outer × 2 PPO iterations for each agent, each evaluated.
     assert_eq!(r.outer.len(), 2);
-    assert_eq!(r.ppo.iter().filter(|x| x.agent == "pbrl").count(), 4);
-    assert_eq!(r.ppo.iter().filter(|x| x.agent == "baseline").count(), 4);
-    assert!(r.ppo.iter().all(|x| x.eval.returns.len() == 3));
-    assert_eq!(r.ppo.last().unwrap().steps, 4 * 64);
+    assert_eq!(r.evals_of("pbrl").count(), 4);
+    assert_eq!(r.evals_of("baseline").count(), 4);
+    let evals = &r.learner.evals;
+    assert!(evals.iter().all(|x| x.eval.returns.len() == 3));
+    assert_eq!(evals.last().unwrap().steps, 4 * 64);
+    // ppo.csv: a header and a row per evaluation.
+    let csv = String::from_utf8(r.learner.curves.csv.clone()).unwrap();
+    assert_eq!(r.learner.curves.file, "ppo.csv");
+    assert_eq!(csv.lines().count(), 1 + 8);
+    assert!(csv.starts_with("agent,outer,iteration,steps,eval_mean,"));
     for o in &r.outer {
         assert_eq!(o.pairs, 12, "the paper's teacher labels every pair");
         assert!(
@@ -138,18 +145,20 @@ fn a_tiny_cell_runs_algorithm_1_and_the_baseline_deterministically() {
     );
     // Same seed, same everything.
     let again = run_cell(&spec(3, true), None, &device, &mut |_| {}).unwrap();
-    let key = |r: &pbrl_study::algorithm1::CellResult| {
+    let key = |r: &pbrl_study::cell::CellResult| {
         let evals: Vec<_> = r
-            .ppo
+            .learner
+            .evals
             .iter()
-            .map(|x| (x.eval.returns.clone(), x.log.policy_loss, x.log.value_loss))
+            .map(|x| x.eval.returns.clone())
             .collect();
+        let curves = String::from_utf8(r.learner.curves.csv.clone()).unwrap();
         let outer: Vec<_> = r
             .outer
             .iter()
             .map(|o| format!("{:?}", o.report.epochs))
             .collect();
-        format!("{evals:?}{outer:?}")
+        format!("{evals:?}{curves}{outer:?}")
     };
     assert_eq!(key(&r), key(&again));
     let other = run_cell(&spec(4, false), None, &device, &mut |_| {}).unwrap();
@@ -163,10 +172,11 @@ fn a_tiny_mujoco_cell_runs_with_the_clean_switches() {
     task.ppo.num_steps = 32;
     let spec = CellSpec::new(task, 1, 0.5, Protocol::Clean);
     let r = run_cell(&spec, None, &device, &mut |_| {}).unwrap();
-    assert_eq!(r.ppo.len(), 4);
+    assert_eq!(r.learner.evals.len(), 4);
     // Independent evaluation starts: the episodes are not all from one state.
     assert!(
-        r.ppo
+        r.learner
+            .evals
             .iter()
             .all(|x| x.eval.returns.iter().all(|&g| g >= 1.0))
     );

@@ -22,8 +22,8 @@
 //!   machine (llvmpipe): every iteration's evaluation return identical on the three backends,
 //!   reward-model losses 0.886272 / 0.886272 / 0.886273 (`docs/benchmarks.md`, "Backends").
 
-use pbrl_study::algorithm1::TaskConfig;
 use pbrl_study::config::to_toml;
+use pbrl_study::task::TaskConfig;
 use std::collections::HashMap;
 use std::path::Path;
 use std::process::Command;

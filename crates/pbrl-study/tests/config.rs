@@ -2,8 +2,8 @@
 //! error naming the file, the key and the expected type.
 
 use pbrl_reward::TieRule;
-use pbrl_study::algorithm1::Quirks;
 use pbrl_study::config::{Protocol, load_study, load_task};
+use pbrl_study::task::Quirks;
 use std::path::{Path, PathBuf};
 
 fn configs() -> PathBuf {

@@ -3,7 +3,7 @@
 //! with an error naming the key.
 
 use pbrl_reward::OutputScale;
-use pbrl_study::algorithm1::midpoint;
+use pbrl_study::cell::midpoint;
 use pbrl_study::config::{RewardSource, load_study, to_toml};
 use std::path::{Path, PathBuf};
 use std::process::Command;

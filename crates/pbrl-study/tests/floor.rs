@@ -1,9 +1,9 @@
 //! The floor's work count (`pbrl_study::floor`) read back from a real cell: the steps and
 //! gradient steps it counts are the ones the cell's own records imply.
 
-use pbrl_study::algorithm1::TaskConfig;
 use pbrl_study::config::to_toml;
 use pbrl_study::floor::{Recorded, Shapes, agent_work};
+use pbrl_study::task::TaskConfig;
 use std::process::Command;
 
 mod common;
@@ -70,6 +70,6 @@ fn a_recorded_cell_gives_the_work_its_records_imply() {
     assert_eq!(w[2].env_steps as usize, iterations * task.ppo.num_steps);
     assert_eq!(w[4].env_steps as usize, eval_steps);
     // The measured phases are the cell's own.
-    assert!(rec.times.ppo_update > 0.0 && rec.times.evaluation > 0.0);
+    assert!(rec.times.update > 0.0 && rec.times.evaluation > 0.0);
     let _ = std::fs::remove_dir_all(&d);
 }

@@ -115,7 +115,7 @@ fn a_tiny_study_runs_resumes_after_ctrl_c_and_reproduces_byte_for_byte() {
         "pair_collection",
         "reward_training",
         "rollout",
-        "ppo_update",
+        "\"update\"",
         "evaluation",
     ] {
         assert!(meta.contains(k), "meta.json lacks {k}: {meta}");

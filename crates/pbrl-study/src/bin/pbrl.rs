@@ -2,9 +2,10 @@
 
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
+use pbrl_report::{figures, report};
 use pbrl_study::config::{self, CellSpec, Protocol};
 use pbrl_study::env_cmd::{self, Start};
-use pbrl_study::{figures, report, results, slurm, sweep};
+use pbrl_study::{results, slurm, sweep};
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -210,10 +211,10 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Run(a) => run_one(a)?,
         Command::PaperConfig { env } => {
-            let task = pbrl_study::algorithm1::TaskConfig::paper(&env).ok_or_else(|| {
+            let task = pbrl_study::task::TaskConfig::paper(&env).ok_or_else(|| {
                 anyhow::anyhow!(
                     "no paper configuration for {env:?}; the paper's tasks are {}",
-                    pbrl_study::report::TASK_ORDER.join(", ")
+                    pbrl_report::report::TASK_ORDER.join(", ")
                 )
             })?;
             write!(out, "{}", config::to_toml(&task)?)?;

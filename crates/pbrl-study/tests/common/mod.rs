@@ -1,6 +1,6 @@
 //! Helpers shared by the integration tests that run tiny studies through `pbrl`.
 
-use pbrl_study::algorithm1::TaskConfig;
+use pbrl_study::task::TaskConfig;
 
 /// The paper's configuration of `id` at a budget of a second or so: 2 outer iterations of 2
 /// PPO iterations of 64 steps, 8 pairs, a 16-16 reward model trained 2 epochs.

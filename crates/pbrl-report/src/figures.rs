@@ -18,10 +18,10 @@
 //! Text is rendered with `ab_glyph` from a system TrueType font ([`load_font`]); no font file
 //! is shipped.
 
-use crate::config::RewardSource;
 use crate::report::{Curve, Series, TASK_ORDER, accuracies, curves, tasks, tie_shares};
-use crate::results::{CellRecord, read_study};
 use anyhow::{Context, Result, anyhow};
+use pbrl_results::RewardSource;
+use pbrl_results::{CellRecord, read_study};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -436,7 +436,7 @@ pub fn plot_all(root: &Path) -> Result<Vec<PathBuf>> {
 /// 95 % bootstrap interval as a band.
 fn plot_methods(
     dir: &Path,
-    records: &[crate::results::CellRecord],
+    records: &[pbrl_results::CellRecord],
     methods: &[String],
 ) -> Result<Vec<PathBuf>> {
     let tasks = tasks(records);
@@ -483,7 +483,7 @@ fn plot_methods(
 }
 
 /// The figures of one set of cells (a study, or one method of it) into `dir`.
-fn plot_records(dir: &Path, records: &[crate::results::CellRecord]) -> Result<Vec<PathBuf>> {
+fn plot_records(dir: &Path, records: &[pbrl_results::CellRecord]) -> Result<Vec<PathBuf>> {
     let records = records.to_vec();
     let dir = dir.to_path_buf();
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
@@ -616,11 +616,11 @@ pub fn plot_comparison(
 ) -> Result<Vec<PathBuf>> {
     anyhow::ensure!(!studies.is_empty(), "compare: no results directory given");
     let _ = load_font();
-    let records: Vec<Vec<crate::results::CellRecord>> = studies
+    let records: Vec<Vec<pbrl_results::CellRecord>> = studies
         .iter()
-        .map(|(_, d)| crate::results::read_study(d))
+        .map(|(_, d)| pbrl_results::read_study(d))
         .collect::<Result<_>>()?;
-    let all: Vec<crate::results::CellRecord> = records.iter().flatten().cloned().collect();
+    let all: Vec<pbrl_results::CellRecord> = records.iter().flatten().cloned().collect();
     let tasks = tasks(&all);
     let learner = crate::report::learner(&all);
     let mut panels = Vec::new();

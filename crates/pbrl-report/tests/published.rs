@@ -4,7 +4,7 @@
 //! the committed ones. (The PNGs are rasterised with
 //! the machine's system font, so only their presence is checked.)
 
-use pbrl_study::{figures, report};
+use pbrl_report::{figures, report};
 use std::path::{Path, PathBuf};
 
 fn published() -> Vec<PathBuf> {

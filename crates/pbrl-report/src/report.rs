@@ -1,10 +1,10 @@
 //! Aggregation of completed cells into curves and the results table (`pbrl report`), from the
 //! results directories alone.
 
-use crate::config::RewardSource;
-use crate::results::{CellRecord, read_study, write_atomic};
 use crate::stats::{self, Interval};
 use anyhow::Result;
+use pbrl_results::RewardSource;
+use pbrl_results::{CellRecord, read_study, write_atomic};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -51,7 +51,7 @@ impl Series {
 
 /// "SAC" when the results are of the appendix-E study, "PPO" otherwise.
 pub fn learner(records: &[CellRecord]) -> &'static str {
-    if records.iter().any(|r| r.spec.sac.is_some()) {
+    if records.iter().any(|r| r.spec.learner() == "SAC") {
         "SAC"
     } else {
         "PPO"
@@ -180,7 +180,7 @@ pub fn accuracies(records: &[CellRecord], task: &str) -> Vec<Accuracy> {
     let mut out: Vec<Accuracy> = by
         .into_values()
         .map(|rs| {
-            let last = |f: fn(&crate::results::OuterCsvRow) -> f64| {
+            let last = |f: fn(&pbrl_results::OuterCsvRow) -> f64| {
                 rs.iter().filter_map(move |r| r.outer.last().map(f))
             };
             Accuracy {
@@ -421,7 +421,7 @@ pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
     // cells elsewhere is the same file.
     let study = records[0].spec.study.clone();
     writeln!(md, "# Results: {study}\n")?;
-    if let Some((secs, n)) = crate::sweep::sweeps_wall_secs(root) {
+    if let Some((secs, n)) = pbrl_results::sweeps_wall_secs(root) {
         writeln!(
             md,
             "{n} sweep(s) of `pbrl sweep` computed these cells in {:.2} h of wall time.\n",

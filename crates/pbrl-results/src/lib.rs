@@ -1,0 +1,413 @@
+//! The format of a pbrl results directory, which the runner (`pbrl-study`) writes and the
+//! report and figures (`pbrl-report`) read: where a study's cells lie, what each file holds,
+//! and reading completed cells back. It knows nothing of the learners: a cell's grid point is
+//! read from its `config.toml` as a [`CellKey`], the rest of that file is the runner's.
+//!
+//! ```text
+//! OUT/study.toml             the study as resolved
+//! OUT/sweeps.tsv             one line per `pbrl sweep` that ran (its wall time)
+//! OUT/cells/ENV_ID[/METHOD]/eps-ε/seed-N/     (controls: ENV_ID/untrained|constant/seed-N)
+//!   config.toml   the resolved cell (written before the cell runs)
+//!   ppo.csv       a row per PPO iteration and agent: evaluation and PPO statistics
+//!   sac.csv       (appendix E, instead of ppo.csv) a row per evaluation and agent: evaluation
+//!                 and SAC statistics of the step before it
+//!   outer.csv     a row per outer iteration: reward-model loss, accuracies, flip rate, correlations
+//!   timing.csv    a row per PPO iteration (evaluation, SAC) and agent: wall-clock times
+//!   meta.json     commit, machine, backend, device, threads, wall time per phase
+//!   carry.json    (quirk §6.6 only) what the next cell of the seed group starts from
+//!   DONE          written last, by an atomic rename: the cell is complete
+//! ```
+//!
+//! `ppo.csv`, `sac.csv` and `outer.csv` are functions of the configuration, the seed and the
+//! backend only, so the same cell run twice gives byte-identical files; everything measured in
+//! seconds is kept in `timing.csv` and `meta.json`.
+
+pub mod csv;
+
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+pub const CONFIG: &str = "config.toml";
+pub const MARKER: &str = "DONE";
+pub const CARRY: &str = "carry.json";
+pub const SWEEPS: &str = "sweeps.tsv";
+
+/// What a cell's agent is trained on.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RewardSource {
+    /// The reward model trained on the teacher's preferences (Algorithm 1).
+    #[default]
+    Learned,
+    /// The reward model as initialised, never trained: same architecture, scaling and
+    /// initial weights as the learned cells' (the same stream), no pair collected.
+    Untrained,
+    /// The midpoint of the reward model's output range at every step (0.5 for CartPole's
+    /// sigmoid, −0.5 for Acrobot's, 0 for the MuJoCo tasks' [−10, 10]).
+    Constant,
+}
+
+impl RewardSource {
+    pub fn is_learned(&self) -> bool {
+        *self == RewardSource::Learned
+    }
+
+    /// The control's name (`untrained`, `constant`), as in study files and directories.
+    pub fn name(self) -> &'static str {
+        match self {
+            RewardSource::Learned => "learned",
+            RewardSource::Untrained => "untrained",
+            RewardSource::Constant => "constant",
+        }
+    }
+}
+
+/// `ENV_ID/eps-ε/seed-N`.
+pub fn cell_rel_dir(env_id: &str, epsilon: f64, seed: u64) -> PathBuf {
+    PathBuf::from(env_id)
+        .join(format!("eps-{epsilon}"))
+        .join(format!("seed-{seed}"))
+}
+
+/// A cell's directory under a study's `cells/`: `ENV_ID[/METHOD]/eps-ε/seed-N`, or
+/// `ENV_ID/CONTROL/seed-N` for a control.
+pub fn cell_dir(
+    env_id: &str,
+    method: Option<&str>,
+    reward: RewardSource,
+    epsilon: f64,
+    seed: u64,
+) -> PathBuf {
+    match reward {
+        RewardSource::Learned => {
+            let base = match method {
+                Some(m) => PathBuf::from(env_id).join(m),
+                None => PathBuf::from(env_id),
+            };
+            base.join(cell_rel_dir("", epsilon, seed))
+        }
+        control => PathBuf::from(env_id)
+            .join(control.name())
+            .join(format!("seed-{seed}")),
+    }
+}
+
+/// Wall time of one agent's phases, in seconds.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PhaseTimes {
+    pub pair_collection: f64,
+    pub reward_training: f64,
+    /// PPO: environment steps, acting, and (PbRL) the learned reward of every step. SAC: the
+    /// random warm-up steps.
+    pub rollout: f64,
+    /// PPO: the updates. SAC: the training steps (environment step and update).
+    #[serde(alias = "ppo_update")]
+    pub update: f64,
+    pub evaluation: f64,
+}
+
+impl PhaseTimes {
+    pub fn total(&self) -> f64 {
+        self.pair_collection + self.reward_training + self.rollout + self.update + self.evaluation
+    }
+}
+
+/// The task of a [`CellKey`].
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct TaskKey {
+    pub env_id: String,
+}
+
+/// The grid point of a cell, as its `config.toml` records it (the other keys are the
+/// runner's, ignored here).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct CellKey {
+    pub study: String,
+    pub seed: u64,
+    pub epsilon: f64,
+    /// The reward-learning method, in a study with a methods axis.
+    #[serde(default)]
+    pub method: Option<String>,
+    #[serde(default)]
+    pub reward: RewardSource,
+    pub task: TaskKey,
+    /// Present in appendix-E (SAC) cells.
+    #[serde(default, rename = "sac")]
+    sac_table: Option<serde::de::IgnoredAny>,
+}
+
+impl CellKey {
+    /// `"SAC"` for appendix-E cells, `"PPO"` otherwise.
+    pub fn learner(&self) -> &'static str {
+        if self.sac_table.is_some() {
+            "SAC"
+        } else {
+            "PPO"
+        }
+    }
+
+    /// The cell's directory under `cells/`.
+    pub fn rel_dir(&self) -> PathBuf {
+        cell_dir(
+            &self.task.env_id,
+            self.method.as_deref(),
+            self.reward,
+            self.epsilon,
+            self.seed,
+        )
+    }
+}
+
+/// The grid point of the cell in `dir`.
+pub fn read_key(dir: &Path) -> Result<CellKey> {
+    let path = dir.join(CONFIG);
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    toml::from_str(&text).with_context(|| format!("{}: malformed", path.display()))
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PpoCsvRow {
+    pub agent: String,
+    pub outer: usize,
+    pub iteration: usize,
+    pub steps: usize,
+    pub eval_mean: f64,
+    pub eval_std: f64,
+    pub eval_min: f64,
+    pub eval_max: f64,
+    pub policy_loss: f64,
+    pub value_loss: f64,
+    pub entropy: f64,
+    pub old_approx_kl: f64,
+    pub approx_kl: f64,
+    pub clip_fraction: f64,
+    pub explained_variance: f64,
+    pub learning_rate: f64,
+    pub gradient_steps: usize,
+    /// Training episodes that ended in this iteration's rollout, and their mean true return
+    /// (NaN when none ended).
+    pub train_episodes: usize,
+    pub train_return_mean: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OuterCsvRow {
+    pub outer: usize,
+    /// Pairs collected; of them, `pairs` labelled by the teacher and `ties` with equal true
+    /// returns.
+    pub collected: usize,
+    pub pairs: usize,
+    pub ties: usize,
+    pub train_pairs: usize,
+    pub val_pairs: usize,
+    /// Loss and accuracies of the last epoch.
+    pub final_loss: f64,
+    pub final_train_accuracy: f64,
+    /// Pooled validation accuracy (every validation pair counted once), best over the epochs,
+    /// against the delivered labels.
+    pub best_val_accuracy: f64,
+    /// Pooled, against the true labels, at the same epoch.
+    pub val_accuracy_true: f64,
+    /// The paper's Fig. 8 number as the authors computed it: the mean of per-batch
+    /// accuracies (batches of 32 and the remainder, equal sums count as "A preferred"), best
+    /// over the epochs, against the delivered labels.
+    pub paper_val_accuracy: f64,
+    /// The same mean of batch accuracies against the true labels, at that epoch.
+    pub paper_val_accuracy_true: f64,
+    pub effective_flip_rate: f64,
+    pub pearson: f64,
+    pub spearman: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SacCsvRow {
+    pub agent: String,
+    pub outer: usize,
+    pub steps: usize,
+    pub eval_mean: f64,
+    pub eval_std: f64,
+    pub eval_min: f64,
+    pub eval_max: f64,
+    pub qf1_loss: f64,
+    pub qf2_loss: f64,
+    pub qf1_value: f64,
+    pub qf2_value: f64,
+    pub actor_loss: f64,
+    pub alpha: f64,
+    pub alpha_loss: f64,
+    pub train_episodes: usize,
+    pub train_return_mean: f64,
+}
+
+/// One point of a learning curve, whatever the learner.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvalPoint {
+    pub agent: String,
+    pub steps: usize,
+    pub eval_mean: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TimingCsvRow {
+    pub agent: String,
+    pub iteration: usize,
+    pub sps: f64,
+    pub rollout_secs: f64,
+    pub rollout_env_secs: f64,
+    pub rollout_policy_secs: f64,
+    pub reward_secs: f64,
+    pub update_secs: f64,
+    pub eval_secs: f64,
+    /// Environment steps the evaluation simulated (its episodes' lengths).
+    pub eval_steps: usize,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct OuterTimes {
+    pub pair_collection: f64,
+    pub reward_training: f64,
+    /// Environment steps of the pairs' segments (absent in cells recorded before it was).
+    #[serde(default)]
+    pub pair_steps: usize,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Meta {
+    pub pbrl_version: String,
+    /// The commit of the code that computed the cell (`-dirty` with uncommitted changes;
+    /// absent in cells recorded before it was).
+    #[serde(default)]
+    pub commit: String,
+    /// The machine: CPU model and logical cores (absent in cells recorded before it was).
+    #[serde(default)]
+    pub machine: String,
+    pub backend: String,
+    pub device: String,
+    pub threads: usize,
+    pub wall_secs: f64,
+    pub pbrl: PhaseTimes,
+    pub baseline: Option<PhaseTimes>,
+    pub outer: Vec<OuterTimes>,
+}
+
+/// Writes `bytes` to `path` through a temporary file and a rename, so that `path` is either
+/// absent or complete.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, bytes).with_context(|| format!("cannot write {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))
+}
+
+pub fn is_done(dir: &Path) -> bool {
+    dir.join(MARKER).is_file()
+}
+
+/// The total wall time of the sweeps recorded in `out/sweeps.tsv`, and how many there were.
+pub fn sweeps_wall_secs(out: &Path) -> Option<(f64, usize)> {
+    let text = std::fs::read_to_string(out.join(SWEEPS)).ok()?;
+    let secs: Vec<f64> = text
+        .lines()
+        .skip(1)
+        .filter_map(|l| l.split('\t').nth(1)?.parse().ok())
+        .collect();
+    Some((secs.iter().sum(), secs.len()))
+}
+
+/// A completed cell read back from disk.
+#[derive(Debug, Clone)]
+pub struct CellRecord {
+    pub dir: PathBuf,
+    /// The grid point of the cell, from its `config.toml`.
+    pub spec: CellKey,
+    /// Empty for appendix-E (SAC) cells.
+    pub ppo: Vec<PpoCsvRow>,
+    /// The learning curves of the cell's agents, from `ppo.csv` or `sac.csv`.
+    pub evals: Vec<EvalPoint>,
+    pub outer: Vec<OuterCsvRow>,
+    pub meta: Meta,
+}
+
+fn read_csv<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
+    let mut r = ::csv::Reader::from_path(path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    r.deserialize()
+        .collect::<Result<Vec<T>, _>>()
+        .with_context(|| format!("{}: malformed row", path.display()))
+}
+
+/// A cell's `meta.json`.
+pub fn read_meta(dir: &Path) -> Result<Meta> {
+    let path = dir.join("meta.json");
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{}: malformed", path.display()))
+}
+
+pub fn read_cell(dir: &Path) -> Result<CellRecord> {
+    let meta = read_meta(dir)?;
+    let spec = read_key(dir)?;
+    let (ppo, evals) = if spec.learner() == "SAC" {
+        let rows: Vec<SacCsvRow> = read_csv(&dir.join("sac.csv"))?;
+        let evals = rows
+            .into_iter()
+            .map(|r| EvalPoint {
+                agent: r.agent,
+                steps: r.steps,
+                eval_mean: r.eval_mean,
+            })
+            .collect();
+        (Vec::new(), evals)
+    } else {
+        let rows: Vec<PpoCsvRow> = read_csv(&dir.join("ppo.csv"))?;
+        let evals = rows
+            .iter()
+            .map(|r| EvalPoint {
+                agent: r.agent.clone(),
+                steps: r.steps,
+                eval_mean: r.eval_mean,
+            })
+            .collect();
+        (rows, evals)
+    };
+    Ok(CellRecord {
+        dir: dir.to_path_buf(),
+        spec,
+        ppo,
+        evals,
+        outer: read_csv(&dir.join("outer.csv"))?,
+        meta,
+    })
+}
+
+/// Every completed cell under `root/cells` (cells without their marker are skipped), in path
+/// order.
+pub fn read_study(root: &Path) -> Result<Vec<CellRecord>> {
+    let cells = root.join("cells");
+    anyhow::ensure!(
+        cells.is_dir(),
+        "{} holds no results (no cells/ directory); run `pbrl sweep` first",
+        root.display()
+    );
+    let mut dirs = Vec::new();
+    let mut stack = vec![cells];
+    while let Some(d) = stack.pop() {
+        if d.join(CONFIG).is_file() {
+            if is_done(&d) {
+                dirs.push(d);
+            }
+            continue;
+        }
+        for entry in
+            std::fs::read_dir(&d).with_context(|| format!("cannot list {}", d.display()))?
+        {
+            let p = entry?.path();
+            if p.is_dir() {
+                stack.push(p);
+            }
+        }
+    }
+    dirs.sort();
+    dirs.iter().map(|d| read_cell(d)).collect()
+}

@@ -1,0 +1,293 @@
+//! Algorithm 1 of the paper as the authors ran it (docs/protocol.md §2), for one cell
+//! (task, seed, ε, learner), written once for every learner: D outer iterations of (collect
+//! pairs → label → corrupt → train the reward model → train the agent on r̂, evaluated as it
+//! goes), plus, when asked (the ε = 0 cell), the learner's task-reward baseline.
+//!
+//! What differs between learners (how the agent acts, trains for an outer iteration,
+//! evaluates, when its baseline trains, what it records) is behind [`CellLearner`]; the
+//! learners are in [`crate::learners`], chosen by the cell's configuration in
+//! [`crate::learners::of`].
+//!
+//! Quirks 1–4 and 6 of the protocol (docs/protocol.md §6) are switches
+//! ([`crate::task::Quirks`]); quirk 5 (accuracy against the corrupted labels only) is not a run
+//! switch: every cell records the accuracy against both the delivered and the true labels, and
+//! the correlation of r̂ with the true reward.
+
+use crate::config::{CellSpec, RewardSource as StudyReward};
+use crate::learners::{self, Carry};
+use crate::streams::{Agent, CellStreams, Purpose};
+use anyhow::Result;
+use pbrl_envs::{Action, Space};
+use pbrl_learner::{EvalStats, RewardSource};
+use pbrl_results::PhaseTimes;
+use pbrl_reward::model::ActionEncoding;
+use pbrl_reward::{
+    OutputScale, RewardTrainer, TeacherConfig, TrainConfig, TrainReport, collect_pair,
+};
+use rand::RngExt;
+use rand::rngs::StdRng;
+use serde::Serialize;
+use std::time::Instant;
+
+/// What a learner does inside Algorithm 1. Implemented by each learner of [`crate::learners`];
+/// a new learner implements it and registers in [`crate::learners::of`].
+pub trait CellLearner {
+    /// A fresh environment for one pair's segments, with the wrappers the agent acts behind.
+    fn pair_env(&self) -> Box<dyn pbrl_envs::Env>;
+    /// The agent's action on a pair's segment in outer iterations after the first (the first
+    /// acts at random); `rng` is the cell's pair-action stream.
+    fn pair_action(&mut self, obs: &[f64], rng: &mut StdRng) -> Action;
+    /// Outer iteration `d`'s training of the PbRL agent on `reward`, evaluated as it goes
+    /// (and, for a learner whose baseline trains alongside, the baseline's on the task's
+    /// reward).
+    fn train_outer(
+        &mut self,
+        d: usize,
+        reward: &mut RewardSource<'_>,
+        progress: &mut dyn FnMut(&str),
+    ) -> Result<()>;
+    /// After the last outer iteration (a baseline that trains apart runs here): what the
+    /// learner recorded.
+    fn finish(self: Box<Self>, progress: &mut dyn FnMut(&str)) -> Result<LearnerOutput>;
+}
+
+/// One evaluation of one agent.
+#[derive(Debug, Clone, Serialize)]
+pub struct Evaluation {
+    /// `"pbrl"` or `"baseline"`.
+    pub agent: &'static str,
+    pub outer: usize,
+    /// The agent's environment steps when it was evaluated.
+    pub steps: usize,
+    pub eval: EvalStats,
+}
+
+/// A CSV file of a cell's results directory.
+#[derive(Debug, Clone)]
+pub struct Table {
+    pub file: &'static str,
+    pub csv: Vec<u8>,
+}
+
+/// What a learner recorded in a cell.
+#[derive(Debug, Clone)]
+pub struct LearnerOutput {
+    /// Every evaluation, in the order they were made.
+    pub evals: Vec<Evaluation>,
+    /// The learning curves with the learner's statistics (`ppo.csv`, `sac.csv`): functions of
+    /// the configuration, the seed and the backend only.
+    pub curves: Table,
+    /// The wall times behind them (`timing.csv`).
+    pub timing: Table,
+    /// The PbRL agent's training and evaluation times.
+    pub pbrl_times: PhaseTimes,
+    pub baseline_times: Option<PhaseTimes>,
+    /// For the next cell of the seed group (§6.6 only).
+    pub carry: Option<Carry>,
+}
+
+/// One outer iteration's preference data and reward-model training.
+#[derive(Debug, Clone, Serialize)]
+pub struct OuterRow {
+    pub outer: usize,
+    /// Pairs collected.
+    pub collected: usize,
+    /// Pairs the teacher labelled (a teacher may drop ties or skip queries).
+    pub pairs: usize,
+    /// Collected pairs whose (myopic) true returns are equal.
+    pub ties: usize,
+    pub report: TrainReport,
+    /// Environment steps of the collected segments.
+    pub collect_steps: usize,
+    pub collect_secs: f64,
+    pub train_secs: f64,
+}
+
+/// A finished cell: the learner's records, with the PbRL agent's times including the
+/// preference rounds', and the rounds themselves.
+#[derive(Debug, Clone)]
+pub struct CellResult {
+    pub learner: LearnerOutput,
+    pub outer: Vec<OuterRow>,
+}
+
+impl CellResult {
+    /// The evaluations of `agent`, in order.
+    pub fn evals_of<'a>(&'a self, agent: &'a str) -> impl Iterator<Item = &'a Evaluation> + 'a {
+        self.learner.evals.iter().filter(move |e| e.agent == agent)
+    }
+}
+
+/// The teacher of a cell and its reward training (the task's, with the padding length, the
+/// padding switch of §6.2 and the study's loss).
+fn teacher_and_training(spec: &CellSpec) -> Result<(TeacherConfig, TrainConfig)> {
+    let teacher = spec.teacher.config(spec.epsilon, spec.quirks.ties);
+    teacher.validate()?;
+    let train = TrainConfig {
+        mask_padding: spec.quirks.mask_padding,
+        segment_len: spec.task.segment_len,
+        loss: spec.loss,
+        ..spec.task.reward_train.clone()
+    };
+    Ok((teacher, train))
+}
+
+/// The generators of the preference rounds.
+struct PairRngs {
+    pairs: StdRng,
+    teacher: StdRng,
+    actions: StdRng,
+}
+
+impl PairRngs {
+    fn of(streams: &CellStreams) -> Self {
+        PairRngs {
+            pairs: streams.rng(Agent::Pbrl, Purpose::PairSeeds),
+            teacher: streams.rng(Agent::Pbrl, Purpose::Teacher),
+            actions: streams.rng(Agent::Pbrl, Purpose::PairActions),
+        }
+    }
+}
+
+/// Steps 1–4 of Algorithm 1 for outer iteration `d`: `task.pairs` pairs from fresh
+/// environments and random reset seeds, acted at random in the first outer iteration and by
+/// the learner's agent afterwards, labelled and corrupted by `teacher`, then one reward-model
+/// training call. Records the phases' wall time.
+#[allow(clippy::too_many_arguments)]
+fn preference_round(
+    spec: &CellSpec,
+    d: usize,
+    teacher: &TeacherConfig,
+    trainer: &mut RewardTrainer,
+    rngs: &mut PairRngs,
+    learner: &mut dyn CellLearner,
+    space: &Space,
+    times: &mut PhaseTimes,
+    progress: &mut dyn FnMut(&str),
+) -> Result<OuterRow> {
+    let task = &spec.task;
+    let d_total = task.outer_iterations;
+    progress(&format!(
+        "outer {}/{d_total}: collecting {} pairs",
+        d + 1,
+        task.pairs
+    ));
+    let t = Instant::now();
+    let mut pairs = Vec::with_capacity(task.pairs);
+    let mut ties = 0;
+    let mut collect_steps = 0;
+    for _ in 0..task.pairs {
+        let reset_seed = rngs.pairs.random_range(0..=65534u64);
+        let mut env = learner.pair_env();
+        let actions = &mut rngs.actions;
+        let mut policy = |obs: &[f64]| -> Action {
+            if d == 0 {
+                space.sample(actions)
+            } else {
+                learner.pair_action(obs, actions)
+            }
+        };
+        let (a, b) = collect_pair(&mut *env, reset_seed, task.segment_len, &mut policy);
+        collect_steps += a.len() + b.len();
+        // Counted among the collected pairs, so that ties a teacher drops are counted too.
+        ties += usize::from(teacher.teacher_return(&a) == teacher.teacher_return(&b));
+        if let Some(p) = teacher.label(a, b, &mut rngs.teacher) {
+            pairs.push(p);
+        }
+    }
+    let collect_secs = t.elapsed().as_secs_f64();
+    progress(&format!(
+        "outer {}/{d_total}: training the reward model",
+        d + 1
+    ));
+    let t = Instant::now();
+    // A teacher may label none of the pairs (under the clean tie rule every Acrobot pair is a
+    // tie, dropped): the reward model then stays as it was this outer iteration.
+    let report = if pairs.is_empty() {
+        progress(&format!(
+            "outer {}/{d_total}: no labelled pair; the reward model is not trained",
+            d + 1
+        ));
+        TrainReport::untrained()
+    } else {
+        trainer.train(&pairs)?
+    };
+    let train_secs = t.elapsed().as_secs_f64();
+    times.pair_collection += collect_secs;
+    times.reward_training += train_secs;
+    Ok(OuterRow {
+        outer: d,
+        collected: task.pairs,
+        pairs: pairs.len(),
+        ties,
+        report,
+        collect_steps,
+        collect_secs,
+        train_secs,
+    })
+}
+
+/// The middle of the reward model's output range: the constant control's reward.
+pub fn midpoint(scale: OutputScale) -> f32 {
+    match scale {
+        OutputScale::Sigmoid { min, max } => ((min + max) / 2.0) as f32,
+        OutputScale::NegSigmoid => -0.5,
+        OutputScale::Raw => 0.0,
+    }
+}
+
+/// Runs one cell. `carry` is what the previous cell of its seed group left (§6.6; `None` for
+/// the first cell of a group, or without §6.6). `progress` hears a short phase description as
+/// the cell advances.
+pub fn run_cell(
+    spec: &CellSpec,
+    carry: Option<&Carry>,
+    device: &burn::tensor::Device,
+    progress: &mut dyn FnMut(&str),
+) -> Result<CellResult> {
+    let task = &spec.task;
+    let (teacher, train_cfg) = teacher_and_training(spec)?;
+    let streams = spec.streams();
+    let mut rngs = PairRngs::of(&streams);
+    let mut learner = learners::of(spec, carry, &streams, device)?;
+    let probe = learner.pair_env();
+    let space = probe.action_space().clone();
+    let mut trainer = RewardTrainer::new(
+        &task.reward_model,
+        train_cfg,
+        probe.observation_space().flat_dim(),
+        ActionEncoding::from_space(&space),
+        device,
+        streams.rng(Agent::Pbrl, Purpose::RewardModel),
+    )?;
+    let mut outer = Vec::new();
+    let mut round_times = PhaseTimes::default();
+    let constant = midpoint(task.reward_model.scale);
+    for d in 0..task.outer_iterations {
+        // A control cell collects no pairs and trains no reward model.
+        if spec.reward.is_learned() {
+            let row = preference_round(
+                spec,
+                d,
+                &teacher,
+                &mut trainer,
+                &mut rngs,
+                &mut *learner,
+                &space,
+                &mut round_times,
+                progress,
+            )?;
+            outer.push(row);
+        }
+        let mut reward = |obs: &[f32], actions: &[Action]| match spec.reward {
+            // The untrained control's model is the learned cells' initial one, never trained.
+            StudyReward::Learned | StudyReward::Untrained => trainer.reward(obs, actions),
+            StudyReward::Constant => vec![constant; actions.len()],
+        };
+        learner.train_outer(d, &mut RewardSource::Learned(&mut reward), progress)?;
+    }
+    let mut learner = learner.finish(progress)?;
+    learner.pbrl_times.pair_collection += round_times.pair_collection;
+    learner.pbrl_times.reward_training += round_times.reward_training;
+    Ok(CellResult { learner, outer })
+}

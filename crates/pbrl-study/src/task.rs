@@ -1,0 +1,242 @@
+//! What a cell's `config.toml` holds besides the grid point: the task ([`TaskConfig`],
+//! docs/protocol.md §1–§5), the protocol's switches ([`Quirks`], §6), the teacher
+//! ([`TeacherSpec`]) and, in appendix-E cells, the SAC side ([`SacCell`]).
+
+use anyhow::Result;
+use pbrl_envs::wrappers::{
+    ClipAction, ClipObservation, ClipReward, NormalizeObservation, RecordEpisodeStatistics,
+    SharedRms,
+};
+use pbrl_envs::{Env, make};
+use pbrl_ppo::PpoConfig;
+use pbrl_reward::{OutputScale, RewardModelConfig, TeacherConfig, TieRule, TrainConfig};
+use pbrl_sac::SacConfig;
+use serde::{Deserialize, Serialize};
+
+/// The switches of the protocol's §6 that this module implements.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Quirks {
+    /// §6.1: ties "A preferred" and immune to corruption (paper), dropped, or 0.5.
+    pub ties: TieRule,
+    /// §6.2: padded rows add r̂ (paper: `false`) or are masked out.
+    pub mask_padding: bool,
+    /// §6.3 (MuJoCo tasks): `false` (paper) builds a fresh observation normaliser for every
+    /// pair and every evaluation episode; `true` keeps one per agent, updated by its training
+    /// environment and segment collection, frozen during evaluation.
+    pub shared_normalizer: bool,
+    /// §6.4: every evaluation episode starts from `reset(run seed)` (paper: `true`).
+    pub eval_same_start: bool,
+    /// §6.6: one training environment per (task, seed), its observation statistics included,
+    /// used in turn by the baseline and the PbRL agents of every ε (paper: `true`); `false`
+    /// gives every agent an environment of its own.
+    pub shared_training_env: bool,
+}
+
+impl Quirks {
+    pub fn paper() -> Self {
+        Quirks {
+            ties: TieRule::FirstPreferred,
+            mask_padding: false,
+            shared_normalizer: false,
+            eval_same_start: true,
+            shared_training_env: true,
+        }
+    }
+
+    pub fn clean() -> Self {
+        Quirks {
+            ties: TieRule::Drop,
+            mask_padding: true,
+            shared_normalizer: true,
+            eval_same_start: false,
+            shared_training_env: false,
+        }
+    }
+}
+
+/// Everything one task's cells need (docs/protocol.md §1–§5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskConfig {
+    pub env_id: String,
+    /// D.
+    pub outer_iterations: usize,
+    /// PPO iterations per outer iteration.
+    pub ppo_iterations: usize,
+    /// Pairs collected per outer iteration.
+    pub pairs: usize,
+    pub segment_len: usize,
+    pub reward_model: RewardModelConfig,
+    pub reward_train: TrainConfig,
+    pub ppo: PpoConfig,
+    pub eval_episodes: usize,
+    /// MuJoCo tasks: clip the reward to this range, clip actions, normalise observations
+    /// and clip them to ±10 (docs/protocol.md §4); `None` for the discrete tasks.
+    pub reward_clip: Option<(f64, f64)>,
+}
+
+impl TaskConfig {
+    /// The paper's configuration of `env_id`.
+    pub fn paper(env_id: &str) -> Option<Self> {
+        let (continuous, pairs, reward_lr, scale, clip) = match env_id {
+            "CartPole-v1" => (
+                false,
+                125,
+                1e-4,
+                OutputScale::Sigmoid { min: 0.0, max: 1.0 },
+                None,
+            ),
+            "Acrobot-v1" => (false, 125, 1e-4, OutputScale::NegSigmoid, None),
+            "InvertedPendulum-v4" => (
+                true,
+                250,
+                3e-5,
+                OutputScale::Sigmoid { min: 0.0, max: 1.0 },
+                Some((0.0, 1.0)),
+            ),
+            "HalfCheetah-v4" => (
+                true,
+                250,
+                3e-5,
+                OutputScale::Sigmoid {
+                    min: -10.0,
+                    max: 10.0,
+                },
+                Some((-10.0, 10.0)),
+            ),
+            _ => return None,
+        };
+        Some(TaskConfig {
+            env_id: env_id.to_string(),
+            outer_iterations: 4,
+            ppo_iterations: 48,
+            pairs,
+            segment_len: 50,
+            reward_model: RewardModelConfig::paper(scale),
+            reward_train: TrainConfig::paper(reward_lr),
+            ppo: PpoConfig::paper(continuous),
+            eval_episodes: 20,
+            reward_clip: clip,
+        })
+    }
+
+    /// PPO environment steps per outer iteration.
+    pub fn steps_per_outer(&self) -> usize {
+        self.ppo_iterations * self.ppo.batch_size()
+    }
+
+    /// A fresh environment with the task's wrappers; `RecordEpisodeStatistics` sits on the
+    /// (clipped) environment reward, so recorded returns are the ground truth of docs/protocol.md §2.
+    /// `norm`: the observation statistics to use and whether this environment updates them
+    /// (`None`: a normaliser of its own, the paper's behaviour).
+    pub fn make_env(&self, norm: Option<(&SharedRms, bool)>) -> Box<dyn Env> {
+        let env = make(&self.env_id).expect("task ids are checked when the config is loaded");
+        match self.reward_clip {
+            None => Box::new(RecordEpisodeStatistics::new(env)),
+            Some((lo, hi)) => {
+                let env =
+                    ClipAction::new(RecordEpisodeStatistics::new(ClipReward::new(env, lo, hi)));
+                let norm = match norm {
+                    None => NormalizeObservation::new(env),
+                    Some((rms, update)) => {
+                        let mut n = NormalizeObservation::shared(env, rms.clone());
+                        n.set_update(update);
+                        n
+                    }
+                };
+                Box::new(ClipObservation::new(norm, -10.0, 10.0))
+            }
+        }
+    }
+}
+
+/// The teacher settings of a study's `[teacher]` table (B-Pref's parameters; the paper's
+/// teacher is [`TeacherSpec::paper`]). ε comes from the grid and the tie rule from quirk §6.1.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TeacherSpec {
+    /// Rationality β of a stochastic (Bradley–Terry) teacher; absent: deterministic.
+    pub beta: Option<f64>,
+    /// Myopic discount γ (1: not myopic).
+    pub gamma: f64,
+    /// Skip a query when both returns are below this.
+    pub skip_threshold: Option<f64>,
+    /// Label 0.5/0.5 when the returns differ by less than this.
+    pub equal_threshold: Option<f64>,
+}
+
+impl TeacherSpec {
+    /// The paper's teacher: deterministic, not myopic, never skips, no "equal" band.
+    pub fn paper() -> Self {
+        TeacherSpec {
+            beta: None,
+            gamma: 1.0,
+            skip_threshold: None,
+            equal_threshold: None,
+        }
+    }
+
+    /// The teacher of a cell with corruption `epsilon` and tie rule `ties`.
+    pub fn config(&self, epsilon: f64, ties: TieRule) -> TeacherConfig {
+        TeacherConfig {
+            beta: self.beta,
+            gamma: self.gamma,
+            skip_threshold: self.skip_threshold,
+            equal_threshold: self.equal_threshold,
+            flip_prob: epsilon,
+            ties,
+        }
+    }
+}
+
+impl Default for TeacherSpec {
+    fn default() -> Self {
+        Self::paper()
+    }
+}
+
+/// The SAC settings of one appendix-E cell.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SacCell {
+    pub config: SacConfig,
+    /// SAC steps per outer iteration (the authors' README: 15,000).
+    pub steps_per_outer: usize,
+    /// Agent steps between evaluations.
+    pub eval_every: usize,
+    /// Episodes per evaluation.
+    pub eval_episodes: usize,
+    /// Evaluate with `tanh(mean)` instead of the stochastic policy.
+    pub eval_deterministic: bool,
+    /// Steps of the task-reward baseline, one continuous run.
+    pub baseline_steps: usize,
+}
+
+impl SacCell {
+    /// docs/protocol.md §5: 15,000 steps per outer iteration (5,000 random), evaluation every 500
+    /// steps on 10 episodes, a 58,001-step baseline.
+    pub fn paper() -> Self {
+        SacCell {
+            config: SacConfig::paper(),
+            steps_per_outer: 15_000,
+            eval_every: 500,
+            eval_episodes: 10,
+            eval_deterministic: false,
+            baseline_steps: 58_001,
+        }
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        self.config.validate()?;
+        for (k, v) in [
+            ("steps_per_outer", self.steps_per_outer),
+            ("eval_every", self.eval_every),
+            ("eval_episodes", self.eval_episodes),
+            ("baseline_steps", self.baseline_steps),
+        ] {
+            anyhow::ensure!(v >= 1, "[sac] {k} = 0; it must be at least 1");
+        }
+        Ok(())
+    }
+}
