@@ -286,12 +286,9 @@ fn learn(t: &Task, seed: u64, device: &Device) -> (f64, usize, f64) {
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let value = |flag: &str| pbrl_nn::backend::bench_arg(&args, flag);
-    let only = value("--task");
-    let seeds: u64 = value("--seeds")
-        .map(|s| s.parse().expect("--seeds N"))
-        .unwrap_or(3);
+    let args = pbrl_nn::backend::BenchArgs::from_env();
+    let only = args.value("--task");
+    let seeds: u64 = args.parse_or("--seeds", 3);
     if let Some(id) = &only {
         assert!(
             TASKS.iter().any(|t| t.id == id),
@@ -299,10 +296,9 @@ fn main() {
             TASKS.iter().map(|t| t.id).collect::<Vec<_>>()
         );
     }
-    let backends = pbrl_nn::backend::bench_backends(&args).unwrap_or_else(|e| panic!("{e}"));
+    let backends = args.backends();
     // `--profile-step N`: only N gradient steps with pbrl's tanh, for a profiler.
-    if let Some(n) = value("--profile-step") {
-        let n: usize = n.parse().expect("--profile-step N");
+    if let Some(n) = args.parse::<usize>("--profile-step") {
         let (device, _) = pbrl_nn::select_device(Some(&backends[0])).expect("checked");
         let (us, _) = time_gradient_steps(&device, false, n);
         println!("{n} PPO gradient steps with pbrl's tanh: {us:.0} µs each");
@@ -311,8 +307,7 @@ fn main() {
         return;
     }
     // `--profile-host N`: only N gradient steps on host copies of the networks.
-    if let Some(n) = value("--profile-host") {
-        let n: usize = n.parse().expect("--profile-host N");
+    if let Some(n) = args.parse::<usize>("--profile-host") {
         let (device, _) = pbrl_nn::select_device(Some(&backends[0])).expect("checked");
         let (us, _) = time_host_steps(&device, n);
         println!("{n} PPO gradient steps on host copies of the networks: {us:.0} µs each");
@@ -328,7 +323,7 @@ fn main() {
         acting_split(&device);
         println!();
     }
-    if args.iter().any(|a| a == "--no-learning") {
+    if args.flag("--no-learning") {
         return;
     }
     let (device, info) = pbrl_nn::select_device(Some(&backends[0])).expect("checked");

@@ -168,31 +168,6 @@ pub fn read_key(dir: &Path) -> Result<CellKey> {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct PpoCsvRow {
-    pub agent: String,
-    pub outer: usize,
-    pub iteration: usize,
-    pub steps: usize,
-    pub eval_mean: f64,
-    pub eval_std: f64,
-    pub eval_min: f64,
-    pub eval_max: f64,
-    pub policy_loss: f64,
-    pub value_loss: f64,
-    pub entropy: f64,
-    pub old_approx_kl: f64,
-    pub approx_kl: f64,
-    pub clip_fraction: f64,
-    pub explained_variance: f64,
-    pub learning_rate: f64,
-    pub gradient_steps: usize,
-    /// Training episodes that ended in this iteration's rollout, and their mean true return
-    /// (NaN when none ended).
-    pub train_episodes: usize,
-    pub train_return_mean: f64,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct OuterCsvRow {
     pub outer: usize,
     /// Pairs collected; of them, `pairs` labelled by the teacher and `ties` with equal true
@@ -221,47 +196,14 @@ pub struct OuterCsvRow {
     pub spearman: f64,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SacCsvRow {
-    pub agent: String,
-    pub outer: usize,
-    pub steps: usize,
-    pub eval_mean: f64,
-    pub eval_std: f64,
-    pub eval_min: f64,
-    pub eval_max: f64,
-    pub qf1_loss: f64,
-    pub qf2_loss: f64,
-    pub qf1_value: f64,
-    pub qf2_value: f64,
-    pub actor_loss: f64,
-    pub alpha: f64,
-    pub alpha_loss: f64,
-    pub train_episodes: usize,
-    pub train_return_mean: f64,
-}
-
-/// One point of a learning curve, whatever the learner.
-#[derive(Debug, Clone, PartialEq)]
+/// One point of a learning curve, whatever the learner: the columns every learner's curves
+/// file (`ppo.csv`, `sac.csv`) begins with that the report reads (the rest are the
+/// learner's own statistics, which no report reads; serde skips them).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct EvalPoint {
     pub agent: String,
     pub steps: usize,
     pub eval_mean: f64,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TimingCsvRow {
-    pub agent: String,
-    pub iteration: usize,
-    pub sps: f64,
-    pub rollout_secs: f64,
-    pub rollout_env_secs: f64,
-    pub rollout_policy_secs: f64,
-    pub reward_secs: f64,
-    pub update_secs: f64,
-    pub eval_secs: f64,
-    /// Environment steps the evaluation simulated (its episodes' lengths).
-    pub eval_steps: usize,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -321,8 +263,6 @@ pub struct CellRecord {
     pub dir: PathBuf,
     /// The grid point of the cell, from its `config.toml`.
     pub spec: CellKey,
-    /// Empty for appendix-E (SAC) cells.
-    pub ppo: Vec<PpoCsvRow>,
     /// The learning curves of the cell's agents, from `ppo.csv` or `sac.csv`.
     pub evals: Vec<EvalPoint>,
     pub outer: Vec<OuterCsvRow>,
@@ -348,33 +288,15 @@ pub fn read_meta(dir: &Path) -> Result<Meta> {
 pub fn read_cell(dir: &Path) -> Result<CellRecord> {
     let meta = read_meta(dir)?;
     let spec = read_key(dir)?;
-    let (ppo, evals) = if spec.learner() == "SAC" {
-        let rows: Vec<SacCsvRow> = read_csv(&dir.join("sac.csv"))?;
-        let evals = rows
-            .into_iter()
-            .map(|r| EvalPoint {
-                agent: r.agent,
-                steps: r.steps,
-                eval_mean: r.eval_mean,
-            })
-            .collect();
-        (Vec::new(), evals)
+    let curves = if spec.learner() == "SAC" {
+        "sac.csv"
     } else {
-        let rows: Vec<PpoCsvRow> = read_csv(&dir.join("ppo.csv"))?;
-        let evals = rows
-            .iter()
-            .map(|r| EvalPoint {
-                agent: r.agent.clone(),
-                steps: r.steps,
-                eval_mean: r.eval_mean,
-            })
-            .collect();
-        (rows, evals)
+        "ppo.csv"
     };
+    let evals = read_csv(&dir.join(curves))?;
     Ok(CellRecord {
         dir: dir.to_path_buf(),
         spec,
-        ppo,
         evals,
         outer: read_csv(&dir.join("outer.csv"))?,
         meta,

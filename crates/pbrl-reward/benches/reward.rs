@@ -16,8 +16,7 @@ use std::time::Instant;
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let backends = pbrl_nn::backend::bench_backends(&args).unwrap_or_else(|e| panic!("{e}"));
+    let backends = pbrl_nn::backend::BenchArgs::from_env().backends();
     for backend in &backends {
         let (device, info) = pbrl_nn::select_device(Some(backend)).expect("checked");
         println!("## backend {} ({})", info.backend, info.device);

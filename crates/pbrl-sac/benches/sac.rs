@@ -89,11 +89,10 @@ fn learn(t: &Task, steps: usize, seed: u64, device: &burn::tensor::Device) -> (f
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let value = |flag: &str| pbrl_nn::backend::bench_arg(&args, flag);
-    let seeds: u64 = value("--seeds").map_or(3, |s| s.parse().expect("--seeds N"));
-    let task = value("--task");
-    let steps_override: Option<usize> = value("--steps").map(|s| s.parse().expect("--steps N"));
+    let args = pbrl_nn::backend::BenchArgs::from_env();
+    let seeds: u64 = args.parse_or("--seeds", 3);
+    let task = args.value("--task");
+    let steps_override: Option<usize> = args.parse("--steps");
     let tasks: Vec<&Task> = TASKS
         .iter()
         .filter(|t| task.as_deref().is_none_or(|id| id == t.id))
@@ -103,7 +102,7 @@ fn main() {
         "--task must be one of {:?}",
         TASKS.iter().map(|t| t.id).collect::<Vec<_>>()
     );
-    let (device, info) = pbrl_nn::backend::bench_device(&args).unwrap_or_else(|e| panic!("{e}"));
+    let (device, info) = args.device();
     println!(
         "SAC learning benchmark (CleanRL defaults, environment reward, {seeds} seeds, {} on {})",
         info.backend, info.device

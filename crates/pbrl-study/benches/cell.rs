@@ -13,16 +13,13 @@ use std::time::Instant;
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let value = |flag: &str| pbrl_nn::backend::bench_arg(&args, flag);
-    let id = value("--task").unwrap_or_else(|| "CartPole-v1".into());
-    let epsilon: f64 = value("--epsilon")
-        .map(|e| e.parse().expect("--epsilon E"))
-        .unwrap_or(0.0);
-    let baseline = !args.iter().any(|a| a == "--no-baseline");
+    let args = pbrl_nn::backend::BenchArgs::from_env();
+    let id = args.value("--task").unwrap_or_else(|| "CartPole-v1".into());
+    let epsilon: f64 = args.parse_or("--epsilon", 0.0);
+    let baseline = !args.flag("--no-baseline");
     let task =
         TaskConfig::paper(&id).unwrap_or_else(|| panic!("--task {id}: not a task of the paper"));
-    let (device, info) = pbrl_nn::backend::bench_device(&args).unwrap_or_else(|e| panic!("{e}"));
+    let (device, info) = args.device();
     let start = Instant::now();
     let mut last = String::new();
     let spec = CellSpec {

@@ -53,16 +53,14 @@ fn cell_dir(run: &Path, id: &str) -> PathBuf {
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let value = |flag: &str| pbrl_nn::backend::bench_arg(&args, flag);
-    let runs: usize = value("--runs").map_or(3, |v| v.parse().expect("--runs N"));
-    let jobs: usize = value("--jobs").map_or(2, |v| v.parse().expect("--jobs J"));
+    let args = pbrl_nn::backend::BenchArgs::from_env();
+    let runs: usize = args.parse_or("--runs", 3);
+    let jobs: usize = args.parse_or("--jobs", 2);
     assert!(runs >= 1 && jobs >= 1, "--runs and --jobs must be ≥ 1");
-    let rate_passes: usize =
-        value("--rate-passes").map_or(3, |v| v.parse().expect("--rate-passes N"));
+    let rate_passes: usize = args.parse_or("--rate-passes", 3);
     assert!(rate_passes >= 1, "--rate-passes must be ≥ 1");
-    let fresh = args.iter().any(|a| a == "--fresh");
-    let tasks: Vec<(&str, &str)> = match value("--tasks") {
+    let fresh = args.flag("--fresh");
+    let tasks: Vec<(&str, &str)> = match args.value("--tasks") {
         None => TASKS.to_vec(),
         Some(list) => list
             .split(',')

@@ -13,8 +13,8 @@
 
 use crate::task::TaskConfig;
 use anyhow::{Context, Result};
+use pbrl_results::Meta;
 use pbrl_results::PhaseTimes;
-use pbrl_results::{Meta, TimingCsvRow};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -152,6 +152,13 @@ pub struct Recorded {
 struct PpoCsvRow {
     agent: String,
     gradient_steps: usize,
+}
+
+#[derive(Deserialize)]
+struct TimingCsvRow {
+    agent: String,
+    /// Environment steps the evaluation simulated (its episodes' lengths).
+    eval_steps: usize,
 }
 
 #[derive(Deserialize)]

@@ -26,12 +26,9 @@ use std::time::Instant;
 /// One PPO iteration of one agent, with the evaluation that followed it.
 #[derive(Debug, Clone)]
 pub struct PpoRow {
-    /// `"pbrl"` or `"baseline"`.
-    pub agent: &'static str,
-    pub outer: usize,
+    pub point: Evaluation,
     /// Global PPO iteration, 1-based.
     pub iteration: usize,
-    pub eval: EvalStats,
     pub log: IterationLog,
     /// Wall time of the evaluation.
     pub eval_secs: f64,
@@ -88,21 +85,26 @@ struct EvalTime {
 fn tables(rows: &[PpoRow]) -> Result<(Table, Table)> {
     let curves = table(rows.iter().map(|r| {
         let key = RowKey {
-            agent: r.agent,
-            outer: r.outer,
+            agent: r.point.agent,
+            outer: r.point.outer,
             iteration: r.iteration,
-            steps: r.log.global_step,
+            steps: r.point.steps,
         };
-        (key, &r.eval, &r.log.stats, Episodes::of(&r.log.episodes))
+        (
+            key,
+            &r.point.eval,
+            &r.log.stats,
+            Episodes::of(&r.log.episodes),
+        )
     }))?;
     let timing = table(rows.iter().map(|r| {
         let key = TimingKey {
-            agent: r.agent,
+            agent: r.point.agent,
             iteration: r.iteration,
         };
         let eval = EvalTime {
             eval_secs: r.eval_secs,
-            eval_steps: r.eval.lengths.iter().sum(),
+            eval_steps: r.point.eval.lengths.iter().sum(),
         };
         (key, &r.log.times, eval)
     }))?;
@@ -270,10 +272,13 @@ impl Trainee {
                 let (eval, eval_secs) =
                     eval_agent(task, ppo, rms.as_ref(), spec.seed, &spec.quirks, eval_rng);
                 let row = PpoRow {
-                    agent: name,
-                    outer: d,
+                    point: Evaluation {
+                        agent: name,
+                        outer: d,
+                        steps: log.global_step,
+                        eval,
+                    },
                     iteration: k,
-                    eval,
                     log,
                     eval_secs,
                 };
@@ -406,16 +411,7 @@ impl CellLearner for PpoLearner<'_> {
     fn finish(self: Box<Self>, _progress: &mut dyn FnMut(&str)) -> Result<LearnerOutput> {
         let (curves, timing) = tables(&self.rows)?;
         Ok(LearnerOutput {
-            evals: self
-                .rows
-                .iter()
-                .map(|r| Evaluation {
-                    agent: r.agent,
-                    outer: r.outer,
-                    steps: r.log.global_step,
-                    eval: r.eval.clone(),
-                })
-                .collect(),
+            evals: self.rows.iter().map(|r| r.point.clone()).collect(),
             curves,
             timing,
             pbrl_times: self.pbrl.times,

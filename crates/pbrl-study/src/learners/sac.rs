@@ -16,7 +16,7 @@ use crate::streams::{Agent, CellStreams, Purpose};
 use crate::task::{SacCell, TaskConfig};
 use anyhow::Result;
 use pbrl_envs::{Action, Env, make};
-use pbrl_learner::{EvalStats, RewardSource};
+use pbrl_learner::RewardSource;
 use pbrl_results::PhaseTimes;
 use pbrl_results::csv::table;
 use pbrl_sac::{Losses, Sac};
@@ -28,10 +28,7 @@ use std::time::Instant;
 /// One evaluation of one SAC agent, with the training statistics of the step before it.
 #[derive(Debug, Clone)]
 pub struct SacRow {
-    pub agent: &'static str,
-    pub outer: usize,
-    pub steps: usize,
-    pub eval: EvalStats,
+    pub point: Evaluation,
     /// `None` before the first update.
     pub losses: Option<Losses>,
     /// Training episodes that ended since the previous row, and their mean true return.
@@ -67,16 +64,21 @@ fn tables(rows: &[SacRow]) -> Result<(Table, Table)> {
     let nan = Losses::nan();
     let curves = table(rows.iter().map(|r| {
         let key = RowKey {
-            agent: r.agent,
-            outer: r.outer,
-            steps: r.steps,
+            agent: r.point.agent,
+            outer: r.point.outer,
+            steps: r.point.steps,
         };
-        (key, &r.eval, r.losses.as_ref().unwrap_or(&nan), &r.episodes)
+        (
+            key,
+            &r.point.eval,
+            r.losses.as_ref().unwrap_or(&nan),
+            &r.episodes,
+        )
     }))?;
     let timing = table(rows.iter().map(|r| {
         (TimingRow {
-            agent: r.agent,
-            steps: r.steps,
+            agent: r.point.agent,
+            steps: r.point.steps,
             eval_secs: r.eval_secs,
         },)
     }))?;
@@ -145,10 +147,12 @@ impl Trainee {
                 self.times.evaluation += eval_secs;
                 let n = episodes.len();
                 rows.push(SacRow {
-                    agent: self.name,
-                    outer,
-                    steps: self.sac.global_step,
-                    eval,
+                    point: Evaluation {
+                        agent: self.name,
+                        outer,
+                        steps: self.sac.global_step,
+                        eval,
+                    },
                     losses: log.losses,
                     episodes: Episodes {
                         train_episodes: n,
@@ -285,16 +289,7 @@ impl CellLearner for SacLearner<'_> {
         };
         let (curves, timing) = tables(&self.rows)?;
         Ok(LearnerOutput {
-            evals: self
-                .rows
-                .iter()
-                .map(|r| Evaluation {
-                    agent: r.agent,
-                    outer: r.outer,
-                    steps: r.steps,
-                    eval: r.eval.clone(),
-                })
-                .collect(),
+            evals: self.rows.iter().map(|r| r.point.clone()).collect(),
             curves,
             timing,
             pbrl_times: self.pbrl.times,
