@@ -275,7 +275,7 @@ fn hand_loss(tr: &RewardTrainer, pairs: &[LabeledPair], mask: bool) -> f64 {
                     tr.encode_row(&[0.0, 0.0], Some(&Action::Discrete(0)), &mut rows);
                 }
             }
-            let r = tr.model.clone().predict(rows, tr.input_dim(), &device());
+            let r = tr.model().clone().predict(rows, tr.input_dim(), &device());
             let used = if mask { s.len() } else { 4 };
             sums[k] = r[..used].iter().map(|&x| f64::from(x)).sum();
         }
@@ -308,8 +308,8 @@ fn bradley_terry_loss_and_padding_match_a_hand_computation() {
         "needs padded segments"
     );
     let (unmasked, masked) = (tiny_trainer(false, 5), tiny_trainer(true, 5));
-    let lu = unmasked.loss_of(&unmasked.model, &pairs).unwrap();
-    let lm = masked.loss_of(&masked.model, &pairs).unwrap();
+    let lu = unmasked.loss_of(unmasked.model(), &pairs).unwrap();
+    let lm = masked.loss_of(masked.model(), &pairs).unwrap();
     assert!(
         (lu - hand_loss(&unmasked, &pairs, false)).abs() < 1e-5,
         "unmasked {lu}"
@@ -329,7 +329,7 @@ fn reward_model_gradients_match_finite_differences() {
     let tr = tiny_trainer(false, 6);
     let ad = device().autodiff();
     // The autodiff gradient of the loss w.r.t. the first layer's weight.
-    let w = tr.model.net.layers[0].weight.val();
+    let w = tr.model().net.layers[0].weight.val();
     let shape = w.dims();
     let base: Vec<f32> = w
         .clone()
@@ -338,7 +338,7 @@ fn reward_model_gradients_match_finite_differences() {
         .try_into_vec::<f32>()
         .unwrap();
     let with_w = |v: Vec<f32>| {
-        let mut m = tr.model.clone();
+        let mut m = tr.model().clone();
         m.net.layers[0].weight = Param::from_tensor(
             Tensor::<2>::from_data(TensorData::new(v, shape), &ad).require_grad(),
         );
@@ -494,7 +494,7 @@ fn the_host_pass_trains_the_same_bits_as_burns_graph() {
         let mut rng = StdRng::seed_from_u64(4);
         let (first, second) = (pairs_of(&mut rng, 40), pairs_of(&mut rng, 30));
         let weights = |tr: &RewardTrainer| -> Vec<Vec<f32>> {
-            tr.model
+            tr.model()
                 .net
                 .layers
                 .iter()
