@@ -429,7 +429,73 @@ pub fn plot_all(root: &Path) -> Result<Vec<PathBuf>> {
         out.extend(plot_records(&dir, &crate::report::of_method(&records, m))?);
     }
     out.extend(plot_methods(&root.join("figures"), &records, &methods)?);
+    out.extend(plot_methods_accuracy(
+        &root.join("figures"),
+        &records,
+        &methods,
+    )?);
     Ok(out)
+}
+
+/// Per task, the reward model's validation accuracy against the true labels at the last outer
+/// iteration against ε, a line per method (mean over seeds, ± one std as a band).
+fn plot_methods_accuracy(
+    dir: &Path,
+    records: &[pbrl_results::CellRecord],
+    methods: &[String],
+) -> Result<Vec<PathBuf>> {
+    let tasks = tasks(records);
+    let panels = tasks
+        .iter()
+        .map(|task| CurvePanel {
+            title: short(task),
+            x_desc: "ε (label flip rate)",
+            y_desc: "accuracy vs true labels (last outer)".into(),
+            lines: methods
+                .iter()
+                .enumerate()
+                .map(|(j, m)| {
+                    let cells: Vec<&pbrl_results::CellRecord> = records
+                        .iter()
+                        .filter(|r| {
+                            r.spec.method.as_deref() == Some(m.as_str())
+                                && r.spec.task.env_id == *task
+                                && r.spec.reward.is_learned()
+                        })
+                        .collect();
+                    let mut eps: Vec<f64> = cells.iter().map(|r| r.spec.epsilon).collect();
+                    eps.sort_by(f64::total_cmp);
+                    eps.dedup();
+                    let pts: Vec<(f64, (f64, f64))> = eps
+                        .iter()
+                        .map(|&e| {
+                            let v = cells
+                                .iter()
+                                .filter(|r| r.spec.epsilon == e)
+                                .filter_map(|r| r.outer.last().map(|o| o.val_accuracy_true))
+                                .filter(|x| x.is_finite());
+                            (e, crate::report::mean_std(v))
+                        })
+                        .filter(|(_, (m, _))| m.is_finite())
+                        .collect();
+                    Line {
+                        label: m.clone(),
+                        colour: SEED_COLOURS[j % SEED_COLOURS.len()],
+                        x: pts.iter().map(|p| p.0).collect(),
+                        y: pts.iter().map(|p| (p.1.0, 0.0)).collect(),
+                        band: Some(pts.iter().map(|p| (p.1.0 - p.1.1, p.1.0 + p.1.1)).collect()),
+                    }
+                })
+                .collect(),
+        })
+        .collect();
+    let fig = Figure::Curves {
+        title: Some("Reward-model accuracy against the true labels, per method".into()),
+        cols: tasks.len().clamp(1, 2),
+        panels,
+    };
+    let rows = tasks.len().div_ceil(2).max(1) as u32;
+    render(dir, "methods-accuracy", (1600, 600 * rows), &fig)
 }
 
 /// Per task, the interquartile mean of the final returns against ε, a line per method with its

@@ -499,6 +499,47 @@ fn write_methods(md: &mut String, records: &[CellRecord], methods: &[String]) ->
             writeln!(md, "{line}")?;
         }
         writeln!(md)?;
+        // The reward model itself: its accuracy against the true labels, and what a label
+        // filter flagged, at the last outer iteration (mean over seeds).
+        writeln!(
+            md,
+            "Reward model at the last outer iteration (mean over seeds): validation accuracy \
+             against the true labels; for a label filter, the precision / recall of the \
+             training pairs it flipped or left out against the pairs the teacher flipped.\n"
+        )?;
+        writeln!(md, "{header}\n{rule}")?;
+        for m in methods {
+            let mut line = format!("| {m} |");
+            for e in &epsilons {
+                let last: Vec<pbrl_results::OuterCsvRow> = records
+                    .iter()
+                    .filter(|r| {
+                        r.spec.method.as_deref() == Some(m.as_str())
+                            && r.spec.task.env_id == task
+                            && r.spec.reward.is_learned()
+                            && r.spec.epsilon == *e
+                    })
+                    .filter_map(|r| r.outer.last().cloned())
+                    .collect();
+                let mean = |f: &dyn Fn(&pbrl_results::OuterCsvRow) -> Option<f64>| {
+                    let v: Vec<f64> = last
+                        .iter()
+                        .filter_map(f)
+                        .filter(|x| x.is_finite())
+                        .collect();
+                    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+                };
+                let acc = mean(&|o| Some(o.val_accuracy_true));
+                let flags = mean(&|o| o.flag_precision).zip(mean(&|o| o.flag_recall));
+                let acc = acc.map_or("–".to_string(), |a| format!("{a:.3}"));
+                match flags {
+                    Some((p, r)) => write!(line, " {acc} ({p:.2} / {r:.2}) |")?,
+                    None => write!(line, " {acc} |")?,
+                }
+            }
+            writeln!(md, "{line}")?;
+        }
+        writeln!(md)?;
     }
     Ok(())
 }

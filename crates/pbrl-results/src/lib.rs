@@ -194,6 +194,15 @@ pub struct OuterCsvRow {
     pub effective_flip_rate: f64,
     pub pearson: f64,
     pub spearman: f64,
+    /// Under a label filter (RIME, co-teaching): the training pairs it flipped or left out in
+    /// the last epoch, and their precision and recall against the pairs the teacher really
+    /// flipped. Absent (no column) without a filter.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flagged: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flag_precision: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flag_recall: Option<f64>,
 }
 
 /// One point of a learning curve, whatever the learner: the columns every learner's curves

@@ -127,6 +127,8 @@ fn teacher_and_training(spec: &CellSpec) -> Result<(TeacherConfig, TrainConfig)>
         mask_padding: spec.quirks.mask_padding,
         segment_len: spec.task.segment_len,
         loss: spec.loss,
+        ensemble: spec.ensemble,
+        filter: spec.filter,
         ..spec.task.reward_train.clone()
     };
     Ok((teacher, train))
@@ -152,7 +154,9 @@ impl PairRngs {
 /// Steps 1–4 of Algorithm 1 for outer iteration `d`: `task.pairs` pairs from fresh
 /// environments and random reset seeds, acted at random in the first outer iteration and by
 /// the learner's agent afterwards, labelled and corrupted by `teacher`, then one reward-model
-/// training call. Records the phases' wall time.
+/// training call. Records the phases' wall time. With informative queries
+/// ([`CellSpec::queries`]) `pool` × the pairs are collected and the reward model's ensemble
+/// picks the `task.pairs` the teacher labels.
 #[allow(clippy::too_many_arguments)]
 fn preference_round(
     spec: &CellSpec,
@@ -176,7 +180,8 @@ fn preference_round(
     let mut pairs = Vec::with_capacity(task.pairs);
     let mut ties = 0;
     let mut collect_steps = 0;
-    for _ in 0..task.pairs {
+    let mut candidates = Vec::new();
+    for _ in 0..task.pairs * spec.queries.pool() {
         let reset_seed = rngs.pairs.random_range(0..=65534u64);
         let mut env = learner.pair_env();
         let actions = &mut rngs.actions;
@@ -189,7 +194,20 @@ fn preference_round(
         };
         let (a, b) = collect_pair(&mut *env, reset_seed, task.segment_len, &mut policy);
         collect_steps += a.len() + b.len();
-        // Counted among the collected pairs, so that ties a teacher drops are counted too.
+        candidates.push((a, b));
+    }
+    if !spec.queries.is_uniform() {
+        let probs = trainer.preferences(&candidates)?;
+        let chosen = spec.queries.select(&probs, task.pairs);
+        let mut keep = chosen.into_iter().peekable();
+        candidates = candidates
+            .into_iter()
+            .enumerate()
+            .filter_map(|(j, c)| keep.next_if_eq(&j).map(|_| c))
+            .collect();
+    }
+    for (a, b) in candidates {
+        // Counted among the queried pairs, so that ties a teacher drops are counted too.
         ties += usize::from(teacher.teacher_return(&a) == teacher.teacher_return(&b));
         if let Some(p) = teacher.label(a, b, &mut rngs.teacher) {
             pairs.push(p);

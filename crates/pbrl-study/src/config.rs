@@ -10,7 +10,7 @@ use crate::streams::{CellStreams, Draws};
 pub use crate::task::{Quirks, SacCell, TaskConfig, TeacherSpec};
 use anyhow::{Context, Result, bail};
 pub use pbrl_results::{RewardSource, cell_rel_dir};
-use pbrl_reward::{OutputScale, PreferenceLoss, TieRule};
+use pbrl_reward::{LabelFilter, OutputScale, PreferenceLoss, QuerySelection, RimeConfig, TieRule};
 use pbrl_sac::SacConfig;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -64,7 +64,8 @@ fn one() -> f64 {
     1.0
 }
 
-/// The losses a `[reward_loss]` table can name (`pbrl_reward::loss`).
+/// The methods a `[reward_loss]` table can name: the losses of `pbrl_reward::loss`, and the
+/// label filters of `pbrl_reward::robust` (`rime`, `coteaching`, each with the paper's loss).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum LossKind {
@@ -75,6 +76,39 @@ pub enum LossKind {
     FlipAware,
     RandomResponse,
     Gce,
+    Rime,
+    Coteaching,
+}
+
+/// `queries = "…"`: which candidate pairs go to the teacher.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum QueryKind {
+    #[default]
+    Uniform,
+    Disagreement,
+    Entropy,
+}
+
+/// What a `[reward_loss]` table resolves to for one cell.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Method {
+    pub loss: PreferenceLoss,
+    pub filter: LabelFilter,
+    pub ensemble: usize,
+    pub queries: QuerySelection,
+}
+
+impl Method {
+    /// The paper's: one model, the Bradley–Terry loss, every pair, uniform queries.
+    pub fn paper() -> Self {
+        Method {
+            loss: PreferenceLoss::Bt,
+            filter: LabelFilter::None,
+            ensemble: 1,
+            queries: QuerySelection::Uniform,
+        }
+    }
 }
 
 /// A study's `[reward_loss]` table: the loss reward training minimises in every cell
@@ -90,6 +124,23 @@ pub struct LossTable {
     pub margin: Option<f64>,
     pub epsilon_hat: Option<f64>,
     pub q: Option<f64>,
+    /// `coteaching`: the share of pairs forgotten at the end of the warm-up (default: the
+    /// cell's ε), and the epochs (over the cell) it takes to get there (default 10).
+    pub forget_rate: Option<f64>,
+    pub warmup: Option<usize>,
+    /// `rime`: its threshold's settings (defaults: its scripts').
+    pub alpha: Option<f64>,
+    pub beta_init: Option<f64>,
+    pub beta_min: Option<f64>,
+    pub decay_epochs: Option<usize>,
+    pub tau: Option<f64>,
+    /// Members of the reward model's ensemble (default 1; `rime` 3, as its scripts;
+    /// `coteaching` is two models and takes no `ensemble`).
+    pub ensemble: Option<usize>,
+    /// Query selection (default `uniform`); `disagreement` and `entropy` rank `pool` × the
+    /// task's pairs (default pool 10) by the ensemble's predictions.
+    pub queries: Option<QueryKind>,
+    pub pool: Option<usize>,
 }
 
 impl LossTable {
@@ -103,19 +154,36 @@ impl LossTable {
         })
     }
 
-    /// The loss of a cell with corruption `epsilon`; errors name the table's key.
-    pub fn resolve(&self, epsilon: f64) -> Result<PreferenceLoss> {
+    /// The method of a cell with corruption `epsilon`; errors name the table's key.
+    pub fn resolve(&self, epsilon: f64) -> Result<Method> {
         let name = serde_json::to_string(&self.kind).unwrap_or_default();
         let given = [
             ("margin", self.margin.is_some()),
             ("epsilon_hat", self.epsilon_hat.is_some()),
             ("q", self.q.is_some()),
+            ("forget_rate", self.forget_rate.is_some()),
+            ("warmup", self.warmup.is_some()),
+            ("alpha", self.alpha.is_some()),
+            ("beta_init", self.beta_init.is_some()),
+            ("beta_min", self.beta_min.is_some()),
+            ("decay_epochs", self.decay_epochs.is_some()),
+            ("tau", self.tau.is_some()),
+            ("ensemble", self.ensemble.is_some()),
         ];
         let takes: &[&str] = match self.kind {
-            LossKind::Bt => &[],
-            LossKind::LabelSmoothing => &["margin"],
-            LossKind::Gce => &["q"],
-            _ => &["epsilon_hat"],
+            LossKind::Bt => &["ensemble"],
+            LossKind::LabelSmoothing => &["margin", "ensemble"],
+            LossKind::Gce => &["q", "ensemble"],
+            LossKind::Rime => &[
+                "alpha",
+                "beta_init",
+                "beta_min",
+                "decay_epochs",
+                "tau",
+                "ensemble",
+            ],
+            LossKind::Coteaching => &["forget_rate", "warmup"],
+            _ => &["epsilon_hat", "ensemble"],
         };
         for (key, present) in given {
             if present && !takes.contains(&key) {
@@ -127,7 +195,7 @@ impl LossTable {
         };
         let e = self.epsilon_hat.unwrap_or(epsilon);
         let loss = match self.kind {
-            LossKind::Bt => PreferenceLoss::Bt,
+            LossKind::Bt | LossKind::Rime | LossKind::Coteaching => PreferenceLoss::Bt,
             LossKind::LabelSmoothing => PreferenceLoss::LabelSmoothing {
                 margin: need(self.margin, "margin")?,
             },
@@ -147,7 +215,63 @@ impl LossTable {
             };
             anyhow::anyhow!("reward_{err}{origin}")
         })?;
-        Ok(loss)
+        let filter = match self.kind {
+            LossKind::Rime => {
+                let d = RimeConfig::default();
+                LabelFilter::Rime(RimeConfig {
+                    alpha: self.alpha.unwrap_or(d.alpha),
+                    beta_init: self.beta_init.unwrap_or(d.beta_init),
+                    beta_min: self.beta_min.unwrap_or(d.beta_min),
+                    decay_epochs: self.decay_epochs.unwrap_or(d.decay_epochs),
+                    tau: self.tau.unwrap_or(d.tau),
+                })
+            }
+            // Han et al. forget the noise rate's share after T_k = 10 epochs: by default the
+            // cell's ε (the method is told the truth, as epsilon_hat), over 10 epochs.
+            LossKind::Coteaching => LabelFilter::CoTeaching {
+                forget_rate: self.forget_rate.unwrap_or(epsilon),
+                warmup: self.warmup.unwrap_or(10),
+            },
+            _ => LabelFilter::None,
+        };
+        filter
+            .validate()
+            .map_err(|err| anyhow::anyhow!("reward_loss.{err}"))?;
+        let default_ensemble = if self.kind == LossKind::Rime { 3 } else { 1 };
+        let ensemble = filter
+            .members()
+            .unwrap_or(self.ensemble.unwrap_or(default_ensemble));
+        anyhow::ensure!(
+            ensemble >= 1,
+            "reward_loss.ensemble = 0: an ensemble needs at least 1 member"
+        );
+        let pool = self.pool.unwrap_or(10);
+        let queries = match self.queries.unwrap_or_default() {
+            QueryKind::Uniform => {
+                anyhow::ensure!(
+                    self.pool.is_none(),
+                    "reward_loss.pool applies to queries = \"disagreement\" or \"entropy\" only"
+                );
+                QuerySelection::Uniform
+            }
+            QueryKind::Disagreement => QuerySelection::Disagreement { pool },
+            QueryKind::Entropy => QuerySelection::Entropy { pool },
+        };
+        queries
+            .validate()
+            .map_err(|err| anyhow::anyhow!("reward_loss.{err}"))?;
+        anyhow::ensure!(
+            queries.is_uniform() || ensemble >= 2,
+            "reward_loss.queries = {:?} ranks pairs by the ensemble's disagreement; it needs \
+             reward_loss.ensemble ≥ 2 (it is {ensemble})",
+            self.queries.unwrap_or_default()
+        );
+        Ok(Method {
+            loss,
+            filter,
+            ensemble,
+            queries,
+        })
     }
 }
 
@@ -207,6 +331,14 @@ pub struct StudyFile {
 
 fn yes() -> bool {
     true
+}
+
+fn one_member() -> usize {
+    1
+}
+
+fn is_one(n: &usize) -> bool {
+    *n == 1
 }
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -276,6 +408,15 @@ pub struct CellSpec {
     /// The reward-training loss; absent (and not written) for the paper's `bt`.
     #[serde(default, skip_serializing_if = "PreferenceLoss::is_bt")]
     pub loss: PreferenceLoss,
+    /// The label filter of reward training; absent (and not written) for none.
+    #[serde(default, skip_serializing_if = "LabelFilter::is_none")]
+    pub filter: LabelFilter,
+    /// Members of the reward model's ensemble; absent (and not written) for the paper's 1.
+    #[serde(default = "one_member", skip_serializing_if = "is_one")]
+    pub ensemble: usize,
+    /// Query selection; absent (and not written) for the paper's uniform pairs.
+    #[serde(default, skip_serializing_if = "QuerySelection::is_uniform")]
+    pub queries: QuerySelection,
     /// The method's name in a study with a methods axis; absent (and not written) otherwise.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub method: Option<String>,
@@ -321,6 +462,9 @@ impl CellSpec {
             quirks: protocol.quirks(),
             teacher: TeacherSpec::paper(),
             loss: PreferenceLoss::Bt,
+            filter: LabelFilter::None,
+            ensemble: 1,
+            queries: QuerySelection::Uniform,
             method: None,
             reward: RewardSource::Learned,
             draws: Draws::Independent,
@@ -667,6 +811,12 @@ pub fn load_study(path: &Path) -> Result<Study> {
             } else {
                 "reward_loss"
             };
+            let method_of = |epsilon: f64| -> Result<Method> {
+                match loss_table {
+                    None => Ok(Method::paper()),
+                    Some(t) => t.resolve(epsilon).with_context(|| at(key)),
+                }
+            };
             for (j, &epsilon) in file.epsilons.iter().enumerate() {
                 for &seed in &file.seeds {
                     cells.push(CellSpec {
@@ -677,10 +827,10 @@ pub fn load_study(path: &Path) -> Result<Study> {
                         baseline: file.baseline && epsilon == 0.0,
                         quirks: quirks.clone(),
                         teacher: teacher.clone(),
-                        loss: match loss_table {
-                            None => PreferenceLoss::Bt,
-                            Some(t) => t.resolve(epsilon).with_context(|| at(key))?,
-                        },
+                        loss: method_of(epsilon)?.loss,
+                        filter: method_of(epsilon)?.filter,
+                        ensemble: method_of(epsilon)?.ensemble,
+                        queries: method_of(epsilon)?.queries,
                         method: method.clone(),
                         reward: RewardSource::Learned,
                         draws,
@@ -711,6 +861,9 @@ pub fn load_study(path: &Path) -> Result<Study> {
                     },
                     teacher: teacher.clone(),
                     loss: PreferenceLoss::Bt,
+                    filter: LabelFilter::None,
+                    ensemble: 1,
+                    queries: QuerySelection::Uniform,
                     method: None,
                     reward: control,
                     draws,

@@ -71,6 +71,9 @@ pub fn outer_rows(outer: &[OuterRow]) -> Vec<OuterCsvRow> {
                 effective_flip_rate: o.report.effective_flip_rate,
                 pearson: o.report.pearson,
                 spearman: o.report.spearman,
+                flagged: o.report.flagged,
+                flag_precision: o.report.flag_precision,
+                flag_recall: o.report.flag_recall,
             }
         })
         .collect()

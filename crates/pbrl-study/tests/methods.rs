@@ -129,3 +129,85 @@ fn bad_method_lists_are_errors_naming_why() {
         error(&param)
     );
 }
+
+const ROBUST: &str = "[[methods]]\nkind = \"bt\"\n\n\
+    [[methods]]\nkind = \"rime\"\n\n\
+    [[methods]]\nkind = \"coteaching\"\nwarmup = 4\n\n\
+    [[methods]]\nname = \"disagree\"\nkind = \"bt\"\nensemble = 3\nqueries = \"disagreement\"\npool = 3\n";
+
+#[test]
+fn ensembles_filters_and_informative_queries_run_as_methods() {
+    let d = setup("robust", "clean", ROBUST);
+    let study = load_study(&d.join("study.toml")).unwrap();
+    let rime = &study.cells[2];
+    assert_eq!(rime.method.as_deref(), Some("rime"));
+    assert_eq!(rime.ensemble, 3, "RIME's default ensemble, as its scripts'");
+    assert!(matches!(rime.filter, pbrl_reward::LabelFilter::Rime(_)));
+    let text = to_toml(rime).unwrap();
+    assert!(
+        text.contains("[filter]") && text.contains("kind = \"rime\""),
+        "{text}"
+    );
+    // A cell round-trips through its config.toml.
+    let back: pbrl_study::config::CellSpec = toml::from_str(&text).unwrap();
+    assert_eq!(&back, rime);
+    // The paper's cells say nothing of ensembles, filters or queries.
+    let bt = to_toml(&study.cells[0]).unwrap();
+    assert!(!bt.contains("filter") && !bt.contains("ensemble") && !bt.contains("queries"));
+    let out = d.join("out");
+    sweep_ok(&d, &out, &["--jobs", "2"]);
+    let outer = |c: &str| {
+        std::fs::read_to_string(out.join("cells/CartPole-v1").join(c).join("outer.csv")).unwrap()
+    };
+    // The filters record what they flagged; the paper's columns stay as they were.
+    for c in ["rime/eps-0.2/seed-0", "coteaching/eps-0.2/seed-0"] {
+        let header = outer(c).lines().next().unwrap().to_string();
+        assert!(
+            header.ends_with(",flagged,flag_precision,flag_recall"),
+            "{c}: {header}"
+        );
+    }
+    assert!(
+        outer("bt/eps-0.2/seed-0")
+            .lines()
+            .next()
+            .unwrap()
+            .ends_with(",spearman")
+    );
+    // Informative queries label as many pairs as uniform ones, chosen from 3× as many.
+    let rows = outer("disagree/eps-0.2/seed-0");
+    let bt_rows = outer("bt/eps-0.2/seed-0");
+    let col = |t: &str, k: usize| -> Vec<String> {
+        t.lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(k).unwrap().to_string())
+            .collect()
+    };
+    assert_eq!(col(&rows, 1), col(&bt_rows, 1), "pairs queried");
+    assert_ne!(rows, bt_rows);
+}
+
+#[test]
+fn bad_robust_parameters_are_errors_naming_the_key() {
+    for (name, table, key) in [
+        ("ens0", "kind = \"bt\"\nensemble = 0", "ensemble"),
+        ("cot", "kind = \"coteaching\"\nwarmup = 0", "warmup"),
+        (
+            "cotr",
+            "kind = \"coteaching\"\nforget_rate = 1.2\nwarmup = 2",
+            "forget_rate",
+        ),
+        ("tau", "kind = \"rime\"\ntau = 2.0", "tau"),
+        ("q1", "kind = \"bt\"\nqueries = \"entropy\"", "ensemble ≥ 2"),
+        ("pool", "kind = \"bt\"\npool = 4", "pool"),
+        (
+            "cotens",
+            "kind = \"coteaching\"\nforget_rate = 0.3\nwarmup = 2\nensemble = 3",
+            "ensemble",
+        ),
+    ] {
+        let d = setup(name, "clean", &format!("[[methods]]\n{table}\n"));
+        let e = error(&d);
+        assert!(e.contains(key), "{name}: {e}");
+    }
+}
