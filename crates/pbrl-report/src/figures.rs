@@ -437,12 +437,19 @@ pub fn plot_all(root: &Path) -> Result<Vec<PathBuf>> {
     Ok(out)
 }
 
-/// Per task, the reward model's validation accuracy against the true labels at the last outer
-/// iteration against ε, a line per method (mean over seeds, ± one std as a band).
-fn plot_methods_accuracy(
+/// A point of a per-method line against ε: (ε, estimate, band low, band high).
+type MethodPoint = (f64, f64, f64, f64);
+
+/// A figure of panels per task, a line per method against ε with a band: `points` gives a
+/// method's points from its cells of a task.
+fn plot_per_method(
     dir: &Path,
+    name: &str,
+    title: &str,
+    y_desc: &str,
     records: &[pbrl_results::CellRecord],
     methods: &[String],
+    points: &dyn Fn(&[pbrl_results::CellRecord], &str) -> Vec<MethodPoint>,
 ) -> Result<Vec<PathBuf>> {
     let tasks = tasks(records);
     let panels = tasks
@@ -450,52 +457,32 @@ fn plot_methods_accuracy(
         .map(|task| CurvePanel {
             title: short(task),
             x_desc: "ε (label flip rate)",
-            y_desc: "accuracy vs true labels (last outer)".into(),
+            y_desc: y_desc.into(),
             lines: methods
                 .iter()
                 .enumerate()
                 .map(|(j, m)| {
-                    let cells: Vec<&pbrl_results::CellRecord> = records
-                        .iter()
-                        .filter(|r| {
-                            r.spec.method.as_deref() == Some(m.as_str())
-                                && r.spec.task.env_id == *task
-                                && r.spec.reward.is_learned()
-                        })
-                        .collect();
-                    let mut eps: Vec<f64> = cells.iter().map(|r| r.spec.epsilon).collect();
-                    eps.sort_by(f64::total_cmp);
-                    eps.dedup();
-                    let pts: Vec<(f64, (f64, f64))> = eps
-                        .iter()
-                        .map(|&e| {
-                            let v = cells
-                                .iter()
-                                .filter(|r| r.spec.epsilon == e)
-                                .filter_map(|r| r.outer.last().map(|o| o.val_accuracy_true))
-                                .filter(|x| x.is_finite());
-                            (e, crate::report::mean_std(v))
-                        })
-                        .filter(|(_, (m, _))| m.is_finite())
-                        .collect();
+                    let mut pts = points(&crate::report::of_method(records, m), task);
+                    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
                     Line {
                         label: m.clone(),
                         colour: SEED_COLOURS[j % SEED_COLOURS.len()],
                         x: pts.iter().map(|p| p.0).collect(),
-                        y: pts.iter().map(|p| (p.1.0, 0.0)).collect(),
-                        band: Some(pts.iter().map(|p| (p.1.0 - p.1.1, p.1.0 + p.1.1)).collect()),
+                        y: pts.iter().map(|p| (p.1, 0.0)).collect(),
+                        band: Some(pts.iter().map(|p| (p.2, p.3)).collect()),
                     }
                 })
                 .collect(),
         })
         .collect();
     let fig = Figure::Curves {
-        title: Some("Reward-model accuracy against the true labels, per method".into()),
+        title: Some(title.into()),
         cols: tasks.len().clamp(1, 2),
         panels,
     };
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let rows = tasks.len().div_ceil(2).max(1) as u32;
-    render(dir, "methods-accuracy", (1600, 600 * rows), &fig)
+    render(dir, name, (1600, 600 * rows), &fig)
 }
 
 /// Per task, the interquartile mean of the final returns against ε, a line per method with its
@@ -505,47 +492,62 @@ fn plot_methods(
     records: &[pbrl_results::CellRecord],
     methods: &[String],
 ) -> Result<Vec<PathBuf>> {
-    let tasks = tasks(records);
-    let panels = tasks
-        .iter()
-        .map(|task| CurvePanel {
-            title: short(task),
-            x_desc: "ε (label flip rate)",
-            y_desc: "final return (IQM, 95 % CI)".into(),
-            lines: methods
-                .iter()
-                .enumerate()
-                .map(|(j, m)| {
-                    let mut pts: Vec<(f64, crate::stats::Interval)> =
-                        crate::report::final_returns(&crate::report::of_method(records, m), task)
-                            .into_iter()
-                            .filter_map(|(s, v)| match s {
-                                Series::Pbrl { epsilon } => {
-                                    crate::stats::iqm_interval(&v).map(|i| (epsilon, i))
-                                }
-                                _ => None,
-                            })
-                            .collect();
-                    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-                    Line {
-                        label: m.clone(),
-                        colour: SEED_COLOURS[j % SEED_COLOURS.len()],
-                        x: pts.iter().map(|p| p.0).collect(),
-                        y: pts.iter().map(|p| (p.1.estimate, 0.0)).collect(),
-                        band: Some(pts.iter().map(|p| (p.1.low, p.1.high)).collect()),
-                    }
+    plot_per_method(
+        dir,
+        "methods",
+        "Final return against the label flip rate, per method",
+        "final return (IQM, 95 % CI)",
+        records,
+        methods,
+        &|cells, task| {
+            crate::report::final_returns(cells, task)
+                .into_iter()
+                .filter_map(|(s, v)| match s {
+                    Series::Pbrl { epsilon } => crate::stats::iqm_interval(&v)
+                        .map(|i| (epsilon, i.estimate, i.low, i.high)),
+                    _ => None,
                 })
-                .collect(),
-        })
-        .collect();
-    let fig = Figure::Curves {
-        title: Some("Final return against the label flip rate, per method".into()),
-        cols: tasks.len().clamp(1, 2),
-        panels,
-    };
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let rows = tasks.len().div_ceil(2).max(1) as u32;
-    render(dir, "methods", (1600, 600 * rows), &fig)
+                .collect()
+        },
+    )
+}
+
+/// Per task, the reward model's validation accuracy against the true labels at the last outer
+/// iteration against ε, a line per method (mean over seeds, ± one std as a band).
+fn plot_methods_accuracy(
+    dir: &Path,
+    records: &[pbrl_results::CellRecord],
+    methods: &[String],
+) -> Result<Vec<PathBuf>> {
+    plot_per_method(
+        dir,
+        "methods-accuracy",
+        "Reward-model accuracy against the true labels, per method",
+        "accuracy vs true labels (last outer)",
+        records,
+        methods,
+        &|cells, task| {
+            let cells: Vec<&pbrl_results::CellRecord> = cells
+                .iter()
+                .filter(|r| r.spec.task.env_id == task && r.spec.reward.is_learned())
+                .collect();
+            let mut eps: Vec<f64> = cells.iter().map(|r| r.spec.epsilon).collect();
+            eps.sort_by(f64::total_cmp);
+            eps.dedup();
+            eps.iter()
+                .map(|&e| {
+                    let v = cells
+                        .iter()
+                        .filter(|r| r.spec.epsilon == e)
+                        .filter_map(|r| r.outer.last().map(|o| o.val_accuracy_true))
+                        .filter(|x| x.is_finite());
+                    let (m, sd) = crate::report::mean_std(v);
+                    (e, m, m - sd, m + sd)
+                })
+                .filter(|p| p.1.is_finite())
+                .collect()
+        },
+    )
 }
 
 /// The figures of one set of cells (a study, or one method of it) into `dir`.
