@@ -503,8 +503,9 @@ fn plot_methods(
             crate::report::final_returns(cells, task)
                 .into_iter()
                 .filter_map(|(s, v)| match s {
-                    Series::Pbrl { epsilon } => crate::stats::iqm_interval(&v)
-                        .map(|i| (epsilon, i.estimate, i.low, i.high)),
+                    Series::Pbrl { epsilon } => {
+                        crate::stats::iqm_interval(&v).map(|i| (epsilon, i.estimate, i.low, i.high))
+                    }
                     _ => None,
                 })
                 .collect()

@@ -324,6 +324,79 @@ fn write_start_vs_final(md: &mut String, records: &[CellRecord], tasks: &[String
     Ok(())
 }
 
+/// "above" / "below" where an interval excludes 0, else `none`.
+fn sign_verdict(i: Option<Interval>, above: &str, below: &str, none: &str) -> String {
+    match i {
+        Some(i) if i.low > 0.0 => format!("{} {above}", fmt_interval(Some(i))),
+        Some(i) if i.high < 0.0 => format!("{} {below}", fmt_interval(Some(i))),
+        Some(i) if !i.estimate.is_nan() => format!("{} {none}", fmt_interval(Some(i))),
+        _ => "—".into(),
+    }
+}
+
+/// Per task, the questions the study's claims rest on, each a number with its 95 % bootstrap
+/// interval and what it shows: whether the PbRL agent at ε = 0 ends better than it started
+/// (the mean over seeds of last − first evaluation), and how its final returns compare with
+/// the task-reward baseline's and each control's (the difference of interquartile means). A
+/// PbRL agent no better than a control learnt nothing from the preferences that the control
+/// does not get without them.
+fn write_findings(md: &mut String, records: &[CellRecord], tasks: &[String]) -> Result<()> {
+    let controls = controls(records);
+    let learner = learner(records);
+    let mut header = "| task | ε = 0: last − first evaluation |".to_string();
+    let mut rule = "|---|---|".to_string();
+    for c in &controls {
+        write!(header, " ε = 0 − {} |", Series::Control(*c).name(learner))?;
+        rule.push_str("---|");
+    }
+    header.push_str(" ε = 0 − task-reward baseline |");
+    rule.push_str("---|");
+    writeln!(
+        md,
+        "\nWhat the PbRL agent at ε = 0 learnt, with 95 % bootstrap intervals: the mean over \
+         seeds of its last evaluation minus its first, and the difference between the \
+         interquartile means of its final returns and those of each other series (\"above\", \
+         \"below\" where the interval excludes 0):\n\n{header}\n{rule}"
+    )?;
+    for task in tasks {
+        let cs = curves(records, task);
+        let clean = cs
+            .iter()
+            .find(|c| c.series == Series::Pbrl { epsilon: 0.0 });
+        let Some(clean) = clean.filter(|c| !c.steps.is_empty()) else {
+            continue;
+        };
+        let last = clean.steps.len() - 1;
+        let change: Vec<f64> = clean.seeds.iter().map(|(_, v)| v[last] - v[0]).collect();
+        let mut line = format!(
+            "| {task} | {} |",
+            sign_verdict(
+                stats::mean_interval(&change),
+                "improves",
+                "worsens",
+                "no change shown"
+            )
+        );
+        let finals = final_returns(records, task);
+        let of = |s: Series| finals.iter().find(|(x, _)| *x == s).map(|(_, v)| v.clone());
+        let f0 = of(Series::Pbrl { epsilon: 0.0 }).unwrap_or_default();
+        for s in controls
+            .iter()
+            .map(|c| Series::Control(*c))
+            .chain([Series::Baseline])
+        {
+            let d = of(s).and_then(|v| stats::difference_interval(&f0, &v));
+            write!(
+                line,
+                " {} |",
+                sign_verdict(d, "above", "below", "indistinguishable")
+            )?;
+        }
+        writeln!(md, "{line}")?;
+    }
+    Ok(())
+}
+
 /// The interquartile-mean table and the slope of final return against ε, per task.
 fn write_intervals(
     md: &mut String,
@@ -627,6 +700,7 @@ fn tables(records: &[CellRecord], csv: &mut csv::Writer<Vec<u8>>, method: &str) 
     }
     write_intervals(&mut md, records, &tasks, &epsilons)?;
     write_start_vs_final(&mut md, records, &tasks)?;
+    write_findings(&mut md, records, &tasks)?;
     writeln!(
         md,
         "\nReward model in the last outer iteration (mean ± std over seeds): the paper's Fig. 8 \

@@ -102,6 +102,20 @@ pub fn slope_interval(groups: &[(f64, Vec<f64>)]) -> Option<Interval> {
     })
 }
 
+/// The mean of `values` (e.g. each seed's change from its first evaluation to its last) with
+/// its bootstrap interval.
+pub fn mean_interval(values: &[f64]) -> Option<Interval> {
+    stratified_bootstrap(&[values.to_vec()], |s| {
+        s[0].iter().sum::<f64>() / s[0].len() as f64
+    })
+}
+
+/// IQM(a) − IQM(b) of two independent sets of seeds, with its bootstrap interval (each set
+/// resampled within itself).
+pub fn difference_interval(a: &[f64], b: &[f64]) -> Option<Interval> {
+    stratified_bootstrap(&[a.to_vec(), b.to_vec()], |s| iqm(&s[0]) - iqm(&s[1]))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -150,6 +164,18 @@ mod tests {
     fn slope_interval_resamples_within_each_epsilon() {
         let ci = slope_interval(&[(0.0, vec![1.0, 3.0]), (1.0, vec![0.0, 2.0])]).expect("data");
         assert_eq!((ci.estimate, ci.low, ci.high), (-1.0, -3.0, 1.0));
+    }
+
+    /// {0, 1} against {5}: the difference of IQMs (nothing trimmed at n ≤ 3) is the resampled
+    /// mean of {0, 1} minus 5: −5, −4.5 or −4 with probabilities ¼, ½, ¼, so the interval is
+    /// [−5, −4] around −4.5; the mean of {0, 1} alone is ½ in [0, 1].
+    #[test]
+    fn differences_and_means_of_two_point_samples() {
+        let d = difference_interval(&[0.0, 1.0], &[5.0]).expect("data");
+        assert_eq!((d.estimate, d.low, d.high), (-4.5, -5.0, -4.0));
+        let m = mean_interval(&[0.0, 1.0]).expect("data");
+        assert_eq!((m.estimate, m.low, m.high), (0.5, 0.0, 1.0));
+        assert!(difference_interval(&[], &[1.0]).is_none());
     }
 
     #[test]
