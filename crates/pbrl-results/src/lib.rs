@@ -18,6 +18,9 @@
 //!   DONE          written last, by an atomic rename: the cell is complete
 //! ```
 //!
+//! Published results may hold `ppo.csv.gz`, `sac.csv.gz` and `timing.csv.gz` instead
+//! ([`compress_cell`]); every reader here takes either.
+//!
 //! `ppo.csv`, `sac.csv` and `outer.csv` are functions of the configuration, the seed and the
 //! backend only, so the same cell run twice gives byte-identical files; everything measured in
 //! seconds is kept in `timing.csv` and `meta.json`.
@@ -278,12 +281,65 @@ pub struct CellRecord {
     pub meta: Meta,
 }
 
-fn read_csv<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
-    let mut r = ::csv::Reader::from_path(path)
-        .with_context(|| format!("cannot read {}", path.display()))?;
-    r.deserialize()
+/// The per-iteration CSVs of a cell, which [`compress_cell`] gzips in published results.
+pub const COMPRESSIBLE: [&str; 3] = ["ppo.csv", "sac.csv", "timing.csv"];
+
+/// The path of `path` gzipped: `ppo.csv` → `ppo.csv.gz`.
+fn gz_path(path: &Path) -> PathBuf {
+    let mut name = path.as_os_str().to_owned();
+    name.push(".gz");
+    PathBuf::from(name)
+}
+
+/// The contents of `path`, or of `path.gz` decompressed when only that is there.
+pub fn read_maybe_gz(path: &Path) -> Result<Vec<u8>> {
+    use std::io::Read;
+    if path.is_file() {
+        return std::fs::read(path).with_context(|| format!("cannot read {}", path.display()));
+    }
+    let gz = gz_path(path);
+    let file = std::fs::File::open(&gz)
+        .with_context(|| format!("cannot read {} (nor {})", path.display(), gz.display()))?;
+    let mut out = Vec::new();
+    flate2::read::GzDecoder::new(file)
+        .read_to_end(&mut out)
+        .with_context(|| format!("{}: not a gzip file", gz.display()))?;
+    Ok(out)
+}
+
+/// The rows of the CSV at `path` (or `path.gz`).
+pub fn read_csv<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
+    let bytes = read_maybe_gz(path)?;
+    ::csv::Reader::from_reader(bytes.as_slice())
+        .deserialize()
         .collect::<Result<Vec<T>, _>>()
         .with_context(|| format!("{}: malformed row", path.display()))
+}
+
+/// Gzips the per-iteration CSVs ([`COMPRESSIBLE`]) of the complete cell in `dir` in place
+/// (`ppo.csv` → `ppo.csv.gz`, the original removed), for publishing: every reader of this crate
+/// reads either form. Deterministic (no file name or time in the header), so the same cell
+/// gives the same bytes. Returns the files compressed.
+pub fn compress_cell(dir: &Path) -> Result<usize> {
+    use std::io::Write;
+    anyhow::ensure!(is_done(dir), "{} is not a complete cell", dir.display());
+    let mut n = 0;
+    for name in COMPRESSIBLE {
+        let path = dir.join(name);
+        if !path.is_file() {
+            continue;
+        }
+        let bytes =
+            std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
+        let mut enc = flate2::GzBuilder::new()
+            .mtime(0)
+            .write(Vec::new(), flate2::Compression::best());
+        enc.write_all(&bytes)?;
+        write_atomic(&gz_path(&path), &enc.finish()?)?;
+        std::fs::remove_file(&path).with_context(|| format!("cannot remove {}", path.display()))?;
+        n += 1;
+    }
+    Ok(n)
 }
 
 /// A cell's `meta.json`.
@@ -341,4 +397,43 @@ pub fn read_study(root: &Path) -> Result<Vec<CellRecord>> {
     }
     dirs.sort();
     dirs.iter().map(|d| read_cell(d)).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cell(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("pbrl-results-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::write(
+            d.join("ppo.csv"),
+            "agent,steps,eval_mean\npbrl,64,1.5\npbrl,128,NaN\n",
+        )
+        .unwrap();
+        std::fs::write(d.join("outer.csv"), "outer\n0\n").unwrap();
+        d
+    }
+
+    #[test]
+    fn compressed_cells_read_as_they_were_and_compress_the_same_every_time() {
+        let (a, b) = (cell("a"), cell("b"));
+        let before: Vec<EvalPoint> = read_csv(&a.join("ppo.csv")).unwrap();
+        assert!(compress_cell(&a).is_err(), "an incomplete cell is refused");
+        for d in [&a, &b] {
+            std::fs::write(d.join(MARKER), "complete\n").unwrap();
+            assert_eq!(compress_cell(d).unwrap(), 1);
+        }
+        assert!(!a.join("ppo.csv").exists() && a.join("ppo.csv.gz").is_file());
+        assert!(a.join("outer.csv").is_file(), "outer.csv stays as it is");
+        let after: Vec<EvalPoint> = read_csv(&a.join("ppo.csv")).unwrap();
+        assert_eq!(format!("{before:?}"), format!("{after:?}"));
+        assert_eq!(
+            std::fs::read(a.join("ppo.csv.gz")).unwrap(),
+            std::fs::read(b.join("ppo.csv.gz")).unwrap()
+        );
+        let e = read_csv::<EvalPoint>(&a.join("sac.csv")).unwrap_err();
+        assert!(format!("{e:#}").contains("sac.csv.gz"), "{e:#}");
+    }
 }

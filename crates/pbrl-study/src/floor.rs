@@ -167,14 +167,6 @@ struct OuterCsvRow {
     val_pairs: usize,
 }
 
-fn csv_rows<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
-    let mut r =
-        csv::Reader::from_path(path).with_context(|| format!("cannot read {}", path.display()))?;
-    r.deserialize()
-        .collect::<Result<Vec<T>, _>>()
-        .with_context(|| format!("{}: malformed", path.display()))
-}
-
 impl Recorded {
     /// Reads the complete cell in `dir` (its `ppo.csv`, `outer.csv`, `timing.csv` and
     /// `meta.json`, written by a version that records evaluation and pair steps).
@@ -190,7 +182,7 @@ impl Recorded {
                 .with_context(|| format!("cannot read {}", meta_path.display()))?,
         )
         .with_context(|| format!("{}: malformed", meta_path.display()))?;
-        let outer: Vec<OuterCsvRow> = csv_rows(&dir.join("outer.csv"))?;
+        let outer: Vec<OuterCsvRow> = pbrl_results::read_csv(&dir.join("outer.csv"))?;
         anyhow::ensure!(
             outer.len() == meta.outer.len(),
             "{}: outer.csv and meta.json disagree on the outer iterations",
@@ -205,8 +197,8 @@ impl Recorded {
                 val_pairs: o.val_pairs,
             })
             .collect();
-        let ppo: Vec<PpoCsvRow> = csv_rows(&dir.join("ppo.csv"))?;
-        let timing: Vec<TimingCsvRow> = csv_rows(&dir.join("timing.csv"))?;
+        let ppo: Vec<PpoCsvRow> = pbrl_results::read_csv(&dir.join("ppo.csv"))?;
+        let timing: Vec<TimingCsvRow> = pbrl_results::read_csv(&dir.join("timing.csv"))?;
         let iterations: Vec<IterationWork> = ppo
             .iter()
             .filter(|r| r.agent == "pbrl")

@@ -42,6 +42,9 @@ enum Command {
     /// Say of every unit of work of a sweep (local or SLURM) whether it is done, running,
     /// failed (with the last lines of its log) or missing.
     Status(OutArgs),
+    /// Gzip the per-iteration CSVs (ppo.csv, sac.csv, timing.csv) of every complete cell of a
+    /// results directory, for publishing; plot and report read them as they are.
+    Compress(OutArgs),
     /// Draw the final returns of several results directories side by side (e.g. the paper's
     /// and the clean protocol's), a panel per task and a bar per directory.
     Compare(CompareArgs),
@@ -237,6 +240,14 @@ fn run(cli: Cli) -> Result<()> {
             }
         }
         Command::Status(a) => status(&a.dir, &mut out)?,
+        Command::Compress(a) => {
+            let (mut cells, mut files) = (0, 0);
+            for r in results::read_study(&a.dir)? {
+                files += pbrl_results::compress_cell(&r.dir)?;
+                cells += 1;
+            }
+            writeln!(out, "{files} files gzipped in {cells} complete cells")?;
+        }
         Command::Report(a) => {
             for f in report::write_report(&a.dir)? {
                 writeln!(out, "{}", f.display())?;
