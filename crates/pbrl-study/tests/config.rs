@@ -12,7 +12,13 @@ fn configs() -> PathBuf {
 
 #[test]
 fn the_paper_study_is_the_papers_grid() {
-    let s = load_study(&configs().join("studies/paper.toml")).unwrap();
+    let mut s = load_study(&configs().join("studies/paper.toml")).unwrap();
+    // Beside the grid, the two controls of every task and seed.
+    let (learned, controls): (Vec<_>, Vec<_>) =
+        s.cells.iter().cloned().partition(|c| c.reward.is_learned());
+    assert_eq!(controls.len(), 4 * 2 * 10);
+    assert!(controls.iter().all(|c| !c.baseline));
+    s.cells = learned;
     assert_eq!(s.cells.len(), 4 * 4 * 10);
     assert_eq!(s.cells.iter().filter(|c| c.baseline).count(), 4 * 10);
     assert!(s.cells.iter().all(|c| c.baseline == (c.epsilon == 0.0)));

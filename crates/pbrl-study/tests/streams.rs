@@ -30,7 +30,9 @@ fn no_two_generators_of_the_paper_and_appendix_e_grids_share_their_first_outputs
     let mut seen: HashMap<[u64; 4], String> = HashMap::new();
     let mut n = 0;
     for name in ["paper.toml", "appendix-e.toml"] {
-        for cell in &study(name).cells {
+        // The controls draw the ε = 0 cell's streams on purpose (the untrained control starts
+        // from its initial model and policy): they are checked in tests/controls.rs.
+        for cell in study(name).cells.iter().filter(|c| c.reward.is_learned()) {
             let streams = cell.streams();
             assert_eq!(streams.draws, Draws::Independent);
             for agent in Agent::ALL {
@@ -54,7 +56,7 @@ fn no_two_generators_of_the_paper_and_appendix_e_grids_share_their_first_outputs
 fn common_random_numbers_share_the_eps_cells_of_a_seed_and_nothing_else() {
     let s = study("paper.toml");
     let mut by_task_seed: HashMap<(String, u64), Vec<[u64; 4]>> = HashMap::new();
-    for cell in &s.cells {
+    for cell in s.cells.iter().filter(|c| c.reward.is_learned()) {
         let mut streams = cell.streams();
         streams.draws = Draws::Common;
         by_task_seed
