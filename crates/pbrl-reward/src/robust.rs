@@ -25,7 +25,9 @@ pub enum LabelFilter {
     CoTeaching { forget_rate: f64, warmup: usize },
 }
 
-/// RIME's settings; the defaults are its scripts' (α = 0.5, β from 3 to 1, τ = 0.001).
+/// RIME's settings; the defaults are its scripts' (α = 0.5, β from 3 to 1 over 60 epochs,
+/// τ = 0.001). Not reproduced: its learning-rate warm-up and its early stop of a feedback
+/// round's epochs once training accuracy exceeds 0.98.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RimeConfig {
@@ -36,8 +38,8 @@ pub struct RimeConfig {
     #[serde(default = "one")]
     pub beta_min: f64,
     /// Epochs (counted over the whole cell) over which β falls linearly from `beta_init` to
-    /// `beta_min` (RIME's `k`, counted there in reward updates).
-    #[serde(default = "thirty")]
+    /// `beta_min` (RIME's `k`, which counts its epochs too: 60 on its DeepMind Control tasks).
+    #[serde(default = "sixty")]
     pub decay_epochs: usize,
     /// A pair whose cross-entropy exceeds −ln τ is flipped for the update.
     #[serde(default = "milli")]
@@ -53,8 +55,8 @@ fn three() -> f64 {
 fn one() -> f64 {
     1.0
 }
-fn thirty() -> usize {
-    30
+fn sixty() -> usize {
+    60
 }
 fn milli() -> f64 {
     0.001
@@ -66,7 +68,7 @@ impl Default for RimeConfig {
             alpha: half(),
             beta_init: three(),
             beta_min: one(),
-            decay_epochs: thirty(),
+            decay_epochs: sixty(),
             tau: milli(),
         }
     }
@@ -378,11 +380,11 @@ mod tests {
         // pooled variance of a first batch is the batch's (0.09).
         assert!((s.mean - 0.04).abs() < 1e-12 && (s.max - 0.07).abs() < 1e-12);
         assert!((s.var - 0.09).abs() < 1e-12 && s.count == 2 && s.epochs == 1);
-        // β falls by (3 − 1)/30 per epoch and stops at 1.
-        assert!((s.beta(&c) - (3.0 - 2.0 / 30.0)).abs() < 1e-12);
+        // β falls by (3 − 1)/60 per epoch and stops at 1.
+        assert!((s.beta(&c) - (3.0 - 2.0 / 60.0)).abs() < 1e-12);
         // Now ρ = 0.07 and v = 0.09: the threshold is −ln 0.07 + 0.035 + β·0.09 ≈ 2.87; a
         // cross-entropy of 5 is left out, one of 8 (> −ln 0.001 ≈ 6.9) flipped.
-        let t = -(0.07f64 + 1e-8).ln() + 0.5 * 0.07 + (3.0 - 2.0 / 30.0) * 0.09;
+        let t = -(0.07f64 + 1e-8).ln() + 0.5 * 0.07 + (3.0 - 2.0 / 60.0) * 0.09;
         assert!((s.threshold(&c) - t).abs() < 1e-12);
         let d = s.decide(&c, &[5, 6, 7], &[0.2, 5.0, 8.0]);
         assert_eq!(
