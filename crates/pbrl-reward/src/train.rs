@@ -554,7 +554,6 @@ impl RewardTrainer {
 
     /// One training step of member `m` on pairs `batch`: on its host copy where there is one,
     /// else through Burn's graph. Returns the loss.
-    #[allow(clippy::too_many_arguments)]
     fn step(
         &self,
         m: &mut Member,
