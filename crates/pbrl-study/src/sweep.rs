@@ -58,8 +58,25 @@ pub struct SweepSummary {
     pub interrupted: bool,
 }
 
+/// A cell as the progress lines name it: `ENV[ METHOD] ε=E seed N`, or `ENV CONTROL seed N`.
 fn label(spec: &CellSpec) -> String {
-    format!("{} ε={} seed {}", spec.task.env_id, spec.epsilon, spec.seed)
+    let method = spec
+        .method
+        .as_deref()
+        .map_or(String::new(), |m| format!(" {m}"));
+    if spec.reward.is_learned() {
+        format!(
+            "{}{method} ε={} seed {}",
+            spec.task.env_id, spec.epsilon, spec.seed
+        )
+    } else {
+        format!(
+            "{} {} seed {}",
+            spec.task.env_id,
+            spec.reward.name(),
+            spec.seed
+        )
+    }
 }
 
 /// Checks that a completed cell was computed from the same configuration, on the same

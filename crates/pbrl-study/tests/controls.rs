@@ -96,7 +96,14 @@ fn a_sweep_runs_the_controls_and_the_report_shows_them() {
     );
     let out = d.join("out");
     let run = || sweep_ok(&d, &out, &["--jobs", "2", "--plot"]);
-    run();
+    let log = run();
+    // Its progress names the controls, not an ε they do not have.
+    for c in [
+        "CartPole-v1 untrained seed 0",
+        "CartPole-v1 constant seed 0",
+    ] {
+        assert!(log.contains(c), "the sweep's output lacks {c:?}:\n{log}");
+    }
     let cells = out.join("cells/CartPole-v1");
     let ppo = |c: &str| std::fs::read(cells.join(c).join("ppo.csv")).unwrap();
     for c in ["eps-0/seed-0", "untrained/seed-0", "constant/seed-0"] {

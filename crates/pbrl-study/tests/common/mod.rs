@@ -36,7 +36,7 @@ pub fn scratch_study(prefix: &str, name: &str, study: &str) -> std::path::PathBu
 
 /// `pbrl sweep DIR/study.toml --out OUT ARGS…`, which must succeed (its stderr shown if not).
 #[allow(dead_code)] // not every test binary that includes this module uses it
-pub fn sweep_ok(dir: &std::path::Path, out: &std::path::Path, args: &[&str]) {
+pub fn sweep_ok(dir: &std::path::Path, out: &std::path::Path, args: &[&str]) -> String {
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_pbrl"))
         .arg("sweep")
         .arg(dir.join("study.toml"))
@@ -46,4 +46,10 @@ pub fn sweep_ok(dir: &std::path::Path, out: &std::path::Path, args: &[&str]) {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // What it printed: the progress lines and the summary.
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
 }
