@@ -494,12 +494,23 @@ pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
     // cells elsewhere is the same file.
     let study = records[0].spec.study.clone();
     writeln!(md, "# Results: {study}\n")?;
-    if let Some((secs, n)) = pbrl_results::sweeps_wall_secs(root) {
-        writeln!(
+    if let Some(rec) = pbrl_results::sweeps_record(root) {
+        let (n, cells) = (rec.sweeps, records.len());
+        let computed = rec.computed.min(cells);
+        write!(
             md,
-            "{n} sweep(s) of `pbrl sweep` computed these cells in {:.2} h of wall time.\n",
-            secs / 3600.0
+            "{n} sweep(s) of `pbrl sweep` recorded in `sweeps.tsv` computed {computed} of these \
+             {cells} cells in {:.2} h of wall time",
+            rec.wall_secs / 3600.0
         )?;
+        if computed < cells {
+            write!(
+                md,
+                "; the other {} were computed by sweeps that predate the record",
+                cells - computed
+            )?;
+        }
+        md.push_str(".\n\n");
     }
     let methods = methods(&records);
     if methods.is_empty() {

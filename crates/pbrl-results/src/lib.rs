@@ -258,15 +258,32 @@ pub fn is_done(dir: &Path) -> bool {
     dir.join(MARKER).is_file()
 }
 
-/// The total wall time of the sweeps recorded in `out/sweeps.tsv`, and how many there were.
-pub fn sweeps_wall_secs(out: &Path) -> Option<(f64, usize)> {
+/// What `out/sweeps.tsv` records: the sweeps' total wall time, how many sweeps there were and
+/// how many cells they computed between them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SweepsRecord {
+    pub wall_secs: f64,
+    pub sweeps: usize,
+    pub computed: usize,
+}
+
+/// The sweeps recorded in `out/sweeps.tsv` (`None` without the file).
+pub fn sweeps_record(out: &Path) -> Option<SweepsRecord> {
     let text = std::fs::read_to_string(out.join(SWEEPS)).ok()?;
-    let secs: Vec<f64> = text
-        .lines()
-        .skip(1)
-        .filter_map(|l| l.split('\t').nth(1)?.parse().ok())
-        .collect();
-    Some((secs.iter().sum(), secs.len()))
+    let mut record = SweepsRecord {
+        wall_secs: 0.0,
+        sweeps: 0,
+        computed: 0,
+    };
+    for line in text.lines().skip(1) {
+        let mut fields = line.split('\t').skip(1);
+        if let Some(secs) = fields.next().and_then(|f| f.parse::<f64>().ok()) {
+            record.wall_secs += secs;
+            record.sweeps += 1;
+            record.computed += fields.next().and_then(|f| f.parse().ok()).unwrap_or(0);
+        }
+    }
+    Some(record)
 }
 
 /// A completed cell read back from disk.
@@ -435,5 +452,18 @@ mod tests {
         );
         let e = read_csv::<EvalPoint>(&a.join("sac.csv")).unwrap_err();
         assert!(format!("{e:#}").contains("sac.csv.gz"), "{e:#}");
+    }
+
+    #[test]
+    fn the_sweeps_record_sums_wall_time_and_computed_cells() {
+        let d = cell("sweeps");
+        assert_eq!(sweeps_record(&d), None, "no sweeps.tsv, no record");
+        std::fs::write(
+            d.join(SWEEPS),
+            "commit\twall_secs\tcomputed\tinterrupted\nabc\t10.5\t3\tfalse\ndef\t4.5\t2\ttrue\n",
+        )
+        .unwrap();
+        let r = sweeps_record(&d).unwrap();
+        assert_eq!((r.wall_secs, r.sweeps, r.computed), (15.0, 2, 5));
     }
 }

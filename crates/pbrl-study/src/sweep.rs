@@ -150,7 +150,7 @@ impl Running {
 
 /// The file in a results directory that lists its sweeps: `commit  wall_secs  cells computed
 /// interrupted`, a line each.
-pub use pbrl_results::{SWEEPS, sweeps_wall_secs};
+pub use pbrl_results::SWEEPS;
 
 /// Appends this sweep's line to `out/sweeps.tsv`.
 pub fn record_sweep(out: &Path, wall_secs: f64, summary: &SweepSummary) -> Result<()> {
