@@ -759,7 +759,9 @@ fn tables(records: &[CellRecord], csv: &mut csv::Writer<Vec<u8>>, method: &str) 
     writeln!(
         md,
         "\nWall time per cell (mean over the cells of each task; the ε = 0 cells include the \
-         baseline agent):\n\n| task | cells | mean s / cell | of which baseline | backend |\n|---|---|---|---|---|"
+         baseline agent; core-hours: the cells' wall time times their threads, summed):\n\n\
+         | task | cells | mean s / cell | of which baseline | core-hours | backend |\n\
+         |---|---|---|---|---|---|"
     )?;
     for task in &tasks {
         let rs: Vec<&CellRecord> = records
@@ -779,9 +781,10 @@ fn tables(records: &[CellRecord], csv: &mut csv::Writer<Vec<u8>>, method: &str) 
         let mut backends: Vec<String> = rs.iter().map(|r| r.meta.backend.clone()).collect();
         backends.sort();
         backends.dedup();
+        let core_hours = core_hours(rs.iter().copied());
         writeln!(
             md,
-            "| {task} | {} | {wall:.1} | {base} | {} |",
+            "| {task} | {} | {wall:.1} | {base} | {core_hours:.2} | {} |",
             rs.len(),
             backends.join(", ")
         )?;
@@ -834,14 +837,22 @@ fn write_provenance(md: &mut String, records: &[CellRecord]) -> Result<()> {
             r.meta.machine.clone()
         }
     });
-    let core_hours = records.iter().map(|r| r.meta.wall_secs).sum::<f64>() / 3600.0;
+    let core_hours = core_hours(records.iter());
     writeln!(
         md,
-        "\nComputed by commit {} on {} ({} cells, {core_hours:.2} core-hours of cell wall time \
-         in all).",
+        "\nComputed by commit {} on {} ({} cells, {core_hours:.2} core-hours in all: \
+         cell wall time × threads).",
         commits.join(", "),
         machines.join("; "),
         records.len()
     )?;
     Ok(())
+}
+
+/// The core-hours of `cells`: each cell's wall time times the threads it ran on, summed.
+fn core_hours<'a>(cells: impl Iterator<Item = &'a CellRecord>) -> f64 {
+    cells
+        .map(|r| r.meta.wall_secs * r.meta.threads.max(1) as f64)
+        .sum::<f64>()
+        / 3600.0
 }
