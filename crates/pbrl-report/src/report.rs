@@ -2,7 +2,7 @@
 //! results directories alone.
 
 use crate::stats::{self, Interval};
-use anyhow::Result;
+use anyhow::{Context, Result};
 use pbrl_results::RewardSource;
 use pbrl_results::{CellRecord, read_study, write_atomic};
 use std::collections::BTreeMap;
@@ -443,27 +443,124 @@ fn write_intervals(
          | task | slope [95 % CI] | verdict |\n|---|---|---|"
     )?;
     for task in tasks {
-        let groups: Vec<(f64, Vec<f64>)> = final_returns(records, task)
-            .into_iter()
-            .filter_map(|(s, v)| match s {
-                Series::Pbrl { epsilon } => Some((epsilon, v)),
-                Series::Control(_) | Series::Baseline => None,
-            })
-            .collect();
-        let ci = if groups.len() >= 2 {
-            stats::slope_interval(&groups)
-        } else {
-            None
-        };
-        let verdict = match ci {
-            Some(i) if i.high < 0.0 => "falls with ε",
-            Some(i) if i.low > 0.0 => "rises with ε",
-            Some(i) if !i.estimate.is_nan() => "no trend shown",
-            _ => "—",
-        };
+        let (ci, verdict) = slope_verdict(records, task);
         writeln!(md, "| {task} | {} | {verdict} |", fmt_interval(ci))?;
     }
     Ok(())
+}
+
+/// The slope of the PbRL agents' final return against ε in `records`' `task`, with its
+/// bootstrap interval and verdict ("falls with ε", "rises with ε", "no trend shown", "—").
+fn slope_verdict(records: &[CellRecord], task: &str) -> (Option<Interval>, &'static str) {
+    let groups: Vec<(f64, Vec<f64>)> = final_returns(records, task)
+        .into_iter()
+        .filter_map(|(s, v)| match s {
+            Series::Pbrl { epsilon } => Some((epsilon, v)),
+            Series::Control(_) | Series::Baseline => None,
+        })
+        .collect();
+    let ci = if groups.len() >= 2 {
+        stats::slope_interval(&groups)
+    } else {
+        None
+    };
+    let verdict = match ci {
+        Some(i) if i.high < 0.0 => "falls with ε",
+        Some(i) if i.low > 0.0 => "rises with ε",
+        Some(i) if !i.estimate.is_nan() => "no trend shown",
+        _ => "—",
+    };
+    (ci, verdict)
+}
+
+/// Several results directories side by side (`pbrl compare`), as `out/name.md`: per task and
+/// series the interquartile mean of each directory's final returns with its bootstrap interval
+/// and each directory's difference from the first (IQM − IQM, "above"/"below" where the
+/// interval excludes 0), then each directory's slope against ε. Returns the file's path.
+pub fn write_comparison(studies: &[(String, PathBuf)], out: &Path, name: &str) -> Result<PathBuf> {
+    anyhow::ensure!(!studies.is_empty(), "compare: no results directory given");
+    let records: Vec<Vec<CellRecord>> = studies
+        .iter()
+        .map(|(_, d)| pbrl_results::read_study(d))
+        .collect::<Result<_>>()?;
+    let all: Vec<CellRecord> = records.iter().flatten().cloned().collect();
+    let learner = learner(&all);
+    let labels: Vec<&str> = studies.iter().map(|(l, _)| l.as_str()).collect();
+    let (first, rest) = (labels[0], &labels[1..]);
+    let mut md = format!("# Comparison: {}\n\n", labels.join(", "));
+    let mut header = "| task | series |".to_string();
+    let mut rule = "|---|---|".to_string();
+    for l in &labels {
+        write!(header, " {l} |")?;
+        rule.push_str("---|");
+    }
+    for l in rest {
+        write!(header, " {l} − {first} |")?;
+        rule.push_str("---|");
+    }
+    writeln!(
+        md,
+        "Interquartile mean of the final returns over seeds with its 95 % bootstrap interval \
+         ({} resamples, seeded), per results directory, and the difference of each directory's \
+         from the first's (\"above\", \"below\" where the interval excludes 0):\n\n{header}\n{rule}",
+        stats::REPS
+    )?;
+    for task in &tasks(&all) {
+        let finals: Vec<Vec<(Series, Vec<f64>)>> =
+            records.iter().map(|rs| final_returns(rs, task)).collect();
+        let mut series: Vec<Series> = finals.iter().flatten().map(|(s, _)| *s).collect();
+        series.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
+        series.dedup();
+        for s in series {
+            let of = |f: &Vec<(Series, Vec<f64>)>| {
+                f.iter().find(|(x, _)| *x == s).map(|(_, v)| v.clone())
+            };
+            let mut line = format!("| {task} | {} |", s.name(learner));
+            for f in &finals {
+                write!(
+                    line,
+                    " {} |",
+                    fmt_interval(of(f).and_then(|v| stats::iqm_interval(&v)))
+                )?;
+            }
+            let base = of(&finals[0]);
+            for f in &finals[1..] {
+                let d = match (of(f), &base) {
+                    (Some(v), Some(b)) => stats::difference_interval(&v, b),
+                    _ => None,
+                };
+                write!(
+                    line,
+                    " {} |",
+                    sign_verdict(d, "above", "below", "indistinguishable")
+                )?;
+            }
+            writeln!(md, "{line}")?;
+        }
+    }
+    let mut header = "| task |".to_string();
+    let mut rule = "|---|".to_string();
+    for l in &labels {
+        write!(header, " {l} |")?;
+        rule.push_str("---|");
+    }
+    writeln!(
+        md,
+        "\nSlope of the PbRL agents' final return against ε in each directory, with its 95 % \
+         bootstrap interval and verdict:\n\n{header}\n{rule}"
+    )?;
+    for task in &tasks(&all) {
+        let mut line = format!("| {task} |");
+        for rs in &records {
+            let (ci, verdict) = slope_verdict(rs, task);
+            write!(line, " {} {verdict} |", fmt_interval(ci))?;
+        }
+        writeln!(md, "{line}")?;
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let path = out.join(format!("{name}.md"));
+    write_atomic(&path, md.as_bytes())?;
+    Ok(path)
 }
 
 /// Writes `results.md` and `results.csv` into `root`; returns their paths. In a study with a

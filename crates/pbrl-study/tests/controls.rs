@@ -168,6 +168,27 @@ fn a_sweep_runs_the_controls_and_the_report_shows_them() {
             "{f}"
         );
     }
+    // Its table: a row per task and series with each directory's IQM and the difference from
+    // the first; two runs of one study differ by exactly nothing.
+    let md = std::fs::read_to_string(d.join("cmp/compare.md")).unwrap();
+    assert!(
+        md.contains("| task | series | first | again | again − first |"),
+        "{md}"
+    );
+    for series in [
+        "ε = 0",
+        "PPO on an untrained reward model",
+        "PPO on a constant reward",
+    ] {
+        let row = md
+            .lines()
+            .find(|l| l.starts_with(&format!("| CartPole-v1 | {series} |")))
+            .unwrap_or_else(|| panic!("compare.md lacks {series}:\n{md}"));
+        assert!(
+            row.ends_with("| 0.0 [0.0, 0.0] indistinguishable |"),
+            "{row}"
+        );
+    }
     let o = compare(&[out.to_str().unwrap()]);
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("LABEL=DIR"));

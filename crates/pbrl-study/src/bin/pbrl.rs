@@ -238,6 +238,8 @@ fn run(cli: Cli) -> Result<()> {
             for f in figures::plot_comparison(&a.studies, &a.out, &a.name)? {
                 writeln!(out, "{}", f.display())?;
             }
+            let table = report::write_comparison(&a.studies, &a.out, &a.name)?;
+            writeln!(out, "{}", table.display())?;
         }
         Command::Status(a) => status(&a.dir, &mut out)?,
         Command::Compress(a) => {
