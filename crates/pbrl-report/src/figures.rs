@@ -440,25 +440,37 @@ pub fn plot_all(root: &Path) -> Result<Vec<PathBuf>> {
 /// A point of a per-method line against ε: (ε, estimate, band low, band high).
 type MethodPoint = (f64, f64, f64, f64);
 
+/// Reference lines of a task's panel that belong to no method (e.g. a control), given the
+/// panel's ε range.
+type References<'a> = &'a dyn Fn(&str, (f64, f64)) -> Vec<Line>;
+
+/// A per-method figure's file name, title and value axis.
+struct MethodFigure<'a> {
+    name: &'a str,
+    title: &'a str,
+    y_desc: &'a str,
+}
+
 /// A figure of panels per task, a line per method against ε with a band: `points` gives a
-/// method's points from its cells of a task.
+/// method's points from its cells of a task, `references` the task's other lines.
 fn plot_per_method(
     dir: &Path,
-    name: &str,
-    title: &str,
-    y_desc: &str,
+    figure: MethodFigure,
     records: &[pbrl_results::CellRecord],
     methods: &[String],
     points: &dyn Fn(&[pbrl_results::CellRecord], &str) -> Vec<MethodPoint>,
+    references: References,
 ) -> Result<Vec<PathBuf>> {
+    let MethodFigure {
+        name,
+        title,
+        y_desc,
+    } = figure;
     let tasks = tasks(records);
     let panels = tasks
         .iter()
-        .map(|task| CurvePanel {
-            title: short(task),
-            x_desc: "ε (label flip rate)",
-            y_desc: y_desc.into(),
-            lines: methods
+        .map(|task| {
+            let mut lines: Vec<Line> = methods
                 .iter()
                 .enumerate()
                 .map(|(j, m)| {
@@ -472,7 +484,20 @@ fn plot_per_method(
                         band: Some(pts.iter().map(|p| (p.2, p.3)).collect()),
                     }
                 })
-                .collect(),
+                .collect();
+            let xs = lines.iter().flat_map(|l| l.x.iter().copied());
+            let span = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+                (lo.min(x), hi.max(x))
+            });
+            if span.0 <= span.1 {
+                lines.extend(references(task, span));
+            }
+            CurvePanel {
+                title: short(task),
+                x_desc: "ε (label flip rate)",
+                y_desc: y_desc.into(),
+                lines,
+            }
         })
         .collect();
     let fig = Figure::Curves {
@@ -494,9 +519,11 @@ fn plot_methods(
 ) -> Result<Vec<PathBuf>> {
     plot_per_method(
         dir,
-        "methods",
-        "Final return against the label flip rate, per method",
-        "final return (IQM, 95 % CI)",
+        MethodFigure {
+            name: "methods",
+            title: "Final return against the label flip rate, per method",
+            y_desc: "final return (IQM, 95 % CI)",
+        },
         records,
         methods,
         &|cells, task| {
@@ -507,6 +534,25 @@ fn plot_methods(
                         crate::stats::iqm_interval(&v).map(|i| (epsilon, i.estimate, i.low, i.high))
                     }
                     _ => None,
+                })
+                .collect()
+        },
+        // Each control (no preferences read) as a flat line across the ε range with its
+        // interval: the level a method must beat to have learnt anything from the labels.
+        &|task, (lo, hi)| {
+            let learner = crate::report::learner(records);
+            crate::report::final_returns(records, task)
+                .into_iter()
+                .filter_map(|(s, v)| match s {
+                    Series::Control(c) => Some((c, crate::stats::iqm_interval(&v)?)),
+                    _ => None,
+                })
+                .map(|(c, i)| Line {
+                    label: Series::Control(c).name(learner),
+                    colour: colour(Series::Control(c), 0),
+                    x: vec![lo, hi],
+                    y: vec![(i.estimate, 0.0); 2],
+                    band: Some(vec![(i.low, i.high); 2]),
                 })
                 .collect()
         },
@@ -522,9 +568,11 @@ fn plot_methods_accuracy(
 ) -> Result<Vec<PathBuf>> {
     plot_per_method(
         dir,
-        "methods-accuracy",
-        "Reward-model accuracy against the true labels, per method",
-        "accuracy vs true labels (last outer)",
+        MethodFigure {
+            name: "methods-accuracy",
+            title: "Reward-model accuracy against the true labels, per method",
+            y_desc: "accuracy vs true labels (last outer)",
+        },
         records,
         methods,
         &|cells, task| {
@@ -548,6 +596,7 @@ fn plot_methods_accuracy(
                 .filter(|p| p.1.is_finite())
                 .collect()
         },
+        &|_, _| Vec::new(),
     )
 }
 

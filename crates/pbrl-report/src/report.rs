@@ -637,11 +637,12 @@ pub fn methods(records: &[CellRecord]) -> Vec<String> {
     out
 }
 
-/// The cells of method `m`.
+/// The cells of method `m`, and the study's control cells (which read no preference, so
+/// belong to no method and sit beside every method's series).
 pub fn of_method(records: &[CellRecord], m: &str) -> Vec<CellRecord> {
     records
         .iter()
-        .filter(|r| r.spec.method.as_deref() == Some(m))
+        .filter(|r| r.spec.method.as_deref() == Some(m) || !r.spec.reward.is_learned())
         .cloned()
         .collect()
 }
@@ -675,6 +676,21 @@ fn write_methods(md: &mut String, records: &[CellRecord], methods: &[String]) ->
                     .iter()
                     .find(|(s, _)| *s == Series::Pbrl { epsilon: *e })
                     .and_then(|(_, v)| stats::iqm_interval(v));
+                write!(line, " {} |", fmt_interval(i))?;
+            }
+            writeln!(md, "{line}")?;
+        }
+        // The controls read no label: one value, repeated under every ε as the level a
+        // method has to beat to have learnt anything from the preferences.
+        let learner = learner(records);
+        for c in controls(records) {
+            let finals = final_returns(records, &task);
+            let i = finals
+                .iter()
+                .find(|(s, _)| *s == Series::Control(c))
+                .and_then(|(_, v)| stats::iqm_interval(v));
+            let mut line = format!("| {} (no preferences) |", Series::Control(c).name(learner));
+            for _ in &epsilons {
                 write!(line, " {} |", fmt_interval(i))?;
             }
             writeln!(md, "{line}")?;

@@ -669,6 +669,13 @@ pub fn load_study(path: &Path) -> Result<Study> {
                 path.display()
             );
         }
+        if ["untrained", "constant"].contains(&name.as_str()) {
+            bail!(
+                "{}: methods[{i}] is named {name:?}, the directory of a control's cells; give \
+                 it another name",
+                path.display()
+            );
+        }
         if file.methods[..i].iter().any(|o| o.method_name() == name) {
             bail!(
                 "{}: two methods are named {name:?}; give them distinct names",

@@ -46,7 +46,16 @@ fn the_paper_study_is_the_papers_grid() {
 #[test]
 fn clean_and_quick_studies_switch_what_they_say() {
     let clean = load_study(&configs().join("studies/clean.toml")).unwrap();
-    assert_eq!(clean.cells.len(), 160);
+    // The grid's 160 cells and, as in the paper study, two controls per task and seed.
+    assert_eq!(clean.cells.len(), 240);
+    assert_eq!(
+        clean
+            .cells
+            .iter()
+            .filter(|c| !c.reward.is_learned())
+            .count(),
+        80
+    );
     assert!(clean.cells.iter().all(|c| c.quirks == Quirks::clean()));
     assert!(clean.cells.iter().all(|c| c.protocol == Protocol::Clean));
     for (file, quirks) in [

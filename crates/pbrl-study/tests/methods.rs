@@ -65,7 +65,11 @@ fn each_method_has_its_cells_and_under_6_6_its_own_seed_groups() {
 
 #[test]
 fn a_sweep_compares_the_methods_on_the_same_draws() {
-    let d = setup("sweep", "clean", METHODS);
+    let d = setup(
+        "sweep",
+        "clean",
+        &format!("controls = [\"constant\"]\n{METHODS}"),
+    );
     let out = d.join("out");
     sweep_ok(&d, &out, &["--jobs", "2", "--plot"]);
     let ppo =
@@ -81,6 +85,24 @@ fn a_sweep_compares_the_methods_on_the_same_draws() {
         "## Method `flip_aware`",
     ] {
         assert!(md.contains(s), "results.md lacks {s:?}:\n{md}");
+    }
+    // The control reads no label: its one cell per seed stands beside every method, as a row
+    // of the comparison and a series of each method's tables.
+    assert!(
+        out.join("cells/CartPole-v1/constant/seed-0/DONE").is_file(),
+        "the control's cell"
+    );
+    assert!(
+        md.contains("| PPO on a constant reward (no preferences) |"),
+        "the comparison lacks the control:\n{md}"
+    );
+    for m in ["bt", "flip_aware"] {
+        let section = md.split(&format!("## Method `{m}`")).nth(1).unwrap();
+        let section = section.split("## Method").next().unwrap();
+        assert!(
+            section.contains("PPO on a constant reward"),
+            "method {m}'s tables lack the control:\n{section}"
+        );
     }
     for f in [
         "figures/methods.svg",
@@ -121,6 +143,16 @@ fn bad_method_lists_are_errors_naming_why() {
         error(&named).contains("methods[1].name"),
         "{}",
         error(&named)
+    );
+    let control = setup(
+        "control",
+        "clean",
+        "controls = [\"constant\"]\n[[methods]]\nname = \"constant\"\nkind = \"bt\"\n",
+    );
+    assert!(
+        error(&control).contains("methods[0] is named \"constant\""),
+        "{}",
+        error(&control)
     );
     let param = setup("param", "clean", "[[methods]]\nkind = \"gce\"\n");
     assert!(
