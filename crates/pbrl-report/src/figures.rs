@@ -12,6 +12,9 @@
 //!   corruption changes it, so where every pair is a tie ε cannot act);
 //! - `fig9` (appendix-E results only, instead of the above): SAC on the two MuJoCo tasks, two
 //!   panels in Fig. 1's style;
+//! - `final-returns` (every study): the statistics of `results.md` drawn, a panel per task: the
+//!   interquartile mean of the final returns against ε with its 95 % bootstrap interval, the
+//!   controls and the baseline as flat lines with theirs, the slope against ε in the title;
 //! - and, from several directories (`pbrl compare`, [`plot_comparison`]): their final returns
 //!   side by side, a panel per task, a bar per directory in each series' group.
 //!
@@ -539,24 +542,83 @@ fn plot_methods(
         },
         // Each control (no preferences read) as a flat line across the ε range with its
         // interval: the level a method must beat to have learnt anything from the labels.
-        &|task, (lo, hi)| {
-            let learner = crate::report::learner(records);
-            crate::report::final_returns(records, task)
+        &|task, span| reference_lines(records, task, span),
+    )
+}
+
+/// The series of `task` that do not vary with ε (the controls, the task-reward baseline), each
+/// as a flat line across the ε range `(lo, hi)` at the IQM of its final returns, with its 95 %
+/// bootstrap interval as a band.
+fn reference_lines(records: &[CellRecord], task: &str, (lo, hi): (f64, f64)) -> Vec<Line> {
+    let learner = crate::report::learner(records);
+    crate::report::final_returns(records, task)
+        .into_iter()
+        .filter(|(s, _)| !matches!(s, Series::Pbrl { .. }))
+        .filter_map(|(s, v)| Some((s, crate::stats::iqm_interval(&v)?)))
+        .map(|(s, i)| Line {
+            label: s.name(learner),
+            colour: colour(s, 0),
+            x: vec![lo, hi],
+            y: vec![(i.estimate, 0.0); 2],
+            band: Some(vec![(i.low, i.high); 2]),
+        })
+        .collect()
+}
+
+/// The statistics of `results.md` as a figure: per task, the interquartile mean of the PbRL
+/// agents' final returns against ε with its 95 % bootstrap interval, the controls and the
+/// task-reward baseline as flat lines with theirs, and the slope against ε in the title.
+fn final_returns_figure(records: &[CellRecord]) -> Figure {
+    let tasks = tasks(records);
+    let panels = tasks
+        .iter()
+        .map(|task| {
+            let mut pts: Vec<MethodPoint> = crate::report::final_returns(records, task)
                 .into_iter()
                 .filter_map(|(s, v)| match s {
-                    Series::Control(c) => Some((c, crate::stats::iqm_interval(&v)?)),
+                    Series::Pbrl { epsilon } => {
+                        crate::stats::iqm_interval(&v).map(|i| (epsilon, i.estimate, i.low, i.high))
+                    }
                     _ => None,
                 })
-                .map(|(c, i)| Line {
-                    label: Series::Control(c).name(learner),
-                    colour: colour(Series::Control(c), 0),
-                    x: vec![lo, hi],
-                    y: vec![(i.estimate, 0.0); 2],
-                    band: Some(vec![(i.low, i.high); 2]),
-                })
-                .collect()
-        },
-    )
+                .collect();
+            pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let span = (
+                pts.first().map_or(0.0, |p| p.0),
+                pts.last().map_or(0.5, |p| p.0),
+            );
+            let mut lines = vec![Line {
+                label: "PbRL (IQM, 95 % CI)".into(),
+                colour: colour(Series::Pbrl { epsilon: 0.0 }, 0),
+                x: pts.iter().map(|p| p.0).collect(),
+                y: pts.iter().map(|p| (p.1, 0.0)).collect(),
+                band: Some(pts.iter().map(|p| (p.2, p.3)).collect()),
+            }];
+            lines.extend(reference_lines(records, task, span));
+            let (slope, _) = crate::report::slope_verdict(records, task);
+            let title = match slope {
+                Some(i) if !i.estimate.is_nan() => format!(
+                    "{}: slope {:.0} [{:.0}, {:.0}]",
+                    short(task),
+                    i.estimate,
+                    i.low,
+                    i.high
+                ),
+                _ => short(task),
+            };
+            CurvePanel {
+                title,
+                x_desc: "ε (label flip rate)",
+                y_desc: "final return (IQM, 95 % CI)".into(),
+                lines,
+            }
+        })
+        .collect();
+    Figure::Curves {
+        title: Some("Final return against the label flip rate".into()),
+        cols: tasks.len().clamp(1, 2),
+        panels,
+    }
 }
 
 /// Per task, the reward model's validation accuracy against the true labels at the last outer
@@ -615,6 +677,9 @@ fn plot_records(dir: &Path, records: &[pbrl_results::CellRecord]) -> Result<Vec<
             panels: tasks.iter().map(|t| task_panel(&records, t)).collect(),
         };
         out.extend(render(&dir, "fig9", (1600, 650), &fig9)?);
+        let rows = tasks.len().div_ceil(2).max(1) as u32;
+        let finals = final_returns_figure(&records);
+        out.extend(render(&dir, "final-returns", (1600, 600 * rows), &finals)?);
         return Ok(out);
     }
     let fig1 = Figure::Curves {
@@ -720,6 +785,9 @@ fn plot_records(dir: &Path, records: &[pbrl_results::CellRecord]) -> Result<Vec<
             .collect(),
     };
     out.extend(render(&dir, "fig8-ties", (1600, 1200), &ties)?);
+    let rows = tasks.len().div_ceil(2).max(1) as u32;
+    let finals = final_returns_figure(&records);
+    out.extend(render(&dir, "final-returns", (1600, 600 * rows), &finals)?);
     Ok(out)
 }
 

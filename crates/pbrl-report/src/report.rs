@@ -451,7 +451,7 @@ fn write_intervals(
 
 /// The slope of the PbRL agents' final return against ε in `records`' `task`, with its
 /// bootstrap interval and verdict ("falls with ε", "rises with ε", "no trend shown", "—").
-fn slope_verdict(records: &[CellRecord], task: &str) -> (Option<Interval>, &'static str) {
+pub fn slope_verdict(records: &[CellRecord], task: &str) -> (Option<Interval>, &'static str) {
     let groups: Vec<(f64, Vec<f64>)> = final_returns(records, task)
         .into_iter()
         .filter_map(|(s, v)| match s {

@@ -120,7 +120,7 @@ fn a_tiny_study_runs_resumes_after_ctrl_c_and_reproduces_byte_for_byte() {
     ] {
         assert!(meta.contains(k), "meta.json lacks {k}: {meta}");
     }
-    for f in ["fig1", "fig3", "fig5", "fig8"] {
+    for f in ["fig1", "fig3", "fig5", "fig8", "final-returns"] {
         for ext in ["png", "svg"] {
             let p = a.join("figures").join(format!("{f}.{ext}"));
             assert!(read(&p).len() > 1000, "{} is missing or empty", p.display());
@@ -129,6 +129,12 @@ fn a_tiny_study_runs_resumes_after_ctrl_c_and_reproduces_byte_for_byte() {
     let svg = String::from_utf8(read(&a.join("figures/fig1.svg"))).unwrap();
     assert!(
         svg.contains("CartPole") && svg.contains("InvertedPendulum") && svg.contains("ε = 0.5")
+    );
+    // The statistics drawn: the slope against ε in each panel's title, the baseline a line.
+    let finals = String::from_utf8(read(&a.join("figures/final-returns.svg"))).unwrap();
+    assert!(
+        finals.contains("CartPole: slope") && finals.contains("PPO with task reward"),
+        "final-returns.svg lacks the slope or the baseline"
     );
     let md = String::from_utf8(read(&a.join("results.md"))).unwrap();
     assert!(
@@ -308,6 +314,7 @@ fn a_tiny_sac_study_writes_its_curves_and_fig9() {
     let svg = String::from_utf8(read(&s.join("figures/fig9.svg"))).unwrap();
     assert!(svg.contains("InvertedPendulum") && svg.contains("SAC with task reward"));
     assert!(read(&s.join("figures/fig9.png")).len() > 1000);
+    assert!(read(&s.join("figures/final-returns.svg")).len() > 1000);
     let md = String::from_utf8(read(&s.join("results.md"))).unwrap();
     assert!(md.contains("SAC with task reward"), "{md}");
     std::fs::remove_dir_all(&d).unwrap();
