@@ -250,11 +250,13 @@ fn series_header(
     cols.extend(controls.iter().map(|c| Series::Control(*c).name(learner)));
     cols.push(format!("{learner} with task reward"));
     cols.extend(extra.iter().map(|x| x.to_string()));
-    format!(
-        "| task | {} |\n|---|{}",
-        cols.join(" | "),
-        "---|".repeat(cols.len())
-    )
+    cols.insert(0, "task".into());
+    table_head(&cols)
+}
+
+/// A Markdown table's header row and rule for `cols`.
+fn table_head(cols: &[String]) -> String {
+    format!("| {} |\n|{}", cols.join(" | "), "---|".repeat(cols.len()))
 }
 
 /// The control series present in `records`, in their order.
@@ -343,20 +345,20 @@ fn sign_verdict(i: Option<Interval>, above: &str, below: &str, none: &str) -> St
 fn write_findings(md: &mut String, records: &[CellRecord], tasks: &[String]) -> Result<()> {
     let controls = controls(records);
     let learner = learner(records);
-    let mut header = "| task | ε = 0: last − first evaluation |".to_string();
-    let mut rule = "|---|---|".to_string();
-    for c in &controls {
-        write!(header, " ε = 0 − {} |", Series::Control(*c).name(learner))?;
-        rule.push_str("---|");
-    }
-    header.push_str(" ε = 0 − task-reward baseline |");
-    rule.push_str("---|");
+    let mut cols = vec!["task".to_string(), "ε = 0: last − first evaluation".into()];
+    cols.extend(
+        controls
+            .iter()
+            .map(|c| format!("ε = 0 − {}", Series::Control(*c).name(learner))),
+    );
+    cols.push("ε = 0 − task-reward baseline".into());
+    let head = table_head(&cols);
     writeln!(
         md,
         "\nWhat the PbRL agent at ε = 0 learnt, with 95 % bootstrap intervals: the mean over \
          seeds of its last evaluation minus its first, and the difference between the \
          interquartile means of its final returns and those of each other series (\"above\", \
-         \"below\" where the interval excludes 0):\n\n{header}\n{rule}"
+         \"below\" where the interval excludes 0):\n\n{head}"
     )?;
     for task in tasks {
         let cs = curves(records, task);
@@ -488,21 +490,15 @@ pub fn write_comparison(studies: &[(String, PathBuf)], out: &Path, name: &str) -
     let labels: Vec<&str> = studies.iter().map(|(l, _)| l.as_str()).collect();
     let (first, rest) = (labels[0], &labels[1..]);
     let mut md = format!("# Comparison: {}\n\n", labels.join(", "));
-    let mut header = "| task | series |".to_string();
-    let mut rule = "|---|---|".to_string();
-    for l in &labels {
-        write!(header, " {l} |")?;
-        rule.push_str("---|");
-    }
-    for l in rest {
-        write!(header, " {l} − {first} |")?;
-        rule.push_str("---|");
-    }
+    let mut cols = vec!["task".to_string(), "series".into()];
+    cols.extend(labels.iter().map(|l| l.to_string()));
+    cols.extend(rest.iter().map(|l| format!("{l} − {first}")));
+    let head = table_head(&cols);
     writeln!(
         md,
         "Interquartile mean of the final returns over seeds with its 95 % bootstrap interval \
          ({} resamples, seeded), per results directory, and the difference of each directory's \
-         from the first's (\"above\", \"below\" where the interval excludes 0):\n\n{header}\n{rule}",
+         from the first's (\"above\", \"below\" where the interval excludes 0):\n\n{head}",
         stats::REPS
     )?;
     for task in &tasks(&all) {
@@ -538,16 +534,13 @@ pub fn write_comparison(studies: &[(String, PathBuf)], out: &Path, name: &str) -
             writeln!(md, "{line}")?;
         }
     }
-    let mut header = "| task |".to_string();
-    let mut rule = "|---|".to_string();
-    for l in &labels {
-        write!(header, " {l} |")?;
-        rule.push_str("---|");
-    }
+    let mut cols = vec!["task".to_string()];
+    cols.extend(labels.iter().map(|l| l.to_string()));
+    let head = table_head(&cols);
     writeln!(
         md,
         "\nSlope of the PbRL agents' final return against ε in each directory, with its 95 % \
-         bootstrap interval and verdict:\n\n{header}\n{rule}"
+         bootstrap interval and verdict:\n\n{head}"
     )?;
     for task in &tasks(&all) {
         let mut line = format!("| {task} |");
@@ -661,13 +654,10 @@ fn write_methods(md: &mut String, records: &[CellRecord], methods: &[String]) ->
     )?;
     for task in tasks(records) {
         writeln!(md, "### {task}\n")?;
-        let mut header = "| method |".to_string();
-        let mut rule = "|---|".to_string();
-        for e in &epsilons {
-            write!(header, " ε = {e} |")?;
-            rule.push_str("---|");
-        }
-        writeln!(md, "{header}\n{rule}")?;
+        let mut cols = vec!["method".to_string()];
+        cols.extend(epsilons.iter().map(|e| format!("ε = {e}")));
+        let head = table_head(&cols);
+        writeln!(md, "{head}")?;
         for m in methods {
             let finals = final_returns(&of_method(records, m), &task);
             let mut line = format!("| {m} |");
@@ -704,7 +694,7 @@ fn write_methods(md: &mut String, records: &[CellRecord], methods: &[String]) ->
              against the true labels; for a label filter, the precision / recall of the \
              training pairs it flipped or left out against the pairs the teacher flipped.\n"
         )?;
-        writeln!(md, "{header}\n{rule}")?;
+        writeln!(md, "{head}")?;
         for m in methods {
             let mut line = format!("| {m} |");
             for e in &epsilons {
