@@ -22,7 +22,7 @@ use pbrl_learner::{EvalStats, RewardSource};
 use pbrl_results::PhaseTimes;
 use pbrl_reward::model::ActionEncoding;
 use pbrl_reward::{
-    OutputScale, RewardTrainer, TeacherConfig, TrainConfig, TrainReport, collect_pair,
+    OutputScale, RewardTrainer, Segment, TeacherConfig, TrainConfig, TrainReport, collect_pair,
 };
 use rand::RngExt;
 use rand::rngs::StdRng;
@@ -151,6 +151,39 @@ impl PairRngs {
     }
 }
 
+/// Step 1 of Algorithm 1 for outer iteration `d`: the candidate pairs, each from a fresh
+/// environment and a random reset seed, acted at random in the first outer iteration and by the
+/// learner's agent afterwards (`pool` × the pairs with informative queries).
+fn collect_candidates(
+    spec: &CellSpec,
+    d: usize,
+    rngs: &mut PairRngs,
+    learner: &mut dyn CellLearner,
+    space: &Space,
+) -> Vec<(Segment, Segment)> {
+    let task = &spec.task;
+    let mut candidates = Vec::with_capacity(task.pairs * spec.queries.pool());
+    for _ in 0..task.pairs * spec.queries.pool() {
+        let reset_seed = rngs.pairs.random_range(0..=65534u64);
+        let mut env = learner.pair_env();
+        let actions = &mut rngs.actions;
+        let mut policy = |obs: &[f64]| -> Action {
+            if d == 0 {
+                space.sample(actions)
+            } else {
+                learner.pair_action(obs, actions)
+            }
+        };
+        candidates.push(collect_pair(
+            &mut *env,
+            reset_seed,
+            task.segment_len,
+            &mut policy,
+        ));
+    }
+    candidates
+}
+
 /// Steps 1–4 of Algorithm 1 for outer iteration `d`: `task.pairs` pairs from fresh
 /// environments and random reset seeds, acted at random in the first outer iteration and by
 /// the learner's agent afterwards, labelled and corrupted by `teacher`, then one reward-model
@@ -179,23 +212,8 @@ fn preference_round(
     let t = Instant::now();
     let mut pairs = Vec::with_capacity(task.pairs);
     let mut ties = 0;
-    let mut collect_steps = 0;
-    let mut candidates = Vec::new();
-    for _ in 0..task.pairs * spec.queries.pool() {
-        let reset_seed = rngs.pairs.random_range(0..=65534u64);
-        let mut env = learner.pair_env();
-        let actions = &mut rngs.actions;
-        let mut policy = |obs: &[f64]| -> Action {
-            if d == 0 {
-                space.sample(actions)
-            } else {
-                learner.pair_action(obs, actions)
-            }
-        };
-        let (a, b) = collect_pair(&mut *env, reset_seed, task.segment_len, &mut policy);
-        collect_steps += a.len() + b.len();
-        candidates.push((a, b));
-    }
+    let mut candidates = collect_candidates(spec, d, rngs, learner, space);
+    let collect_steps = candidates.iter().map(|(a, b)| a.len() + b.len()).sum();
     if !spec.queries.is_uniform() {
         let probs = trainer.preferences(&candidates)?;
         let chosen = spec.queries.select(&probs, task.pairs);
@@ -243,6 +261,57 @@ fn preference_round(
         collect_secs,
         train_secs,
     })
+}
+
+/// What the reward model of `spec`'s cell pays per step, before any training and after its
+/// first preference round, on the transitions of that round's pairs (the initial, random
+/// policy's): the same model, streams and pairs as the cell's, no agent trained. A diagnostic
+/// (`pbrl probe-reward`): how much the scaled r̂ varies over the states the agent starts from,
+/// which is what PPO follows before a task's reward signal shows.
+pub fn probe_first_round(
+    spec: &CellSpec,
+    device: &burn::tensor::Device,
+) -> Result<(Vec<f32>, Vec<f32>)> {
+    let task = &spec.task;
+    let (teacher, train_cfg) = teacher_and_training(spec)?;
+    let streams = spec.streams();
+    let mut learner = learners::of(spec, None, &streams, device)?;
+    let probe = learner.pair_env();
+    let space = probe.action_space().clone();
+    let mut trainer = RewardTrainer::new(
+        &task.reward_model,
+        train_cfg,
+        probe.observation_space().flat_dim(),
+        ActionEncoding::from_space(&space),
+        device,
+        streams.rng(Agent::Pbrl, Purpose::RewardModel),
+    )?;
+    // The round's candidate pairs, collected from fresh copies of the streams the round itself
+    // then draws from again (so the same pairs).
+    let (mut obs, mut actions) = (Vec::new(), Vec::new());
+    let candidates =
+        collect_candidates(spec, 0, &mut PairRngs::of(&streams), &mut *learner, &space);
+    for seg in candidates.into_iter().flat_map(|(a, b)| [a, b]) {
+        for (o, act) in seg.obs.iter().zip(seg.actions) {
+            obs.extend(o.iter().map(|&x| x as f32));
+            actions.push(act);
+        }
+    }
+    let before = trainer.reward(&obs, &actions);
+    let mut rngs = PairRngs::of(&streams);
+    let mut times = PhaseTimes::default();
+    preference_round(
+        spec,
+        0,
+        &teacher,
+        &mut trainer,
+        &mut rngs,
+        &mut *learner,
+        &space,
+        &mut times,
+        &mut |_| {},
+    )?;
+    Ok((before, trainer.reward(&obs, &actions)))
 }
 
 /// The middle of the reward model's output range: the constant control's reward.

@@ -19,6 +19,7 @@ pub mod env_cmd;
 pub mod floor;
 pub mod json;
 pub mod learners;
+pub mod probe;
 pub mod results;
 pub mod slurm;
 pub mod streams;

@@ -213,3 +213,45 @@ fn bad_controls_are_errors_naming_the_key() {
     assert_eq!(s.cells.len(), 1);
     assert_eq!(s.cells[0].reward, RewardSource::Constant);
 }
+
+#[test]
+fn the_reward_probe_measures_the_model_before_and_after_its_first_round() {
+    let d = setup("probe", "epsilons = [0.0]\n");
+    let probe = |task: &str| {
+        Command::new(PBRL)
+            .args(["probe-reward"])
+            .arg(d.join("study.toml"))
+            .args(["--task", task])
+            .output()
+            .unwrap()
+    };
+    let o = probe("CartPole-v1");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let table = String::from_utf8(o.stdout).unwrap();
+    let row = |model: &str| -> Vec<f64> {
+        let line = table
+            .lines()
+            .find(|l| l.starts_with(&format!("| 0 | {model} |")))
+            .unwrap_or_else(|| panic!("no {model} row:\n{table}"));
+        line.split('|')
+            .skip(3)
+            .filter_map(|x| x.trim().parse().ok())
+            .collect()
+    };
+    let (before, after) = (row("untrained"), row("after round 1"));
+    assert_eq!(before.len(), 6, "min, 10 %, median, 90 %, max, std");
+    // CartPole's scaled output is a sigmoid: in [0, 1], ordered quantiles, varying by state.
+    for r in [&before, &after] {
+        assert!(r[0] >= 0.0 && r[4] <= 1.0 && r.windows(2).take(4).all(|w| w[0] <= w[1]));
+        assert!(r[5] > 0.0, "{r:?}");
+    }
+    assert_ne!(before, after, "the first round trains the model");
+    // The same streams: the same table every time.
+    assert_eq!(
+        String::from_utf8(probe("CartPole-v1").stdout).unwrap(),
+        table
+    );
+    let o = probe("Pong-v5");
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("\"Pong-v5\""));
+}

@@ -48,6 +48,10 @@ enum Command {
     /// Draw the final returns of several results directories side by side (e.g. the paper's
     /// and the clean protocol's), a panel per task and a bar per directory.
     Compare(CompareArgs),
+    /// Measure what a study's reward model pays per step before the agent learns: at
+    /// initialisation and after the first preference round, on that round's transitions, per
+    /// seed of a task's ε = 0 cells (a Markdown table on stdout; nothing is written).
+    ProbeReward(ProbeArgs),
     /// Draw the PPO learning benchmark's curves from its episode files
     /// (`cargo xtask bench ppo` writes them to target/bench/ppo).
     PlotLearning(OutArgs),
@@ -158,6 +162,20 @@ fn label_dir(s: &str) -> std::result::Result<(String, PathBuf), String> {
 }
 
 #[derive(Args, Debug)]
+struct ProbeArgs {
+    /// A study file, e.g. configs/studies/paper.toml.
+    study: PathBuf,
+    /// Gymnasium id of one of its tasks.
+    #[arg(long)]
+    task: String,
+    /// Only these seeds (default: every seed of the study).
+    #[arg(long, value_delimiter = ',')]
+    seeds: Vec<u64>,
+    #[arg(long)]
+    backend: Option<String>,
+}
+
+#[derive(Args, Debug)]
 struct CellArgs {
     /// One cell, or the unfinished cells of a seed group in order (quirk §6.6).
     #[arg(required = true)]
@@ -228,6 +246,15 @@ fn run(cli: Cli) -> Result<()> {
             for f in figures::plot_all(&a.dir)? {
                 writeln!(out, "{}", f.display())?;
             }
+        }
+        Command::ProbeReward(a) => {
+            let study = config::load_study(&a.study)?;
+            let (device, _) = device(a.backend.as_deref())?;
+            let table =
+                pbrl_study::probe::probe_table(&study, &a.task, &a.seeds, &device, &mut |m| {
+                    eprintln!("pbrl probe-reward: {m}")
+                })?;
+            write!(out, "{table}")?;
         }
         Command::PlotLearning(a) => {
             for f in figures::plot_learning_curves(&a.dir)? {
