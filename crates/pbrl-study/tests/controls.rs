@@ -255,3 +255,28 @@ fn the_reward_probe_measures_the_model_before_and_after_its_first_round() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("\"Pong-v5\""));
 }
+
+#[test]
+fn the_published_reward_probe_is_what_the_probe_computes() {
+    // docs/results/probes/acrobot-paper.md is `pbrl probe-reward configs/studies/paper.toml
+    // --task Acrobot-v1`; its seed-0 rows, recomputed.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let published =
+        std::fs::read_to_string(root.join("docs/results/probes/acrobot-paper.md")).unwrap();
+    let o = Command::new(PBRL)
+        .arg("probe-reward")
+        .arg(root.join("configs/studies/paper.toml"))
+        .args(["--task", "Acrobot-v1", "--seeds", "0"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows = |t: &str| -> Vec<String> {
+        t.lines()
+            .filter(|l| l.starts_with("| 0 |"))
+            .map(String::from)
+            .collect()
+    };
+    let now = rows(&String::from_utf8(o.stdout).unwrap());
+    assert_eq!(now.len(), 2);
+    assert_eq!(now, rows(&published));
+}
