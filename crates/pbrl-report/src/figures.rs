@@ -4,7 +4,8 @@
 //!   ε and the task-reward baseline, ±1 std bands over seeds;
 //! - `fig3`–`fig6`: CartPole, Acrobot, InvertedPendulum, HalfCheetah alone, larger;
 //! - `fig7`: Acrobot, one panel per ε, one curve per seed (the failing seeds);
-//! - `fig8`: reward-model accuracy in the last outer iteration, bars by task × ε: the paper's
+//! - `fig8`: reward-model accuracy after the last outer iteration that trained it, bars by
+//!   task × ε: the paper's
 //!   number as the authors computed it (mean of per-batch accuracies, delivered labels), and
 //!   the pooled accuracy against the delivered and against the true labels;
 //! - `fig8-ties`, Fig. 8's companion: the share of tied pairs in every outer iteration, a panel
@@ -650,7 +651,7 @@ fn plot_methods_accuracy(
                     let v = cells
                         .iter()
                         .filter(|r| r.spec.epsilon == e)
-                        .filter_map(|r| r.outer.last().map(|o| o.val_accuracy_true))
+                        .filter_map(|r| crate::report::last_trained(r).map(|o| o.val_accuracy_true))
                         .filter(|x| x.is_finite());
                     let (m, sd) = crate::report::mean_std(v);
                     (e, m, m - sd, m + sd)

@@ -167,6 +167,19 @@ pub struct Accuracy {
     pub tie_share: f64,
     pub effective_flip_rate: f64,
     pub pearson: f64,
+    /// Pairs the model trained on in its last training (mean over seeds).
+    pub trained_on: f64,
+}
+
+/// The last outer iteration of `r` that trained its reward model (under the clean tie rule an
+/// iteration whose pairs are all ties trains nothing, and the model stays as it was): the
+/// model PPO last received. `None` when no iteration trained it.
+pub fn last_trained(r: &CellRecord) -> Option<&pbrl_results::OuterCsvRow> {
+    last_trained_row(&r.outer)
+}
+
+fn last_trained_row(outer: &[pbrl_results::OuterCsvRow]) -> Option<&pbrl_results::OuterCsvRow> {
+    outer.iter().rev().find(|o| o.train_pairs > 0)
 }
 
 pub fn accuracies(records: &[CellRecord], task: &str) -> Vec<Accuracy> {
@@ -180,18 +193,23 @@ pub fn accuracies(records: &[CellRecord], task: &str) -> Vec<Accuracy> {
     let mut out: Vec<Accuracy> = by
         .into_values()
         .map(|rs| {
+            // The model as PPO last received it: the last outer iteration that trained it.
+            let model = |f: fn(&pbrl_results::OuterCsvRow) -> f64| {
+                rs.iter().filter_map(move |r| last_trained(r).map(f))
+            };
             let last = |f: fn(&pbrl_results::OuterCsvRow) -> f64| {
                 rs.iter().filter_map(move |r| r.outer.last().map(f))
             };
             Accuracy {
                 epsilon: rs[0].spec.epsilon,
                 seeds: rs.len(),
-                paper: mean_std(last(|o| o.paper_val_accuracy)),
-                delivered: mean_std(last(|o| o.best_val_accuracy)),
+                paper: mean_std(model(|o| o.paper_val_accuracy)),
+                delivered: mean_std(model(|o| o.best_val_accuracy)),
                 tie_share: mean_std(last(|o| o.ties as f64 / o.collected.max(1) as f64)).0,
-                true_labels: mean_std(last(|o| o.val_accuracy_true)),
-                effective_flip_rate: mean_std(last(|o| o.effective_flip_rate)).0,
-                pearson: mean_std(last(|o| o.pearson)).0,
+                true_labels: mean_std(model(|o| o.val_accuracy_true)),
+                effective_flip_rate: mean_std(model(|o| o.effective_flip_rate)).0,
+                pearson: mean_std(model(|o| o.pearson)).0,
+                trained_on: mean_std(model(|o| o.train_pairs as f64)).0,
             }
         })
         .collect();
@@ -690,7 +708,8 @@ fn write_methods(md: &mut String, records: &[CellRecord], methods: &[String]) ->
         // filter flagged, at the last outer iteration (mean over seeds).
         writeln!(
             md,
-            "Reward model at the last outer iteration (mean over seeds): validation accuracy \
+            "Reward model after the last outer iteration that trained it (mean over seeds): \
+             validation accuracy \
              against the true labels; for a label filter, the precision / recall of the \
              training pairs it flipped or left out against the pairs the teacher flipped.\n"
         )?;
@@ -706,7 +725,7 @@ fn write_methods(md: &mut String, records: &[CellRecord], methods: &[String]) ->
                             && r.spec.reward.is_learned()
                             && r.spec.epsilon == *e
                     })
-                    .filter_map(|r| r.outer.last().cloned())
+                    .filter_map(|r| last_trained(r).cloned())
                     .collect();
                 let mean = |f: &dyn Fn(&pbrl_results::OuterCsvRow) -> Option<f64>| {
                     let v: Vec<f64> = last
@@ -817,25 +836,29 @@ fn tables(records: &[CellRecord], csv: &mut csv::Writer<Vec<u8>>, method: &str) 
     write_findings(&mut md, records, &tasks)?;
     writeln!(
         md,
-        "\nReward model in the last outer iteration (mean ± std over seeds): the paper's Fig. 8 \
+        "\nReward model after the last outer iteration that trained it (mean ± std over seeds; \
+         under the clean tie rule an outer iteration whose pairs are all ties trains nothing): \
+         the pairs it trained on then; the paper's Fig. 8 \
          number as the authors computed it (best over the epochs of the mean of per-batch \
          validation accuracies against the delivered labels, equal sums counting as \"A \
          preferred\"); the pooled validation accuracy (each pair once) against the delivered \
-         labels and, at the same epoch, against the true labels; the share of tied pairs; the \
+         labels and, at the same epoch, against the true labels; the share of tied pairs in \
+         the last outer iteration; the \
          effective flip rate of the delivered labels; the Pearson correlation of r̂ with the \
          true reward.\n"
     )?;
     writeln!(
         md,
-        "| task | ε | paper accuracy | pooled (delivered) | pooled (true) | ties | effective flip rate | Pearson |\n|---|---|---|---|---|---|---|---|"
+        "| task | ε | trained on (pairs) | paper accuracy | pooled (delivered) | pooled (true) | ties | effective flip rate | Pearson |\n|---|---|---|---|---|---|---|---|---|"
     )?;
-    let mut pearson_nan = false;
+    let (mut pearson_nan, mut accuracy_nan) = (false, false);
     for task in &tasks {
         for a in accuracies(records, task) {
             writeln!(
                 md,
-                "| {task} | {} | {:.3} ± {:.3} | {:.3} ± {:.3} | {:.3} ± {:.3} | {:.2} | {:.3} | {:.3} |",
+                "| {task} | {} | {:.1} | {:.3} ± {:.3} | {:.3} ± {:.3} | {:.3} ± {:.3} | {:.2} | {:.3} | {:.3} |",
                 a.epsilon,
+                a.trained_on,
                 a.paper.0,
                 a.paper.1,
                 a.delivered.0,
@@ -846,10 +869,21 @@ fn tables(records: &[CellRecord], csv: &mut csv::Writer<Vec<u8>>, method: &str) 
                 a.effective_flip_rate,
                 a.pearson
             )?;
-            if a.pearson.is_nan() {
+            if a.true_labels.0.is_nan() {
+                accuracy_nan = true;
+            } else if a.pearson.is_nan() {
                 pearson_nan = true;
             }
         }
+    }
+    if accuracy_nan {
+        writeln!(
+            md,
+            "\nAn accuracy of NaN (and then a Pearson correlation of NaN) means no validation \
+             pair: in some seed the model's last training had none (it trained on one or two \
+             labelled pairs, every other pair a tie, dropped), or the model never trained (every \
+             pair of every outer iteration a dropped tie; \"trained on\" is then NaN too)."
+        )?;
     }
     if pearson_nan {
         writeln!(
@@ -958,4 +992,27 @@ fn core_hours<'a>(cells: impl Iterator<Item = &'a CellRecord>) -> f64 {
         .map(|r| r.meta.wall_secs * r.meta.threads.max(1) as f64)
         .sum::<f64>()
         / 3600.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_model_ppo_last_received_is_from_the_last_round_that_trained_it() {
+        // Round 0 trained on 90 pairs; rounds 1 and 2 were all ties, dropped: nothing trained.
+        let csv = "outer,collected,pairs,ties,train_pairs,val_pairs,final_loss,\
+                   final_train_accuracy,best_val_accuracy,val_accuracy_true,paper_val_accuracy,\
+                   paper_val_accuracy_true,effective_flip_rate,pearson,spearman\n\
+                   0,125,113,12,90,23,0.5,0.8,0.75,0.7,0.74,0.69,0.1,NaN,NaN\n\
+                   1,125,0,125,0,0,NaN,NaN,NaN,NaN,NaN,NaN,NaN,NaN,NaN\n\
+                   2,125,0,125,0,0,NaN,NaN,NaN,NaN,NaN,NaN,NaN,NaN,NaN\n";
+        let rows: Vec<pbrl_results::OuterCsvRow> = csv::Reader::from_reader(csv.as_bytes())
+            .deserialize()
+            .collect::<std::result::Result<_, _>>()
+            .unwrap();
+        assert_eq!(last_trained_row(&rows).map(|o| o.outer), Some(0));
+        assert_eq!(last_trained_row(&rows[1..]).map(|o| o.outer), None);
+        assert_eq!(last_trained_row(&[]), None);
+    }
 }
