@@ -345,6 +345,11 @@ fn write_start_vs_final(md: &mut String, records: &[CellRecord], tasks: &[String
 }
 
 /// "above" / "below" where an interval excludes 0, else `none`.
+/// A difference of two series with its interval and whether it shows one above the other.
+fn difference_verdict(d: Option<Interval>) -> String {
+    sign_verdict(d, "above", "below", "indistinguishable")
+}
+
 fn sign_verdict(i: Option<Interval>, above: &str, below: &str, none: &str) -> String {
     match i {
         Some(i) if i.low > 0.0 => format!("{} {above}", fmt_interval(Some(i))),
@@ -406,11 +411,7 @@ fn write_findings(md: &mut String, records: &[CellRecord], tasks: &[String]) -> 
             .chain([Series::Baseline])
         {
             let d = of(s).and_then(|v| stats::difference_interval(&f0, &v));
-            write!(
-                line,
-                " {} |",
-                sign_verdict(d, "above", "below", "indistinguishable")
-            )?;
+            write!(line, " {} |", difference_verdict(d))?;
         }
         writeln!(md, "{line}")?;
     }
@@ -543,11 +544,7 @@ pub fn write_comparison(studies: &[(String, PathBuf)], out: &Path, name: &str) -
                     (Some(v), Some(b)) => stats::difference_interval(&v, b),
                     _ => None,
                 };
-                write!(
-                    line,
-                    " {} |",
-                    sign_verdict(d, "above", "below", "indistinguishable")
-                )?;
+                write!(line, " {} |", difference_verdict(d))?;
             }
             writeln!(md, "{line}")?;
         }

@@ -263,6 +263,37 @@ fn preference_round(
     })
 }
 
+/// What [`setup`] makes of a cell.
+type Setup<'a> = (
+    TeacherConfig,
+    Box<dyn CellLearner + 'a>,
+    Space,
+    RewardTrainer,
+);
+
+/// A cell's teacher, learner (given the previous cell's `carry` under §6.6), action space and
+/// reward model as initialised from its streams.
+fn setup<'a>(
+    spec: &'a CellSpec,
+    carry: Option<&Carry>,
+    streams: &'a CellStreams,
+    device: &burn::tensor::Device,
+) -> Result<Setup<'a>> {
+    let (teacher, train_cfg) = teacher_and_training(spec)?;
+    let learner = learners::of(spec, carry, streams, device)?;
+    let probe = learner.pair_env();
+    let space = probe.action_space().clone();
+    let trainer = RewardTrainer::new(
+        &spec.task.reward_model,
+        train_cfg,
+        probe.observation_space().flat_dim(),
+        ActionEncoding::from_space(&space),
+        device,
+        streams.rng(Agent::Pbrl, Purpose::RewardModel),
+    )?;
+    Ok((teacher, learner, space, trainer))
+}
+
 /// What the reward model of `spec`'s cell pays per step, before any training and after its
 /// first preference round, on the transitions of that round's pairs (the initial, random
 /// policy's): the same model, streams and pairs as the cell's, no agent trained. A diagnostic
@@ -272,20 +303,8 @@ pub fn probe_first_round(
     spec: &CellSpec,
     device: &burn::tensor::Device,
 ) -> Result<(Vec<f32>, Vec<f32>)> {
-    let task = &spec.task;
-    let (teacher, train_cfg) = teacher_and_training(spec)?;
     let streams = spec.streams();
-    let mut learner = learners::of(spec, None, &streams, device)?;
-    let probe = learner.pair_env();
-    let space = probe.action_space().clone();
-    let mut trainer = RewardTrainer::new(
-        &task.reward_model,
-        train_cfg,
-        probe.observation_space().flat_dim(),
-        ActionEncoding::from_space(&space),
-        device,
-        streams.rng(Agent::Pbrl, Purpose::RewardModel),
-    )?;
+    let (teacher, mut learner, space, mut trainer) = setup(spec, None, &streams, device)?;
     // The round's candidate pairs, collected from fresh copies of the streams the round itself
     // then draws from again (so the same pairs).
     let (mut obs, mut actions) = (Vec::new(), Vec::new());
@@ -333,20 +352,9 @@ pub fn run_cell(
     progress: &mut dyn FnMut(&str),
 ) -> Result<CellResult> {
     let task = &spec.task;
-    let (teacher, train_cfg) = teacher_and_training(spec)?;
     let streams = spec.streams();
     let mut rngs = PairRngs::of(&streams);
-    let mut learner = learners::of(spec, carry, &streams, device)?;
-    let probe = learner.pair_env();
-    let space = probe.action_space().clone();
-    let mut trainer = RewardTrainer::new(
-        &task.reward_model,
-        train_cfg,
-        probe.observation_space().flat_dim(),
-        ActionEncoding::from_space(&space),
-        device,
-        streams.rng(Agent::Pbrl, Purpose::RewardModel),
-    )?;
+    let (teacher, mut learner, space, mut trainer) = setup(spec, carry, &streams, device)?;
     let mut outer = Vec::new();
     let mut round_times = PhaseTimes::default();
     let constant = midpoint(task.reward_model.scale);
