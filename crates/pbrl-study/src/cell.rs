@@ -298,22 +298,26 @@ fn setup<'a>(
 /// first preference round, on the transitions of that round's pairs (the initial, random
 /// policy's): the same model, streams and pairs as the cell's, no agent trained. A diagnostic
 /// (`pbrl probe-reward`): how much the scaled r̂ varies over the states the agent starts from,
-/// which is what PPO follows before a task's reward signal shows.
+/// which is what PPO follows before a task's reward signal shows. Beside the two reward
+/// vectors, a flag per transition: whether it is one of the last [`NEAR_END`] steps of a
+/// segment in which the episode ended.
 pub fn probe_first_round(
     spec: &CellSpec,
     device: &burn::tensor::Device,
-) -> Result<(Vec<f32>, Vec<f32>)> {
+) -> Result<(Vec<f32>, Vec<f32>, Vec<bool>)> {
     let streams = spec.streams();
     let (teacher, mut learner, space, mut trainer) = setup(spec, None, &streams, device)?;
     // The round's candidate pairs, collected from fresh copies of the streams the round itself
     // then draws from again (so the same pairs).
-    let (mut obs, mut actions) = (Vec::new(), Vec::new());
+    let (mut obs, mut actions, mut near_end) = (Vec::new(), Vec::new(), Vec::new());
     let candidates =
         collect_candidates(spec, 0, &mut PairRngs::of(&streams), &mut *learner, &space);
     for seg in candidates.into_iter().flat_map(|(a, b)| [a, b]) {
-        for (o, act) in seg.obs.iter().zip(seg.actions) {
+        let len = seg.len();
+        for (t, (o, act)) in seg.obs.iter().zip(seg.actions).enumerate() {
             obs.extend(o.iter().map(|&x| x as f32));
             actions.push(act);
+            near_end.push(seg.ended && t + NEAR_END >= len);
         }
     }
     let before = trainer.reward(&obs, &actions);
@@ -330,8 +334,11 @@ pub fn probe_first_round(
         &mut times,
         &mut |_| {},
     )?;
-    Ok((before, trainer.reward(&obs, &actions)))
+    Ok((before, trainer.reward(&obs, &actions), near_end))
 }
+
+/// How many steps before an episode's end [`probe_first_round`] counts as near it.
+pub const NEAR_END: usize = 10;
 
 /// The middle of the reward model's output range: the constant control's reward.
 pub fn midpoint(scale: OutputScale) -> f32 {

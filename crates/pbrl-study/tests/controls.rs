@@ -239,11 +239,18 @@ fn the_reward_probe_measures_the_model_before_and_after_its_first_round() {
             .collect()
     };
     let (before, after) = (row("untrained"), row("after round 1"));
-    assert_eq!(before.len(), 6, "min, 10 %, median, 90 %, max, std");
+    assert_eq!(
+        before.len(),
+        8,
+        "min, 10 %, median, 90 %, max, std, near an end, elsewhere"
+    );
     // CartPole's scaled output is a sigmoid: in [0, 1], ordered quantiles, varying by state.
     for r in [&before, &after] {
         assert!(r[0] >= 0.0 && r[4] <= 1.0 && r.windows(2).take(4).all(|w| w[0] <= w[1]));
         assert!(r[5] > 0.0, "{r:?}");
+        // A random policy's CartPole episodes end within 50 steps: both means exist, inside
+        // the range.
+        assert!(r[6] >= r[0] && r[6] <= r[4] && r[7] >= r[0] && r[7] <= r[4], "{r:?}");
     }
     assert_ne!(before, after, "the first round trains the model");
     // The same streams: the same table every time.
@@ -254,29 +261,59 @@ fn the_reward_probe_measures_the_model_before_and_after_its_first_round() {
     let o = probe("Pong-v5");
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("\"Pong-v5\""));
+    let o = Command::new(PBRL)
+        .args(["probe-reward"])
+        .arg(d.join("study.toml"))
+        .args(["--task", "CartPole-v1", "--epsilon", "0.3"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("ε = 0.3"));
 }
 
 #[test]
-fn the_published_reward_probe_is_what_the_probe_computes() {
-    // docs/results/probes/acrobot-paper.md is `pbrl probe-reward configs/studies/paper.toml
-    // --task Acrobot-v1`; its seed-0 rows, recomputed.
+fn the_published_reward_probes_are_what_the_probe_computes() {
+    // Each table in docs/results/probes/ is `pbrl probe-reward configs/studies/STUDY.toml
+    // --task TASK --epsilon E` for the study, task and ε its first line names; its seed-0 rows,
+    // recomputed.
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let published =
-        std::fs::read_to_string(root.join("docs/results/probes/acrobot-paper.md")).unwrap();
-    let o = Command::new(PBRL)
-        .arg("probe-reward")
-        .arg(root.join("configs/studies/paper.toml"))
-        .args(["--task", "Acrobot-v1", "--seeds", "0"])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let rows = |t: &str| -> Vec<String> {
-        t.lines()
-            .filter(|l| l.starts_with("| 0 |"))
-            .map(String::from)
-            .collect()
-    };
-    let now = rows(&String::from_utf8(o.stdout).unwrap());
-    assert_eq!(now.len(), 2);
-    assert_eq!(now, rows(&published));
+    let mut tables: Vec<_> = std::fs::read_dir(root.join("docs/results/probes"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "md"))
+        .collect();
+    tables.sort();
+    assert!(!tables.is_empty());
+    for table in tables {
+        let published = std::fs::read_to_string(&table).unwrap();
+        let head = published.lines().next().unwrap();
+        let inner = head
+            .split_once("pairs (")
+            .and_then(|(_, r)| r.split_once(')'))
+            .unwrap_or_else(|| panic!("{}: no (task, ε, study) in {head:?}", table.display()))
+            .0;
+        let fields: Vec<&str> = inner.split(", ").collect();
+        let [task, eps, study] = fields[..] else {
+            panic!("{}: {inner:?}", table.display())
+        };
+        let eps = eps.strip_prefix("ε = ").unwrap();
+        let study = study.strip_prefix("study ").unwrap();
+        let o = Command::new(PBRL)
+            .arg("probe-reward")
+            .arg(root.join(format!("configs/studies/{study}.toml")))
+            .args(["--task", task, "--epsilon", eps, "--seeds", "0"])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let rows = |t: &str| -> Vec<String> {
+            t.lines()
+                .filter(|l| l.starts_with("| 0 |"))
+                .map(String::from)
+                .collect()
+        };
+        let now = String::from_utf8(o.stdout).unwrap();
+        assert_eq!(now.lines().next(), Some(head), "{}", table.display());
+        assert_eq!(rows(&now).len(), 2);
+        assert_eq!(rows(&now), rows(&published), "{}", table.display());
+    }
 }

@@ -50,7 +50,7 @@ enum Command {
     Compare(CompareArgs),
     /// Measure what a study's reward model pays per step before the agent learns: at
     /// initialisation and after the first preference round, on that round's transitions, per
-    /// seed of a task's ε = 0 cells (a Markdown table on stdout; nothing is written).
+    /// seed of a task's cells at one ε (a Markdown table on stdout; nothing is written).
     ProbeReward(ProbeArgs),
     /// Draw the PPO learning benchmark's curves from its episode files
     /// (`cargo xtask bench ppo` writes them to target/bench/ppo).
@@ -168,6 +168,9 @@ struct ProbeArgs {
     /// Gymnasium id of one of its tasks.
     #[arg(long)]
     task: String,
+    /// The cells' label-flip probability ε (one of the study's).
+    #[arg(long, default_value_t = 0.0)]
+    epsilon: f64,
     /// Only these seeds (default: every seed of the study).
     #[arg(long, value_delimiter = ',')]
     seeds: Vec<u64>,
@@ -251,7 +254,7 @@ fn run(cli: Cli) -> Result<()> {
             let study = config::load_study(&a.study)?;
             let (device, _) = device(a.backend.as_deref())?;
             let table =
-                pbrl_study::probe::probe_table(&study, &a.task, &a.seeds, &device, &mut |m| {
+                pbrl_study::probe::probe_table(&study, &a.task, a.epsilon, &a.seeds, &device, &mut |m| {
                     eprintln!("pbrl probe-reward: {m}")
                 })?;
             write!(out, "{table}")?;
