@@ -250,7 +250,10 @@ fn the_reward_probe_measures_the_model_before_and_after_its_first_round() {
         assert!(r[5] > 0.0, "{r:?}");
         // A random policy's CartPole episodes end within 50 steps: both means exist, inside
         // the range.
-        assert!(r[6] >= r[0] && r[6] <= r[4] && r[7] >= r[0] && r[7] <= r[4], "{r:?}");
+        assert!(
+            r[6] >= r[0] && r[6] <= r[4] && r[7] >= r[0] && r[7] <= r[4],
+            "{r:?}"
+        );
     }
     assert_ne!(before, after, "the first round trains the model");
     // The same streams: the same table every time.

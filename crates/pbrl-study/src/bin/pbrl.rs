@@ -253,10 +253,14 @@ fn run(cli: Cli) -> Result<()> {
         Command::ProbeReward(a) => {
             let study = config::load_study(&a.study)?;
             let (device, _) = device(a.backend.as_deref())?;
-            let table =
-                pbrl_study::probe::probe_table(&study, &a.task, a.epsilon, &a.seeds, &device, &mut |m| {
-                    eprintln!("pbrl probe-reward: {m}")
-                })?;
+            let table = pbrl_study::probe::probe_table(
+                &study,
+                &a.task,
+                a.epsilon,
+                &a.seeds,
+                &device,
+                &mut |m| eprintln!("pbrl probe-reward: {m}"),
+            )?;
             write!(out, "{table}")?;
         }
         Command::PlotLearning(a) => {
