@@ -28,6 +28,7 @@ use pbrl_results::RewardSource;
 use pbrl_results::{CellRecord, read_study};
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -287,12 +288,20 @@ fn draw_curves<DB: DrawingBackend>(
     Ok(())
 }
 
+/// Height of the legend strip under a bar panel.
+const BAR_LEGEND_PX: u32 = 34;
+
 fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &BarPanel) -> Result<()> {
     let n = p.groups.len().max(1);
     let (y_desc, y_lo, y_hi) =
         p.y.clone()
             .unwrap_or_else(|| ("validation accuracy".to_string(), 0.0, 1.05));
-    let mut chart = ChartBuilder::on(area)
+    // The legend goes in a strip of its own under the axis: inside the plot, any corner can
+    // hide a bar or a whisker (bars reach the top on one task and the bottom on another).
+    let (_, h) = area.dim_in_pixel();
+    let (area, strip) = area.split_vertically(h.saturating_sub(BAR_LEGEND_PX));
+    draw_bar_legend(&strip, p)?;
+    let mut chart = ChartBuilder::on(&area)
         .caption(&p.title, ("sans-serif", 26))
         .margin(12)
         .x_label_area_size(40)
@@ -320,7 +329,7 @@ fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &BarPanel) ->
         .map_err(ge)?;
     let k = p.series.len().max(1) as f64;
     let width = 0.8 / k;
-    for (j, (label, col, vals)) in p.series.iter().enumerate() {
+    for (j, (_, col, vals)) in p.series.iter().enumerate() {
         let col = *col;
         let bars = vals
             .iter()
@@ -331,11 +340,7 @@ fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &BarPanel) ->
                 let base = 0f64.clamp(y_lo, y_hi);
                 Rectangle::new([(x0, base), (x0 + width * 0.9, m)], col.filled())
             });
-        chart
-            .draw_series(bars)
-            .map_err(ge)?
-            .label(label.as_str())
-            .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], col.filled()));
+        chart.draw_series(bars).map_err(ge)?;
         let whiskers = vals
             .iter()
             .enumerate()
@@ -349,14 +354,40 @@ fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &BarPanel) ->
             });
         chart.draw_series(whiskers).map_err(ge)?;
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.5))
-        .position(SeriesLabelPosition::UpperRight)
-        .label_font(("sans-serif", 16))
-        .draw()
-        .map_err(ge)?;
+    Ok(())
+}
+
+/// A bar panel's legend, a swatch and a label per series left to right, centred in `strip`.
+fn draw_bar_legend<DB: DrawingBackend>(strip: &DrawingArea<DB, Shift>, p: &BarPanel) -> Result<()> {
+    let font: TextStyle = ("sans-serif", 16).into_font().into();
+    let (swatch, gap, space) = (14i32, 6i32, 24i32);
+    let widths: Vec<i32> = p
+        .series
+        .iter()
+        .map(|(label, _, _)| {
+            let (w, _) = strip.estimate_text_size(label, &font).map_err(ge)?;
+            Ok(swatch + gap + w as i32)
+        })
+        .collect::<Result<_>>()?;
+    let total: i32 = widths.iter().sum::<i32>() + space * (widths.len() as i32 - 1).max(0);
+    let (w, h) = strip.dim_in_pixel();
+    let (mut x, y) = (((w as i32 - total) / 2).max(0), h as i32 / 2);
+    for ((label, col, _), width) in p.series.iter().zip(widths) {
+        strip
+            .draw(&Rectangle::new(
+                [(x, y - 7), (x + swatch, y + 7)],
+                col.filled(),
+            ))
+            .map_err(ge)?;
+        strip
+            .draw(&Text::new(
+                label.as_str(),
+                (x + swatch + gap, y),
+                font.pos(Pos::new(HPos::Left, VPos::Center)),
+            ))
+            .map_err(ge)?;
+        x += width + space;
+    }
     Ok(())
 }
 
