@@ -62,14 +62,17 @@ fn published_copy(dir: &Path, tag: &str) -> PathBuf {
 }
 
 /// Asserts that every SVG `made` holds equals its committed namesake in `committed` (and that
-/// every other file made is committed); returns how many SVGs it compared. `what` names the
-/// figures in a failure.
+/// every other file made is committed), in folders too (a methods study draws a folder of
+/// figures per method); returns how many SVGs it compared. `what` names the figures in a
+/// failure.
 fn same_figures(made: &Path, committed: &Path, names: &[String], what: &str) -> usize {
     let mut svgs = 0;
     for file in names {
         let p = made.join(file);
         let c = committed.join(file);
-        if file.ends_with(".svg") {
+        if p.is_dir() {
+            svgs += same_figures(&p, &c, &file_names(&p), &format!("{what}/{file}"));
+        } else if file.ends_with(".svg") {
             svgs += 1;
             assert!(
                 std::fs::read(&p).unwrap() == std::fs::read(&c).unwrap_or_default(),
