@@ -344,12 +344,12 @@ fn write_start_vs_final(md: &mut String, records: &[CellRecord], tasks: &[String
     Ok(())
 }
 
-/// "above" / "below" where an interval excludes 0, else `none`.
 /// A difference of two series with its interval and whether it shows one above the other.
 fn difference_verdict(d: Option<Interval>) -> String {
     sign_verdict(d, "above", "below", "indistinguishable")
 }
 
+/// "above" / "below" where an interval excludes 0, else `none`.
 fn sign_verdict(i: Option<Interval>, above: &str, below: &str, none: &str) -> String {
     match i {
         Some(i) if i.low > 0.0 => format!("{} {above}", fmt_interval(Some(i))),
