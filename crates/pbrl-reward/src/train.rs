@@ -334,6 +334,21 @@ impl RewardTrainer {
         self.members.len()
     }
 
+    /// The report of a round with no labelled pair, where nothing is trained (every metric
+    /// NaN): [`TrainReport::untrained`], except that under a label filter it flagged none of
+    /// the round's (zero) training pairs, so that every round of a filtered cell has the
+    /// filter's columns (precision and recall NaN: nothing flagged, no flip to find).
+    pub fn untrained_report(&self) -> TrainReport {
+        let mut report = TrainReport::untrained();
+        if !self.config.filter.is_none() {
+            let (p, r) = precision_recall(&[], &[]);
+            report.flagged = Some(0);
+            report.flag_precision = Some(p);
+            report.flag_recall = Some(r);
+        }
+        report
+    }
+
     /// `false`: train through Burn's autodiff graph even on flex, instead of on a
     /// host copy of the network (the same bits, slower): the reference the tests hold the
     /// host pass to.

@@ -162,3 +162,21 @@ fn bad_ensemble_and_filter_parameters_are_errors_naming_the_key() {
     .unwrap_err();
     assert!(e.to_string().contains("forget_rate"), "{e}");
 }
+
+#[test]
+fn a_filter_reports_its_columns_on_a_round_it_did_not_train() {
+    // A round whose pairs are all ties (dropped by the clean tie rule) trains nothing; under a
+    // filter it still says what it flagged (nothing), so every row of a filtered cell's
+    // outer.csv has the same columns.
+    let rime = trainer(LabelFilter::Rime(RimeConfig::default()), 3, 1).unwrap();
+    let r = rime.untrained_report();
+    assert_eq!(r.flagged, Some(0));
+    assert!(r.flag_precision.unwrap().is_nan() && r.flag_recall.unwrap().is_nan());
+    assert!(r.best_val_accuracy.is_nan() && r.epochs.is_empty());
+    let plain = trainer(LabelFilter::None, 1, 1).unwrap();
+    let r = plain.untrained_report();
+    assert_eq!(
+        (r.flagged, r.flag_precision, r.flag_recall),
+        (None, None, None)
+    );
+}

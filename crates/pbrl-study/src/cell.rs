@@ -244,7 +244,7 @@ fn preference_round(
             "outer {}/{d_total}: no labelled pair; the reward model is not trained",
             d + 1
         ));
-        TrainReport::untrained()
+        trainer.untrained_report()
     } else {
         trainer.train(&pairs)?
     };

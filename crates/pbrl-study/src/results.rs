@@ -173,3 +173,46 @@ fn meta(backend: &BackendInfo, t: Instant, result: &CellResult) -> Meta {
             .collect(),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pbrl_reward::TrainReport;
+
+    fn row(outer: usize, report: TrainReport) -> OuterRow {
+        OuterRow {
+            outer,
+            collected: 250,
+            pairs: report.train_pairs + report.val_pairs,
+            ties: 0,
+            report,
+            collect_steps: 0,
+            collect_secs: 0.0,
+            train_secs: 0.0,
+        }
+    }
+
+    #[test]
+    fn a_filtered_cell_with_an_untrained_round_writes_one_set_of_columns() {
+        // Round 0 trained under a filter; round 1's pairs were all ties: the trainer's report
+        // of it keeps the filter's columns (RewardTrainer::untrained_report).
+        let mut trained = TrainReport::untrained();
+        (trained.train_pairs, trained.val_pairs) = (8, 2);
+        (trained.flagged, trained.flag_precision, trained.flag_recall) =
+            (Some(2), Some(0.5), Some(1.0));
+        let mut idle = TrainReport::untrained();
+        (idle.flagged, idle.flag_precision, idle.flag_recall) =
+            (Some(0), Some(f64::NAN), Some(f64::NAN));
+        let bytes = csv_bytes(&outer_rows(&[row(0, trained.clone()), row(1, idle)])).unwrap();
+        let text = String::from_utf8(bytes).unwrap();
+        let widths: Vec<usize> = text.lines().map(|l| l.split(',').count()).collect();
+        assert_eq!(widths, [18, 18, 18], "{text}");
+        // Rows that disagree on the columns cannot be written into one file: what the
+        // trainer's report of an untrained round prevents.
+        let mixed = csv_bytes(&outer_rows(&[
+            row(0, trained),
+            row(1, TrainReport::untrained()),
+        ]));
+        assert!(mixed.is_err());
+    }
+}

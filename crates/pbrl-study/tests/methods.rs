@@ -6,7 +6,7 @@ use pbrl_study::config::{load_study, to_toml};
 use std::path::{Path, PathBuf};
 
 mod common;
-use common::{scratch_study, sweep_ok};
+use common::{scratch_study, sweep_ok, tiny_task};
 
 const METHODS: &str = "[[methods]]\nkind = \"bt\"\n\n[[methods]]\nkind = \"flip_aware\"\n";
 
@@ -217,6 +217,42 @@ fn ensembles_filters_and_informative_queries_run_as_methods() {
     };
     assert_eq!(col(&rows, 1), col(&bt_rows, 1), "pairs queried");
     assert_ne!(rows, bt_rows);
+}
+
+#[test]
+fn a_filtered_cell_whose_rounds_train_nothing_keeps_the_filter_columns() {
+    // Under the clean tie rule every pair of a random Acrobot policy is a tie (both segments
+    // −1 per step), dropped: no round trains. RIME's cell still completes and its outer.csv
+    // still has the filter's columns, as it must when only some rounds train (seen in a
+    // full InvertedPendulum run, where the cell failed on a row without them).
+    let d = scratch_study(
+        "methods",
+        "idle-filter",
+        "name = \"m\"\nprotocol = \"clean\"\ntasks = [\"acrobot.toml\"]\n\
+         epsilons = [0.2]\nseeds = [0]\nbaseline = false\n[[methods]]\nkind = \"rime\"\n",
+    );
+    std::fs::write(
+        d.join("acrobot.toml"),
+        to_toml(&tiny_task("Acrobot-v1")).unwrap(),
+    )
+    .unwrap();
+    let out = d.join("out");
+    sweep_ok(&d, &out, &[]);
+    let text = std::fs::read_to_string(out.join("cells/Acrobot-v1/rime/eps-0.2/seed-0/outer.csv"))
+        .unwrap();
+    let mut lines = text.lines();
+    assert!(
+        lines
+            .next()
+            .unwrap()
+            .ends_with(",flagged,flag_precision,flag_recall"),
+        "{text}"
+    );
+    for l in lines {
+        let f: Vec<&str> = l.split(',').collect();
+        assert_eq!(f[2], "0", "no pair labelled: {l}");
+        assert_eq!(f[15..], ["0", "NaN", "NaN"], "{l}");
+    }
 }
 
 #[test]
