@@ -56,6 +56,23 @@ pub struct SweepSummary {
     /// Computed by this sweep.
     pub computed: usize,
     pub interrupted: bool,
+    /// The units of work that failed, a line each (the cell, its exit status and the last
+    /// lines of its log); the sweep went on with the others.
+    pub failures: Vec<String>,
+}
+
+impl SweepSummary {
+    /// An error listing the failed units, if any.
+    pub fn check_failures(&self) -> Result<()> {
+        if !self.failures.is_empty() {
+            bail!(
+                "{} unit(s) of work failed (re-run to retry them):\n  {}",
+                self.failures.len(),
+                self.failures.join("\n  ")
+            );
+        }
+        Ok(())
+    }
 }
 
 /// A cell as the progress lines name it: `ENV[ METHOD] ε=E seed N`, or `ENV CONTROL seed N`.
@@ -334,17 +351,11 @@ pub fn sweep(study: &Study, out: &Path, opts: &SweepOptions) -> Result<SweepSumm
     if !interrupted() {
         overall.finish();
     }
-    if !failures.is_empty() {
-        bail!(
-            "{} unit(s) of work failed (re-run to retry them):\n  {}",
-            failures.len(),
-            failures.join("\n  ")
-        );
-    }
     Ok(SweepSummary {
         total,
         skipped,
         computed,
         interrupted: interrupted(),
+        failures,
     })
 }

@@ -222,6 +222,33 @@ fn a_tiny_study_runs_resumes_after_ctrl_c_and_reproduces_byte_for_byte() {
 }
 
 #[test]
+fn a_sweep_with_a_failed_unit_finishes_the_others_and_records_itself() {
+    let d = setup("fail");
+    let out = d.join("f");
+    // MuJoCo's models where there are none: the InvertedPendulum workers fail (a unit per
+    // seed, §6.6), the CartPole ones do not.
+    let o = sweep(&d, "f", "2")
+        .env("PBRL_MUJOCO_ASSETS", d.join("no-such-assets"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("2 unit(s) of work failed") && err.contains("InvertedPendulum-v4 ε=0 seed 1"),
+        "{err}"
+    );
+    assert_eq!(done(&out), CELLS[..4], "the CartPole cells");
+    // The sweep's line counts the 4 cells it computed, so the report's provenance counts
+    // them.
+    let tsv = String::from_utf8(read(&out.join("sweeps.tsv"))).unwrap();
+    let lines: Vec<&str> = tsv.lines().collect();
+    assert_eq!(lines.len(), 2, "{tsv}");
+    let fields: Vec<&str> = lines[1].split('\t').collect();
+    assert_eq!(fields[2..], ["4", "false"], "{tsv}");
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+#[test]
 fn pbrl_run_twice_gives_byte_identical_csvs_and_refuses_a_changed_config() {
     let d = setup("run");
     let run = |out: &str| {

@@ -429,8 +429,10 @@ fn run_sweep(a: SweepArgs) -> Result<()> {
     };
     let t = std::time::Instant::now();
     let summary = sweep::sweep(&study, &out, &opts)?;
-    // Each sweep's wall time, for the report's provenance line.
+    // Each sweep's wall time, for the report's provenance line: a sweep some of whose units
+    // failed computed the others, and is recorded too.
     sweep::record_sweep(&out, t.elapsed().as_secs_f64(), &summary)?;
+    summary.check_failures()?;
     if summary.interrupted {
         anyhow::bail!(
             "interrupted after {:.0} s: {} of {} cells complete in {}; run the same command again to resume",
