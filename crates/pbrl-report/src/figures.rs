@@ -205,7 +205,13 @@ fn draw_curves<DB: DrawingBackend>(
     let pad = ((ymax - ymin) * 0.05)
         .max(0.01 * ymin.abs().max(ymax.abs()))
         .max(1e-3);
-    let mut chart = ChartBuilder::on(area)
+    let entries: Vec<(&str, RGBColor)> = p
+        .lines
+        .iter()
+        .map(|l| (l.label.as_str(), l.colour))
+        .collect();
+    let area = with_legend_strip(area, &entries, Swatch::Line)?;
+    let mut chart = ChartBuilder::on(&area)
         .caption(&p.title, ("sans-serif", font + 6))
         .margin(12)
         .x_label_area_size(font * 2 + 10)
@@ -273,34 +279,19 @@ fn draw_curves<DB: DrawingBackend>(
                 pts.iter().map(|&(x, m, _)| (x, m)),
                 c.stroke_width(2),
             ))
-            .map_err(ge)?
-            .label(l.label.as_str())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+            .map_err(ge)?;
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.5))
-        .position(SeriesLabelPosition::LowerRight)
-        .label_font(("sans-serif", font.saturating_sub(2)))
-        .draw()
-        .map_err(ge)?;
     Ok(())
 }
-
-/// Height of the legend strip under a bar panel.
-const BAR_LEGEND_PX: u32 = 34;
 
 fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &BarPanel) -> Result<()> {
     let n = p.groups.len().max(1);
     let (y_desc, y_lo, y_hi) =
         p.y.clone()
             .unwrap_or_else(|| ("validation accuracy".to_string(), 0.0, 1.05));
-    // The legend goes in a strip of its own under the axis: inside the plot, any corner can
-    // hide a bar or a whisker (bars reach the top on one task and the bottom on another).
-    let (_, h) = area.dim_in_pixel();
-    let (area, strip) = area.split_vertically(h.saturating_sub(BAR_LEGEND_PX));
-    draw_bar_legend(&strip, p)?;
+    let entries: Vec<(&str, RGBColor)> =
+        p.series.iter().map(|(l, c, _)| (l.as_str(), *c)).collect();
+    let area = with_legend_strip(area, &entries, Swatch::Bar)?;
     let mut chart = ChartBuilder::on(&area)
         .caption(&p.title, ("sans-serif", 26))
         .margin(12)
@@ -357,38 +348,85 @@ fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &BarPanel) ->
     Ok(())
 }
 
-/// A bar panel's legend, a swatch and a label per series left to right, centred in `strip`.
-fn draw_bar_legend<DB: DrawingBackend>(strip: &DrawingArea<DB, Shift>, p: &BarPanel) -> Result<()> {
-    let font: TextStyle = ("sans-serif", 16).into_font().into();
-    let (swatch, gap, space) = (14i32, 6i32, 24i32);
-    let widths: Vec<i32> = p
-        .series
-        .iter()
-        .map(|(label, _, _)| {
-            let (w, _) = strip.estimate_text_size(label, &font).map_err(ge)?;
-            Ok(swatch + gap + w as i32)
-        })
-        .collect::<Result<_>>()?;
-    let total: i32 = widths.iter().sum::<i32>() + space * (widths.len() as i32 - 1).max(0);
-    let (w, h) = strip.dim_in_pixel();
-    let (mut x, y) = (((w as i32 - total) / 2).max(0), h as i32 / 2);
-    for ((label, col, _), width) in p.series.iter().zip(widths) {
-        strip
-            .draw(&Rectangle::new(
-                [(x, y - 7), (x + swatch, y + 7)],
-                col.filled(),
-            ))
-            .map_err(ge)?;
-        strip
-            .draw(&Text::new(
-                label.as_str(),
-                (x + swatch + gap, y),
-                font.pos(Pos::new(HPos::Left, VPos::Center)),
-            ))
-            .map_err(ge)?;
-        x += width + space;
+/// How a legend entry shows its series: a filled square (a bar) or a short line (a curve).
+#[derive(Clone, Copy)]
+enum Swatch {
+    Bar,
+    Line,
+}
+
+/// Font size of a legend strip's labels.
+const LEGEND_FONT: u32 = 16;
+/// Height of one row of a legend strip.
+const LEGEND_ROW_PX: u32 = 26;
+
+/// The legend entries laid out in rows that fit `width` pixels: each row's entries (indices
+/// into `labels`) and its width. One row where they all fit.
+fn legend_rows<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    labels: &[&str],
+    width: u32,
+) -> Result<Vec<(Vec<usize>, i32)>> {
+    let font: TextStyle = ("sans-serif", LEGEND_FONT).into_font().into();
+    let (swatch, gap, space) = (20i32, 6i32, 24i32);
+    let mut rows: Vec<(Vec<usize>, i32)> = Vec::new();
+    for (i, label) in labels.iter().enumerate() {
+        let (w, _) = area.estimate_text_size(label, &font).map_err(ge)?;
+        let w = swatch + gap + w as i32;
+        match rows.last_mut() {
+            Some((row, used)) if *used + space + w <= width as i32 => {
+                row.push(i);
+                *used += space + w;
+            }
+            _ => rows.push((vec![i], w)),
+        }
     }
-    Ok(())
+    Ok(rows)
+}
+
+/// Splits `area` into the panel and a strip under it holding the legend of `entries`
+/// (label, colour), in as many centred rows as the width needs: inside the plot any corner
+/// can hide data (the last ε, the last iterations, a bar that reaches the top or the bottom).
+fn with_legend_strip<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    entries: &[(&str, RGBColor)],
+    swatch: Swatch,
+) -> Result<DrawingArea<DB, Shift>> {
+    let (w, h) = area.dim_in_pixel();
+    let labels: Vec<&str> = entries.iter().map(|e| e.0).collect();
+    let rows = legend_rows(area, &labels, w.saturating_sub(24))?;
+    let strip_h = (rows.len() as u32 * LEGEND_ROW_PX + 8).min(h / 2);
+    let (panel, strip) = area.split_vertically(h.saturating_sub(strip_h));
+    let font: TextStyle = ("sans-serif", LEGEND_FONT).into_font().into();
+    let (sw, gap, space) = (20i32, 6i32, 24i32);
+    for (r, (row, used)) in rows.iter().enumerate() {
+        let y = 4 + r as i32 * LEGEND_ROW_PX as i32 + LEGEND_ROW_PX as i32 / 2;
+        let mut x = ((w as i32 - used) / 2).max(0);
+        for &i in row {
+            let (label, col) = entries[i];
+            match swatch {
+                Swatch::Bar => strip.draw(&Rectangle::new(
+                    [(x + 3, y - 7), (x + 17, y + 7)],
+                    col.filled(),
+                )),
+                Swatch::Line => strip.draw(&PathElement::new(
+                    vec![(x, y), (x + sw, y)],
+                    col.stroke_width(2),
+                )),
+            }
+            .map_err(ge)?;
+            strip
+                .draw(&Text::new(
+                    label,
+                    (x + sw + gap, y),
+                    font.pos(Pos::new(HPos::Left, VPos::Center)),
+                ))
+                .map_err(ge)?;
+            let (tw, _) = strip.estimate_text_size(label, &font).map_err(ge)?;
+            x += sw + gap + tw as i32 + space;
+        }
+    }
+    Ok(panel)
 }
 
 fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, fig: &Figure) -> Result<()> {
