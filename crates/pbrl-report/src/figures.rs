@@ -359,26 +359,32 @@ enum Swatch {
 const LEGEND_FONT: u32 = 16;
 /// Height of one row of a legend strip.
 const LEGEND_ROW_PX: u32 = 26;
+/// A legend entry's swatch width, the gap after it, and the space between entries.
+const LEGEND_SWATCH_PX: i32 = 20;
+const LEGEND_GAP_PX: i32 = 6;
+const LEGEND_SPACE_PX: i32 = 24;
 
-/// The legend entries laid out in rows that fit `width` pixels: each row's entries (indices
-/// into `labels`) and its width. One row where they all fit.
+/// One row of a legend strip: its entries (index into the labels, the entry's width in
+/// pixels) and the row's width.
+type LegendRow = (Vec<(usize, i32)>, i32);
+
+/// The legend entries laid out in rows that fit `width` pixels; one row where they all fit.
 fn legend_rows<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     labels: &[&str],
+    font: &TextStyle,
     width: u32,
-) -> Result<Vec<(Vec<usize>, i32)>> {
-    let font: TextStyle = ("sans-serif", LEGEND_FONT).into_font().into();
-    let (swatch, gap, space) = (20i32, 6i32, 24i32);
-    let mut rows: Vec<(Vec<usize>, i32)> = Vec::new();
+) -> Result<Vec<LegendRow>> {
+    let mut rows: Vec<LegendRow> = Vec::new();
     for (i, label) in labels.iter().enumerate() {
-        let (w, _) = area.estimate_text_size(label, &font).map_err(ge)?;
-        let w = swatch + gap + w as i32;
+        let (w, _) = area.estimate_text_size(label, font).map_err(ge)?;
+        let w = LEGEND_SWATCH_PX + LEGEND_GAP_PX + w as i32;
         match rows.last_mut() {
-            Some((row, used)) if *used + space + w <= width as i32 => {
-                row.push(i);
-                *used += space + w;
+            Some((row, used)) if *used + LEGEND_SPACE_PX + w <= width as i32 => {
+                row.push((i, w));
+                *used += LEGEND_SPACE_PX + w;
             }
-            _ => rows.push((vec![i], w)),
+            _ => rows.push((vec![(i, w)], w)),
         }
     }
     Ok(rows)
@@ -393,16 +399,15 @@ fn with_legend_strip<DB: DrawingBackend>(
     swatch: Swatch,
 ) -> Result<DrawingArea<DB, Shift>> {
     let (w, h) = area.dim_in_pixel();
+    let font: TextStyle = ("sans-serif", LEGEND_FONT).into_font().into();
     let labels: Vec<&str> = entries.iter().map(|e| e.0).collect();
-    let rows = legend_rows(area, &labels, w.saturating_sub(24))?;
+    let rows = legend_rows(area, &labels, &font, w.saturating_sub(24))?;
     let strip_h = (rows.len() as u32 * LEGEND_ROW_PX + 8).min(h / 2);
     let (panel, strip) = area.split_vertically(h.saturating_sub(strip_h));
-    let font: TextStyle = ("sans-serif", LEGEND_FONT).into_font().into();
-    let (sw, gap, space) = (20i32, 6i32, 24i32);
     for (r, (row, used)) in rows.iter().enumerate() {
         let y = 4 + r as i32 * LEGEND_ROW_PX as i32 + LEGEND_ROW_PX as i32 / 2;
         let mut x = ((w as i32 - used) / 2).max(0);
-        for &i in row {
+        for &(i, width) in row {
             let (label, col) = entries[i];
             match swatch {
                 Swatch::Bar => strip.draw(&Rectangle::new(
@@ -410,7 +415,7 @@ fn with_legend_strip<DB: DrawingBackend>(
                     col.filled(),
                 )),
                 Swatch::Line => strip.draw(&PathElement::new(
-                    vec![(x, y), (x + sw, y)],
+                    vec![(x, y), (x + LEGEND_SWATCH_PX, y)],
                     col.stroke_width(2),
                 )),
             }
@@ -418,12 +423,11 @@ fn with_legend_strip<DB: DrawingBackend>(
             strip
                 .draw(&Text::new(
                     label,
-                    (x + sw + gap, y),
+                    (x + LEGEND_SWATCH_PX + LEGEND_GAP_PX, y),
                     font.pos(Pos::new(HPos::Left, VPos::Center)),
                 ))
                 .map_err(ge)?;
-            let (tw, _) = strip.estimate_text_size(label, &font).map_err(ge)?;
-            x += sw + gap + tw as i32 + space;
+            x += width + LEGEND_SPACE_PX;
         }
     }
     Ok(panel)
