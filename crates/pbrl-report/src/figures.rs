@@ -364,19 +364,19 @@ const LEGEND_SWATCH_PX: i32 = 20;
 const LEGEND_GAP_PX: i32 = 6;
 const LEGEND_SPACE_PX: i32 = 24;
 
-/// One row of a legend strip: its entries (index into the labels, the entry's width in
+/// One row of a legend strip: its entries (index into the entries, the entry's width in
 /// pixels) and the row's width.
 type LegendRow = (Vec<(usize, i32)>, i32);
 
 /// The legend entries laid out in rows that fit `width` pixels; one row where they all fit.
 fn legend_rows<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
-    labels: &[&str],
+    entries: &[(&str, RGBColor)],
     font: &TextStyle,
     width: u32,
 ) -> Result<Vec<LegendRow>> {
     let mut rows: Vec<LegendRow> = Vec::new();
-    for (i, label) in labels.iter().enumerate() {
+    for (i, (label, _)) in entries.iter().enumerate() {
         let (w, _) = area.estimate_text_size(label, font).map_err(ge)?;
         let w = LEGEND_SWATCH_PX + LEGEND_GAP_PX + w as i32;
         match rows.last_mut() {
@@ -400,8 +400,7 @@ fn with_legend_strip<DB: DrawingBackend>(
 ) -> Result<DrawingArea<DB, Shift>> {
     let (w, h) = area.dim_in_pixel();
     let font: TextStyle = ("sans-serif", LEGEND_FONT).into_font().into();
-    let labels: Vec<&str> = entries.iter().map(|e| e.0).collect();
-    let rows = legend_rows(area, &labels, &font, w.saturating_sub(24))?;
+    let rows = legend_rows(area, entries, &font, w.saturating_sub(24))?;
     let strip_h = (rows.len() as u32 * LEGEND_ROW_PX + 8).min(h / 2);
     let (panel, strip) = area.split_vertically(h.saturating_sub(strip_h));
     for (r, (row, used)) in rows.iter().enumerate() {
