@@ -29,7 +29,7 @@ pub enum Series {
 }
 
 impl Series {
-    /// `learner`: "PPO" or "SAC" (see [`learner`]).
+    /// `learner`: "PPO", "SAC" or "PPO or SAC" (see [`learner`]).
     pub fn name(self, learner: &str) -> String {
         match self {
             Series::Pbrl { epsilon } => format!("ε = {epsilon}"),
@@ -49,12 +49,26 @@ impl Series {
     }
 }
 
-/// "SAC" when the results are of the appendix-E study, "PPO" otherwise.
+/// The learner that trained the agents of `records`, as tables and figures name it: "SAC"
+/// for the appendix-E study, "PPO" otherwise, and "PPO or SAC" for a comparison of both
+/// (`pbrl compare paper=… appendix-e=…`), whose series are then each directory's own learner.
 pub fn learner(records: &[CellRecord]) -> &'static str {
-    if records.iter().any(|r| r.spec.learner() == "SAC") {
-        "SAC"
-    } else {
-        "PPO"
+    learner_label(records.iter().map(|r| r.spec.learner()))
+}
+
+fn learner_label<'a>(learners: impl Iterator<Item = &'a str>) -> &'static str {
+    let (mut ppo, mut sac) = (false, false);
+    for l in learners {
+        if l == "SAC" {
+            sac = true;
+        } else {
+            ppo = true;
+        }
+    }
+    match (ppo, sac) {
+        (true, true) => "PPO or SAC",
+        (false, true) => "SAC",
+        _ => "PPO",
     }
 }
 
@@ -994,6 +1008,15 @@ fn core_hours<'a>(cells: impl Iterator<Item = &'a CellRecord>) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_comparison_of_ppo_and_sac_names_both_learners() {
+        assert_eq!(learner_label(["PPO", "PPO"].into_iter()), "PPO");
+        assert_eq!(learner_label(["SAC", "SAC"].into_iter()), "SAC");
+        assert_eq!(learner_label(["PPO", "SAC"].into_iter()), "PPO or SAC");
+        assert_eq!(learner_label(["SAC", "PPO"].into_iter()), "PPO or SAC");
+        assert_eq!(learner_label(std::iter::empty()), "PPO");
+    }
 
     #[test]
     fn the_model_ppo_last_received_is_from_the_last_round_that_trained_it() {
