@@ -323,18 +323,22 @@ fn fmt_interval(i: Option<Interval>) -> String {
     }
 }
 
-/// Per task and series, the first evaluation (after the first PPO iteration: the agent near
-/// its starting point) against the last, and how many seeds ended below where they started: a
-/// protocol that leaves an agent worse than it began on clean labels fails for another reason
-/// than corruption.
+/// Per task and series, the first evaluation (after the first PPO iteration, or SAC's first
+/// evaluation interval: the agent near its starting point) against the last, and how many seeds
+/// ended below where they started: a protocol that leaves an agent worse than it began on clean
+/// labels fails for another reason than corruption.
 fn write_start_vs_final(md: &mut String, records: &[CellRecord], tasks: &[String]) -> Result<()> {
+    let learner = learner(records);
+    let first_point = match learner {
+        "PPO" => "after the first PPO iteration",
+        _ => "after the first evaluation interval of SAC steps",
+    };
     writeln!(
         md,
-        "\nFirst evaluation (after the first PPO iteration) against the last, mean ± std over \
-         seeds, and the seeds that ended below their first evaluation:\n\n\
+        "\nFirst evaluation ({first_point}) against the last, mean ± std over seeds, and the \
+         seeds that ended below their first evaluation:\n\n\
          | task | series | first | last | change | seeds ending lower |\n|---|---|---|---|---|---|"
     )?;
-    let learner = learner(records);
     for task in tasks {
         for c in curves(records, task) {
             if c.steps.is_empty() {

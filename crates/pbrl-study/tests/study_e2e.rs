@@ -344,5 +344,10 @@ fn a_tiny_sac_study_writes_its_curves_and_fig9() {
     assert!(read(&s.join("figures/final-returns.svg")).len() > 1000);
     let md = String::from_utf8(read(&s.join("results.md"))).unwrap();
     assert!(md.contains("SAC with task reward"), "{md}");
+    assert!(
+        md.contains("First evaluation (after the first evaluation interval of SAC steps)")
+            && !md.contains("PPO"),
+        "a SAC study's report speaks of SAC only:\n{md}"
+    );
     std::fs::remove_dir_all(&d).unwrap();
 }
