@@ -1,7 +1,7 @@
 //! The study files under configs/studies resolve into the paper's grid, and bad TOML is an
 //! error naming the file, the key and the expected type.
 
-use pbrl_reward::TieRule;
+use pbrl_reward::{OutputScale, TieRule};
 use pbrl_study::config::{Protocol, load_study, load_task};
 use pbrl_study::task::Quirks;
 use std::path::{Path, PathBuf};
@@ -216,6 +216,29 @@ fn the_appendix_e_study_is_the_papers_sac_grid() {
     assert_eq!(q.cells.len(), 2 * 4 * 2);
     let clean = load_study(&configs().join("studies/appendix-e-clean.toml")).unwrap();
     assert!(clean.cells.iter().all(|c| c.quirks == Quirks::clean()));
+    // The diagnostic beside it: appendix E's InvertedPendulum ε = 0 cells, their baselines off
+    // and SAC paid the sigmoid-scaled output; everything else (the streams' inputs included)
+    // the same, so each of its cells is a twin of one of appendix E's.
+    let e = load_study(&configs().join("studies/appendix-e.toml")).unwrap();
+    let sig = load_study(&configs().join("studies/appendix-e-sigmoid.toml")).unwrap();
+    assert_eq!(sig.cells.len(), 3);
+    for c in &sig.cells {
+        let mut twin = e
+            .cells
+            .iter()
+            .find(|x| x.task.env_id == c.task.env_id && x.seed == c.seed && x.epsilon == c.epsilon)
+            .expect("a twin in appendix-e")
+            .clone();
+        assert_eq!(
+            (twin.task.env_id.as_str(), twin.epsilon),
+            ("InvertedPendulum-v4", 0.0)
+        );
+        assert_eq!(twin.task.reward_model.scale, OutputScale::Raw);
+        twin.study = c.study.clone();
+        twin.baseline = false;
+        twin.task.reward_model.scale = OutputScale::Sigmoid { min: 0.0, max: 1.0 };
+        assert_eq!(&twin, c, "seed {}", c.seed);
+    }
 }
 
 #[test]
