@@ -8,10 +8,17 @@
 //! PBRL_GOLDEN=record cargo test -p pbrl-study --test golden
 //! ```
 //!
-//! The bits depend on the floating-point kernels the CPU selects (the flex backend's matrix
-//! products use AVX2 and FMA where present), so the golden files name the kernel level they
-//! were recorded on (`assets/golden/MACHINE`); on another level this test fails and says so,
-//! since it cannot check anything there.
+//! The bits depend on the floating-point kernels the CPU selects: the flex backend's matrix
+//! products use AVX2 and FMA where present, and its SIMD reductions (the sums and means of the
+//! reward model's loss) are laid out by the widest vector unit, so a CPU with AVX-512 sums in
+//! another order than one without. A set of golden files names the kernel level it was
+//! recorded on (`MACHINE`): the main set in `assets/golden/`, further sets in
+//! `assets/golden/kernels/LEVEL/` (recorded by the same code on another level: each set's
+//! MACHINE says by which commit). The test passes when the fresh cells equal one set byte for
+//! byte, and names it; recording writes the set of this machine's level. The main set's
+//! label predates the AVX-512 distinction: it was recorded on a 2-vCPU Xeon, and an AMD EPYC
+//! without AVX-512 reproduces none of its reward-training losses, with the code that recorded
+//! it as with later code (measured at ee49be4).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -30,13 +37,60 @@ fn machine() -> String {
     let level = if std::arch::is_x86_feature_detected!("avx2")
         && std::arch::is_x86_feature_detected!("fma")
     {
-        "avx2+fma"
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            "avx2+fma+avx512f"
+        } else {
+            "avx2+fma (no avx512f)"
+        }
     } else {
         "baseline"
     };
     #[cfg(not(target_arch = "x86_64"))]
     let level = "baseline";
     format!("{} {level}, backend flex", std::env::consts::ARCH)
+}
+
+/// Every recorded set: the main one, then those under `kernels/`, each with its `MACHINE`
+/// label.
+fn sets() -> Vec<(PathBuf, String)> {
+    let label = |d: &Path| {
+        std::fs::read_to_string(d.join("MACHINE"))
+            .map(|s| s.lines().next().unwrap_or("").trim().to_string())
+            .unwrap_or_default()
+    };
+    let mut out = vec![(golden(), label(&golden()))];
+    if let Ok(dirs) = std::fs::read_dir(golden().join("kernels")) {
+        let mut more: Vec<PathBuf> = dirs.map(|e| e.unwrap().path()).collect();
+        more.sort();
+        out.extend(more.into_iter().map(|d| {
+            let l = label(&d);
+            (d, l)
+        }));
+    }
+    out
+}
+
+/// The first file of `fresh` (the scratch run) that differs from `set`, if any.
+fn first_difference(scratch: &Path, set: &Path) -> Option<String> {
+    for name in STUDIES {
+        let (out, dir) = (scratch.join(name), set.join(name));
+        let fresh = cells(&out);
+        if fresh != cells(&dir) {
+            return Some(format!("{name}: the cells are not these"));
+        }
+        for cell in &fresh {
+            for f in FILES {
+                let new = out.join(cell).join(f);
+                if new.exists()
+                    && std::fs::read(&new).unwrap()
+                        != std::fs::read(dir.join(cell).join(f)).unwrap_or_default()
+                {
+                    return Some(format!("{name}/{}/{f}", cell.display()));
+                }
+            }
+        }
+    }
+    None
 }
 
 /// Every cell directory under `root/cells`, relative to it, sorted.
@@ -63,28 +117,14 @@ fn cells(root: &Path) -> Vec<PathBuf> {
 fn golden_cells_reproduce_their_committed_results_byte_for_byte() {
     let record = std::env::var("PBRL_GOLDEN").as_deref() == Ok("record");
     let here = machine();
-    let recorded_on = golden().join("MACHINE");
-    if record {
-        std::fs::write(&recorded_on, format!("{here}\n")).unwrap();
-    } else {
-        let then = std::fs::read_to_string(&recorded_on).unwrap();
-        assert_eq!(
-            then.trim(),
-            here,
-            "the golden files were recorded with other floating-point kernels than this \
-             machine selects, so they cannot be checked here; record a set of your own with \
-             PBRL_GOLDEN=record on a commit whose results you trust"
-        );
-    }
     let scratch = std::env::temp_dir().join(format!("pbrl-golden-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&scratch);
     let mut compared = 0;
     for name in STUDIES {
-        let dir = golden().join(name);
         let out = scratch.join(name);
         let o = Command::new(PBRL)
             .arg("sweep")
-            .arg(dir.join("study.toml"))
+            .arg(golden().join(name).join("study.toml"))
             .arg("--out")
             .arg(&out)
             .args(["--jobs", "2"])
@@ -97,43 +137,69 @@ fn golden_cells_reproduce_their_committed_results_byte_for_byte() {
         );
         let fresh = cells(&out);
         assert!(fresh.len() >= 4, "{name}: {fresh:?}");
-        if record {
-            let _ = std::fs::remove_dir_all(dir.join("cells"));
-        } else {
-            assert_eq!(fresh, cells(&dir), "{name}: the golden cells are not these");
-        }
         for cell in &fresh {
-            let mut files = 0;
-            for f in FILES {
-                let new = out.join(cell).join(f);
-                if !new.exists() {
-                    continue;
-                }
-                let kept = dir.join(cell).join(f);
-                if record {
-                    std::fs::create_dir_all(dir.join(cell)).unwrap();
-                    std::fs::copy(&new, &kept).unwrap();
-                    // The cell's config marks the directory as a cell for the comparison.
-                    std::fs::copy(
-                        out.join(cell).join("config.toml"),
-                        dir.join(cell).join("config.toml"),
-                    )
-                    .unwrap();
-                } else {
-                    assert!(
-                        std::fs::read(&new).unwrap() == std::fs::read(&kept).unwrap_or_default(),
-                        "{name}/{}/{f} differs from the golden file: what a cell computes has \
-                         changed. If that is intended, record the golden files anew \
-                         (PBRL_GOLDEN=record) in a commit of its own that says why.",
-                        cell.display()
-                    );
-                }
-                files += 1;
-                compared += 1;
-            }
+            let files = FILES
+                .iter()
+                .filter(|f| out.join(cell).join(f).exists())
+                .count();
             assert!(files >= 2, "{name}/{}: no results", cell.display());
+            compared += files;
         }
     }
     assert!(compared >= 24 * 2, "{compared} files compared");
+    if record {
+        // Into the set of this machine's level (a new one under kernels/ if none has it).
+        let set = sets()
+            .into_iter()
+            .find(|(_, l)| *l == here)
+            .map(|(d, _)| d)
+            .unwrap_or_else(|| {
+                let slug = here
+                    .split(|c: char| !c.is_ascii_alphanumeric())
+                    .filter(|w| !w.is_empty())
+                    .collect::<Vec<_>>()
+                    .join("-");
+                golden().join("kernels").join(slug)
+            });
+        std::fs::create_dir_all(&set).unwrap();
+        std::fs::write(set.join("MACHINE"), format!("{here}\n")).unwrap();
+        for name in STUDIES {
+            let (out, dir) = (scratch.join(name), set.join(name));
+            let _ = std::fs::remove_dir_all(dir.join("cells"));
+            for cell in cells(&out) {
+                std::fs::create_dir_all(dir.join(&cell)).unwrap();
+                // The cell's config marks the directory as a cell for the comparison.
+                for f in FILES.iter().chain(&["config.toml"]) {
+                    let new = out.join(&cell).join(f);
+                    if new.exists() {
+                        std::fs::copy(&new, dir.join(&cell).join(f)).unwrap();
+                    }
+                }
+            }
+        }
+        eprintln!("golden: recorded the set of {here} in {}", set.display());
+    } else {
+        let mut tried = Vec::new();
+        let mut matched = None;
+        for (set, label) in sets() {
+            match first_difference(&scratch, &set) {
+                None => {
+                    matched = Some(label);
+                    break;
+                }
+                Some(diff) => tried.push(format!("  {label} ({}): {diff} differs", set.display())),
+            }
+        }
+        let Some(label) = matched else {
+            panic!(
+                "on this machine ({here}) the golden cells match no recorded set: what a cell \
+                 computes has changed, or this kernel level has no set. If the change is \
+                 intended, record the golden files anew (PBRL_GOLDEN=record) in a commit of \
+                 its own that says why.\n{}",
+                tried.join("\n")
+            );
+        };
+        eprintln!("golden: {compared} files equal to the set recorded on {label}");
+    }
     let _ = std::fs::remove_dir_all(&scratch);
 }
