@@ -51,29 +51,44 @@ pub struct BackendInfo {
     pub threads: usize,
 }
 
-/// Whether `device` (or the device an autodiff device wraps) keeps its tensors in host memory:
-/// a CPU backend, where [`crate::tanh`] computes on them directly and batch-1 inference is cheap.
-pub fn is_host(device: &Device) -> bool {
-    #[allow(unreachable_patterns)]
-    match device.clone().inner().as_dispatch() {
-        #[cfg(feature = "flex")]
-        DispatchDevice::Flex(_) => true,
-        #[cfg(feature = "ndarray")]
-        DispatchDevice::NdArray(_) => true,
-        _ => false,
+/// Where a device's tensors live and which kernels compute on them: the one question pbrl-nn
+/// asks of a device ([`kernels`]), so that every choice between two implementations follows
+/// from one answer. Outside pbrl-nn nothing asks (`tests/seam.rs` in pbrl-study checks the
+/// sources): the learners go through [`crate::nets`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Kernels {
+    /// Burn's flex backend: host memory, and the matrix kernel ([`gemm`]) that
+    /// [`crate::host_mlp`] calls directly, so its hand-written pass computes Burn's bits.
+    Flex,
+    /// Another CPU backend (ndarray): host memory, another matrix kernel.
+    #[cfg_attr(not(feature = "ndarray"), allow(dead_code))]
+    Host,
+    /// A GPU backend: device memory, where batch-1 work costs a launch per operation.
+    Gpu,
+}
+
+impl Kernels {
+    /// Whether the tensors are in host memory (the custom host operations apply).
+    pub(crate) fn host(self) -> bool {
+        self != Kernels::Gpu
     }
 }
 
-/// Whether `device` (or the device an autodiff device wraps) is the flex backend's: where
-/// [`crate::host_mlp`]'s training pass computes exactly what Burn computes, so the learners
-/// train on host copies there. On ndarray (another matrix kernel) they keep Burn's pass.
-pub fn is_flex(device: &Device) -> bool {
+/// The kernels of `device` (or of the device an autodiff device wraps).
+pub(crate) fn kernels(device: &Device) -> Kernels {
     #[allow(unreachable_patterns)]
     match device.clone().inner().as_dispatch() {
         #[cfg(feature = "flex")]
-        DispatchDevice::Flex(_) => true,
-        _ => false,
+        DispatchDevice::Flex(_) => Kernels::Flex,
+        #[cfg(feature = "ndarray")]
+        DispatchDevice::NdArray(_) => Kernels::Host,
+        _ => Kernels::Gpu,
     }
+}
+
+/// Whether `device` keeps its tensors in host memory (a CPU backend).
+pub(crate) fn is_host(device: &Device) -> bool {
+    kernels(device).host()
 }
 
 /// Where small-batch work (acting one observation at a time, a learned reward per step) runs
@@ -81,7 +96,7 @@ pub fn is_flex(device: &Device) -> bool {
 /// first compiled CPU backend, because a batch-1 forward pass there costs a kernel launch and a
 /// device-to-host copy per layer (`docs/benchmarks.md`, "Backends"). `None`: stay on `device`
 /// (no CPU backend compiled in).
-pub fn small_batch_device(device: &Device) -> Option<Device> {
+pub(crate) fn small_batch_device(device: &Device) -> Option<Device> {
     if is_host(device) {
         return None;
     }
@@ -99,85 +114,6 @@ pub fn small_batch_device(device: &Device) -> Option<Device> {
 /// The default backend of this build: the first of [`COMPILED`].
 pub fn default_backend() -> Result<&'static str, BackendError> {
     COMPILED.first().copied().ok_or(BackendError::None)
-}
-
-/// A benchmark's command line (`cargo xtask bench NAME -- ARGS`): the one parser every bench
-/// of the workspace reads its flags with. Flags are `--name VALUE` or bare `--name`; a value
-/// that does not parse stops the bench with a message naming the flag.
-#[derive(Debug, Clone)]
-pub struct BenchArgs {
-    args: Vec<String>,
-}
-
-impl BenchArgs {
-    /// The process's arguments.
-    pub fn from_env() -> Self {
-        Self::new(std::env::args().collect())
-    }
-
-    pub fn new(args: Vec<String>) -> Self {
-        BenchArgs { args }
-    }
-
-    /// The value after `flag` (`--task ID` gives `ID`), if given.
-    pub fn value(&self, flag: &str) -> Option<String> {
-        self.args
-            .iter()
-            .position(|a| a == flag)
-            .and_then(|i| self.args.get(i + 1))
-            .cloned()
-    }
-
-    /// Whether the bare flag `flag` is given.
-    pub fn flag(&self, flag: &str) -> bool {
-        self.args.iter().any(|a| a == flag)
-    }
-
-    /// The value after `flag` parsed as a `T`, if given.
-    pub fn parse<T: std::str::FromStr>(&self, flag: &str) -> Option<T> {
-        self.value(flag).map(|v| {
-            v.parse().unwrap_or_else(|_| {
-                panic!(
-                    "{flag} {v}: not a valid {}",
-                    std::any::type_name::<T>()
-                        .rsplit("::")
-                        .next()
-                        .unwrap_or("value")
-                )
-            })
-        })
-    }
-
-    /// The value after `flag` parsed as a `T`, or `default`.
-    pub fn parse_or<T: std::str::FromStr>(&self, flag: &str, default: T) -> T {
-        self.parse(flag).unwrap_or(default)
-    }
-
-    /// The backends the bench measures: those named by `--backends a,b`, else every backend
-    /// compiled in. A name not compiled in stops the bench saying which feature to enable.
-    pub fn backends(&self) -> Vec<String> {
-        match self.value("--backends") {
-            None => COMPILED.iter().map(|s| s.to_string()).collect(),
-            Some(list) => list
-                .split(',')
-                .map(|name| {
-                    select_device(Some(name))
-                        .map(|_| name.to_string())
-                        .unwrap_or_else(|e| panic!("--backends: {e}"))
-                })
-                .collect(),
-        }
-    }
-
-    /// The device of a bench that runs on one backend: the first of [`Self::backends`].
-    pub fn device(&self) -> (Device, BackendInfo) {
-        let first = self
-            .backends()
-            .into_iter()
-            .next()
-            .unwrap_or_else(|| panic!("{}", BackendError::None));
-        select_device(Some(&first)).unwrap_or_else(|e| panic!("{e}"))
-    }
 }
 
 /// The (non-autodiff) device of backend `name` (`None`: the default), with what to record.

@@ -7,13 +7,15 @@
 //! µs of a ≈ 1280 µs gradient step, for ≈ 40k multiply-adds of work. Here each tensor is read
 //! once, updated in a loop the compiler vectorises, and written back once.
 //!
-//! Only for host backends ([`crate::backend::is_host`]): on a GPU the parameters would cross
-//! the bus every step; [`Optimizer`] falls back to Burn's Adam there.
+//! Only for host backends: on a GPU the parameters would cross the bus every step; [`Optimizer`]
+//! falls back to Burn's Adam there.
 
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param, ParamId};
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::Tensor;
 use std::collections::HashMap;
+
+pub use crate::host_param::HostParam;
 
 /// Adam's moments of one parameter tensor.
 #[derive(Debug, Clone)]
@@ -102,17 +104,8 @@ impl ModuleMapper for Update<'_> {
         let mut p = crate::floats(param.val());
         self.adam
             .update_one(param.id, &mut p, &g, self.coef, self.lr);
-        crate::host_mlp::with_values(param, &p)
+        crate::host_param::with_values(param, &p)
     }
-}
-
-/// A parameter held on the host, with its gradient: what [`HostAdam::step_host`] updates.
-#[derive(Debug)]
-pub struct HostParam<'a> {
-    /// The module's id of the parameter (the key of its moments).
-    pub id: ParamId,
-    pub value: &'a mut [f32],
-    pub grad: &'a [f32],
 }
 
 impl HostAdam {
@@ -233,15 +226,6 @@ impl Optimizer {
             Optimizer::Host(HostAdam::new(epsilon))
         } else {
             Optimizer::Burn(crate::optim::adam(epsilon).init())
-        }
-    }
-
-    /// The host optimiser, on a CPU backend: for learners that train on host copies of their
-    /// networks ([`crate::host_mlp`]).
-    pub fn host_mut(&mut self) -> Option<&mut HostAdam> {
-        match self {
-            Optimizer::Host(a) => Some(a),
-            Optimizer::Burn(_) => None,
         }
     }
 

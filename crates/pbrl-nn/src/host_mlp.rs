@@ -9,17 +9,17 @@
 //! in a [`Tape`] reused from step to step, each layer is one `gemm` call, and the bias and tanh
 //! passes are fused loops.
 //!
-//! It computes exactly what Burn's flex backend computes on the same network (so the learners
-//! use it on flex only, [`crate::backend::is_flex`]; ndarray's matrix kernel sums otherwise): every product is
+//! It computes exactly what Burn's flex backend computes on the same network (so [`crate::nets`] uses it on
+//! flex only; ndarray's matrix kernel sums otherwise): every product is
 //! the `gemm` 0.19 call flex's `matmul` makes (same shapes, strides and arguments, flex being
 //! built without rayon, so single-threaded), the bias is added after the product, the bias
 //! gradient sums the rows in order, and the tanh and its gradient are [`crate::tanh`]'s. The
 //! tests hold it bit for bit to the Burn pass it replaces.
 
 use crate::Mlp;
+use crate::host_param::with_values;
 use crate::mlp::Activation;
-use burn::module::{Param, ParamId};
-use burn::tensor::{Tensor, TensorData};
+use burn::module::ParamId;
 
 /// One linear layer's parameters on the host: `y = x·W + b`, `W` `[d_in, d_out]` row-major.
 #[derive(Debug, Clone)]
@@ -242,18 +242,18 @@ impl HostMlp {
     pub fn params_with_grads<'a>(
         &'a mut self,
         tape: &'a Tape,
-    ) -> impl Iterator<Item = crate::host_adam::HostParam<'a>> + 'a {
+    ) -> impl Iterator<Item = crate::host_param::HostParam<'a>> + 'a {
         self.layers
             .iter_mut()
             .zip(tape.dw.iter().zip(&tape.db))
             .flat_map(|(l, (dw, db))| {
                 [
-                    crate::host_adam::HostParam {
+                    crate::host_param::HostParam {
                         id: l.w_id,
                         value: &mut l.w[..],
                         grad: &dw[..],
                     },
-                    crate::host_adam::HostParam {
+                    crate::host_param::HostParam {
                         id: l.b_id,
                         value: &mut l.b[..],
                         grad: &db[..],
@@ -261,21 +261,6 @@ impl HostMlp {
                 ]
             })
     }
-}
-
-/// `param` holding `values` (its shape, id and device kept; still requiring gradients where it
-/// did): how host copies are written back into a module.
-pub fn with_values<const D: usize>(param: Param<Tensor<D>>, values: &[f32]) -> Param<Tensor<D>> {
-    let (id, tensor, mapper) = param.consume();
-    let device = tensor.device();
-    let shape = tensor.shape();
-    assert_eq!(shape.num_elements(), values.len(), "with_values: size");
-    let require_grad = tensor.is_require_grad();
-    let mut t = Tensor::<D>::from_data(TensorData::new(values.to_vec(), shape), &device);
-    if require_grad {
-        t = t.require_grad();
-    }
-    Param::from_mapped_value(id, t, mapper)
 }
 
 fn fill(dst: &mut Vec<f32>, src: &[f32]) {
@@ -376,9 +361,9 @@ fn gemm_f32(
 mod tests {
     use super::*;
     use crate::MlpConfig;
-    use crate::seed::dot_constant;
+    use crate::surrogate::dot_constant;
     use burn::optim::GradientsParams;
-    use burn::tensor::Device;
+    use burn::tensor::{Device, Tensor, TensorData};
     use rand::SeedableRng;
     use rand::rngs::StdRng;
 

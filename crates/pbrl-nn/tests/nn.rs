@@ -322,12 +322,12 @@ fn dot_constant_hands_back_its_constant_as_the_gradient() {
     let xs: Vec<f32> = (0..6).map(|i| i as f32 - 2.5).collect();
     let d: Vec<f32> = (0..6).map(|i| (i as f32 * 0.7).sin()).collect();
     let x = Tensor::<2>::from_data(TensorData::new(xs.clone(), [2, 3]), &ad).require_grad();
-    let y = pbrl_nn::seed::dot_constant(x.clone(), d.clone());
+    let y = pbrl_nn::surrogate::dot_constant(x.clone(), d.clone());
     let want: f64 = xs.iter().zip(&d).map(|(&x, &d)| f64::from(x * d)).sum();
     let got = f64::from(pbrl_nn::floats(y.clone())[0]);
     assert!((got - want).abs() < 1e-6, "{got} vs {want}");
     // Scaled downstream (the seed reaching it is not 1) and used twice.
-    let grads = (y * 3.0 + pbrl_nn::seed::dot_constant(x.clone(), d.clone())).backward();
+    let grads = (y * 3.0 + pbrl_nn::surrogate::dot_constant(x.clone(), d.clone())).backward();
     let g = vec2(x.grad(&grads).unwrap());
     for (g, d) in g.iter().zip(&d) {
         assert!((g - 4.0 * d).abs() < 1e-6, "{g} vs 4·{d}");

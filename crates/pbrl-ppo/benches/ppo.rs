@@ -3,8 +3,9 @@
 //! For every backend measured (`--backends`, default: every one compiled in), a table of:
 //! 1. The PPO gradient step at the paper's sizes (actor 17-128-128-6 and critic 17-128-128-1,
 //!    minibatch 64), with Burn's stock tanh and with pbrl-nn's vectorised tanh, side by side on
-//!    the same batch (their losses must agree), and on host copies of the networks
-//!    (`HostNets`, what a CPU backend's update runs; its loss must equal the second's).
+//!    the same batch (their losses must agree), both through Burn's graph
+//!    (`MlpNets::on_graph`), and through the seam as the learner builds it (`MlpNets::new`: on
+//!    flex the host pass; its loss must equal the second's).
 //! 2. One paper-config rollout of 2048 steps: µs per environment step split into simulator,
 //!    networks and bookkeeping.
 //!
@@ -19,16 +20,16 @@
 //! workload to put under a profiler. `--profile-host N` does the same for the gradient step on
 //! host copies of the networks.
 
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::Device;
 use pbrl_envs::wrappers::{
     ClipAction, ClipObservation, ClipReward, NormalizeObservation, NormalizeReward,
     RecordEpisodeStatistics,
 };
 use pbrl_envs::{Env, make};
+use pbrl_nn::nets::{MlpNets, NetSet};
 use pbrl_ppo::agent::{ActionSpec, Agent};
-use pbrl_ppo::host_step::HostNets;
-use pbrl_ppo::loss::Targets;
-use pbrl_ppo::ppo::{gradient_step, loss_gradients};
+use pbrl_ppo::loss::{Targets, host_loss_head};
+use pbrl_ppo::ppo::gradient_step;
 use pbrl_ppo::{Ppo, PpoConfig, RewardSource};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
@@ -89,7 +90,7 @@ fn cleanrl_env(id: &str, continuous: bool, gamma: f64) -> Box<dyn Env> {
 }
 
 /// The paper-size agent and one random minibatch, on `device` with autodiff.
-fn fixture(device: &Device) -> (Agent, Tensor<2>, Vec<f32>, Targets, PpoConfig) {
+fn fixture(device: &Device) -> (Agent, Vec<f32>, Vec<f32>, Targets, PpoConfig) {
     let ad = device.clone().autodiff();
     let cfg = PpoConfig::paper(true);
     let spec = ActionSpec::Continuous { dim: 6 };
@@ -99,7 +100,7 @@ fn fixture(device: &Device) -> (Agent, Tensor<2>, Vec<f32>, Targets, PpoConfig) 
     let mut uniform = |n: usize, lo: f32, hi: f32| -> Vec<f32> {
         (0..n).map(|_| rng.random_range(lo..hi)).collect()
     };
-    let obs = Tensor::<2>::from_data(TensorData::new(uniform(m * 17, -2.0, 2.0), [m, 17]), &ad);
+    let obs = uniform(m * 17, -2.0, 2.0);
     let actions = uniform(m * 6, -1.0, 1.0);
     let targets = Targets {
         old_logprob: uniform(m, -9.0, -7.0),
@@ -110,69 +111,65 @@ fn fixture(device: &Device) -> (Agent, Tensor<2>, Vec<f32>, Targets, PpoConfig) 
     (agent, obs, actions, targets, cfg)
 }
 
-fn time_gradient_steps(device: &Device, stock: bool, n: usize) -> (f64, f64) {
-    pbrl_nn::tanh::use_stock_tanh(stock);
-    let (mut agent, obs, actions, targets, cfg) = fixture(device);
-    let mut optim = pbrl_nn::host_adam::Optimizer::adam(1e-5, &device.clone().autodiff());
-    // The loss on the initial weights, for the equality check.
-    let (a, first) = gradient_step(
-        agent.clone(),
-        &mut optim,
-        obs.clone(),
-        &actions,
-        &targets,
-        &cfg,
-        cfg.learning_rate,
-    );
-    agent = a;
-    // `k` more steps on the same batch: a warm-up, then the timed ones.
-    let mut steps = |mut agent, k: usize| {
-        for _ in 0..k {
-            let lr = cfg.learning_rate;
-            agent = gradient_step(agent, &mut optim, obs.clone(), &actions, &targets, &cfg, lr).0;
-        }
-        agent
+/// The fixture's networks as the learner builds them (`graph`: on Burn's graph whatever the
+/// backend).
+fn nets(agent: Agent, device: &Device, graph: bool) -> MlpNets {
+    let set = NetSet {
+        mlps: vec![agent.actor, agent.critic],
+        extras: agent.log_std.into_iter().collect(),
     };
-    agent = steps(agent, 20);
-    let start = Instant::now();
-    steps(agent, n);
-    let us = start.elapsed().as_secs_f64() * 1e6 / n as f64;
-    pbrl_nn::tanh::use_stock_tanh(false);
-    (us, first.loss)
+    if graph {
+        MlpNets::on_graph(set, 1e-5, device)
+    } else {
+        MlpNets::new(set, 1e-5, device)
+    }
 }
 
-/// µs per gradient step on host copies of the networks ([`HostNets`], what a CPU backend's
-/// update runs), and the first step's loss.
-fn time_host_steps(device: &Device, n: usize) -> (f64, f64) {
+/// µs per gradient step (stock tanh or pbrl's; on Burn's graph or as the learner builds the
+/// networks), and the first step's loss.
+fn time_steps(device: &Device, stock: bool, graph: bool, n: usize) -> (f64, f64, &'static str) {
+    pbrl_nn::tanh::use_stock_tanh(stock);
     let (agent, obs, actions, targets, cfg) = fixture(device);
-    let obs = pbrl_nn::floats(obs);
-    let mut nets = HostNets::from_agent(&agent).expect("tanh networks");
-    let mut adam = pbrl_nn::host_adam::HostAdam::new(1e-5);
+    let spec = agent.spec();
+    let mut nets = nets(agent, device, graph);
     let lr = cfg.learning_rate;
-    let first = nets.gradient_step(&mut adam, &obs, &actions, &targets, &cfg, lr);
+    // The loss on the initial weights, for the equality check.
+    let first = gradient_step(&mut nets, spec, &obs, &actions, &targets, &cfg, lr);
+    // A warm-up, then the timed steps on the same batch.
     for _ in 0..20 {
-        nets.gradient_step(&mut adam, &obs, &actions, &targets, &cfg, lr);
+        gradient_step(&mut nets, spec, &obs, &actions, &targets, &cfg, lr);
     }
     let start = Instant::now();
     for _ in 0..n {
-        nets.gradient_step(&mut adam, &obs, &actions, &targets, &cfg, lr);
+        gradient_step(&mut nets, spec, &obs, &actions, &targets, &cfg, lr);
     }
-    (start.elapsed().as_secs_f64() * 1e6 / n as f64, first.loss)
+    let us = start.elapsed().as_secs_f64() * 1e6 / n as f64;
+    pbrl_nn::tanh::use_stock_tanh(false);
+    (us, first.loss, nets.implementation())
 }
 
-/// µs per half of the gradient step with pbrl's tanh: loss and gradients (forward and
-/// backward), then clipping and Adam.
+/// µs per half of the learner's gradient step: loss and gradients (forward, head, backward),
+/// then clipping and Adam.
 fn gradient_step_split(device: &Device, n: usize) -> [f64; 2] {
-    let (mut agent, obs, actions, targets, cfg) = fixture(device);
-    let mut optim = pbrl_nn::host_adam::Optimizer::adam(1e-5, &device.clone().autodiff());
+    let (agent, obs, actions, targets, cfg) = fixture(device);
+    let spec = agent.spec();
+    let mut nets = nets(agent, device, false);
     let mut t = [0f64; 2];
     for i in 0..n + 20 {
         let t0 = Instant::now();
-        let (_, grads) = loss_gradients(&agent, obs.clone(), &actions, &targets, &cfg);
+        let pass = nets.forward(&[&obs, &obs]);
+        let head = host_loss_head(
+            spec,
+            pass.outputs[0],
+            pass.outputs[1],
+            pass.extras.first().copied(),
+            &actions,
+            &targets,
+            &cfg,
+        );
+        nets.backward(&[&head.d_out, &head.d_value], &[&head.d_log_std]);
         let t1 = Instant::now();
-        agent = optim
-            .step(cfg.learning_rate, agent, grads, Some(cfg.max_grad_norm))
-            .0;
+        nets.step(cfg.learning_rate, Some(cfg.max_grad_norm));
         let t2 = Instant::now();
         if i >= 20 {
             t[0] += (t1 - t0).as_secs_f64();
@@ -190,12 +187,12 @@ fn gradient_step_table(name: &str, device: &Device) {
     );
     // A GPU backend runs Burn's own tanh on the device either way (pbrl's is host code), and
     // has no host pass.
-    let host = pbrl_nn::backend::is_host(device);
-    let (stock, l_stock) = time_gradient_steps(device, true, 300);
-    let (ours, l_ours) = time_gradient_steps(device, false, 300);
+    let (stock, l_stock, _) = time_steps(device, true, true, 300);
+    let (ours, l_ours, _) = time_steps(device, false, true, 300);
     let same = (l_stock - l_ours).abs() <= 1e-5 * l_stock.abs().max(1.0);
+    let (us, loss, imp) = time_steps(device, false, false, 300);
+    let host = imp == "host";
     let host_pass = if host {
-        let (us, loss) = time_host_steps(device, 300);
         assert_eq!(loss, l_ours, "the host pass's loss is the Burn path's");
         format!("{us:.0}")
     } else {
@@ -286,7 +283,7 @@ fn learn(t: &Task, seed: u64, device: &Device) -> (f64, usize, f64) {
 }
 
 fn main() {
-    let args = pbrl_nn::backend::BenchArgs::from_env();
+    let args = pbrl_nn::bench_args::BenchArgs::from_env();
     let only = args.value("--task");
     let seeds: u64 = args.parse_or("--seeds", 3);
     if let Some(id) = &only {
@@ -300,7 +297,7 @@ fn main() {
     // `--profile-step N`: only N gradient steps with pbrl's tanh, for a profiler.
     if let Some(n) = args.parse::<usize>("--profile-step") {
         let (device, _) = pbrl_nn::select_device(Some(&backends[0])).expect("checked");
-        let (us, _) = time_gradient_steps(&device, false, n);
+        let (us, _, _) = time_steps(&device, false, true, n);
         println!("{n} PPO gradient steps with pbrl's tanh: {us:.0} µs each");
         let [g, o] = gradient_step_split(&device, n);
         println!("split: loss and gradients {g:.0} µs, clipping and Adam {o:.0} µs");
@@ -309,7 +306,7 @@ fn main() {
     // `--profile-host N`: only N gradient steps on host copies of the networks.
     if let Some(n) = args.parse::<usize>("--profile-host") {
         let (device, _) = pbrl_nn::select_device(Some(&backends[0])).expect("checked");
-        let (us, _) = time_host_steps(&device, n);
+        let (us, _, _) = time_steps(&device, false, false, n);
         println!("{n} PPO gradient steps on host copies of the networks: {us:.0} µs each");
         return;
     }

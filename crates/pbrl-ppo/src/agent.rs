@@ -9,6 +9,7 @@ use burn::tensor::activation::log_softmax;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use pbrl_envs::{Action, Space};
 use pbrl_nn::host_mlp::HostMlp;
+use pbrl_nn::nets::{MlpNets, NetSet};
 use pbrl_nn::{Activation, Mlp, MlpConfig, floats};
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
@@ -91,6 +92,32 @@ impl ActionBatch {
 }
 
 impl Agent {
+    /// The actor's and the critic's places in [`Agent::nets`]; the log-std is its one free
+    /// parameter (continuous actions).
+    pub const ACTOR: usize = 0;
+    pub const CRITIC: usize = 1;
+
+    /// The agent as the networks an update trains (actor, critic, log-std: the agent's own
+    /// visiting order), with CleanRL's Adam at `adam_epsilon`, for `device`.
+    pub fn nets(self, adam_epsilon: f32, device: &Device) -> MlpNets {
+        let set = NetSet {
+            mlps: vec![self.actor, self.critic],
+            extras: self.log_std.into_iter().collect(),
+        };
+        MlpNets::new(set, adam_epsilon, device)
+    }
+
+    /// The agent `nets` hold, with their current values.
+    pub fn from_nets(nets: &MlpNets) -> Self {
+        let NetSet { mlps, extras } = nets.modules();
+        let [actor, critic]: [Mlp; 2] = mlps.try_into().expect("an actor and a critic");
+        Agent {
+            actor,
+            critic,
+            log_std: extras.into_iter().next(),
+        }
+    }
+
     /// What the actor outputs: a Gaussian's means when there is a log-std, logits otherwise.
     pub fn spec(&self) -> ActionSpec {
         let outputs = self
@@ -220,6 +247,19 @@ impl HostAgent {
             actor: HostMlp::from_mlp(&agent.actor).expect(TANH),
             critic: HostMlp::from_mlp(&agent.critic).expect(TANH),
             log_std: agent.log_std.as_ref().map(|p| floats(p.val())),
+            spec,
+        }
+    }
+
+    /// The plain copy of `nets` ([`Agent::nets`]) for the action space `spec`.
+    pub fn from_nets(nets: &MlpNets, spec: ActionSpec) -> Self {
+        HostAgent {
+            actor: nets.host_copy(Agent::ACTOR).expect(TANH),
+            critic: nets.host_copy(Agent::CRITIC).expect(TANH),
+            log_std: match spec {
+                ActionSpec::Continuous { .. } => Some(nets.extra(0)),
+                ActionSpec::Discrete { .. } => None,
+            },
             spec,
         }
     }

@@ -4,14 +4,14 @@
 //! Read in the order of the algorithm: [`config`] (every hyper-parameter), [`agent`] (actor,
 //! critic, policy distributions), [`rollout`] (collect `num_steps × num_envs` transitions,
 //! rewards from a [`RewardSource`]), [`gae`] (advantages), [`loss`] (clipped surrogate, clipped
-//! value loss, entropy bonus), [`ppo`] (the update loop; [`host_step`], its gradient step on host copies of the networks
-//! on a CPU backend), [`eval`] (episodes in lockstep).
+//! value loss, entropy bonus, with its gradient with respect to the networks' outputs), [`ppo`]
+//! (the update loop; each minibatch one gradient step through `pbrl_nn::nets`, the seam that
+//! knows the backend), [`eval`] (episodes in lockstep).
 
 pub mod agent;
 pub mod config;
 pub mod eval;
 pub mod gae;
-pub mod host_step;
 pub mod loss;
 pub mod ppo;
 pub mod rollout;

@@ -1,19 +1,17 @@
-//! The PPO loss of one minibatch (CleanRL's, term by term), twice:
+//! The PPO loss of one minibatch (CleanRL's, term by term), written once: [`host_loss_head`],
+//! the loss as a function of the networks' outputs (logits or means, values, log-std), with
+//! its gradient with respect to those outputs written out, computed on the host. Written by
+//! hand because at minibatch 64 the loss is about thirty small tensor operations whose
+//! dispatch and graph bookkeeping (forward and backward) cost more than the arithmetic;
+//! [`crate::ppo::gradient_step`] hands the gradient to the networks' backward pass
+//! (`pbrl_nn::nets`), on every backend.
 //!
-//! - [`ppo_loss`] in Burn tensor operations, differentiated by Burn's autodiff: the reference,
-//!   and what a GPU backend runs;
-//! - [`host_loss_head`]: the same loss as a function of the networks' outputs (logits or means,
-//!   values, log-std), with its gradient with respect to those outputs written out, computed on
-//!   the host. Written by hand because at minibatch 64 the loss is about thirty small tensor
-//!   operations whose dispatch and graph bookkeeping (forward and backward) cost more than the
-//!   arithmetic; on a CPU backend [`crate::ppo::gradient_step`] back-propagates the head's
-//!   gradient through the networks in one surrogate `Σ outputs · ∂L/∂outputs`.
-//!
-//! `tests/correctness.rs` checks the two against each other and against finite differences.
+//! `tests/correctness.rs` holds it to the same loss in Burn tensor operations differentiated
+//! by Burn's autodiff (its reference `ppo_loss`, from CleanRL's code term by term) and to
+//! finite differences.
 
-use crate::agent::{ActionSpec, Evaluated, LN_SQRT_2PI};
+use crate::agent::{ActionSpec, LN_SQRT_2PI};
 use crate::config::PpoConfig;
-use burn::tensor::{Tensor, TensorData};
 
 /// What a minibatch is regressed towards; constants of the loss, one value per row.
 #[derive(Debug, Clone)]
@@ -23,16 +21,6 @@ pub struct Targets {
     pub advantages: Vec<f32>,
     pub returns: Vec<f32>,
     pub old_values: Vec<f32>,
-}
-
-/// The loss and its parts (each a one-element tensor), and the ratios for the statistics.
-#[derive(Debug, Clone)]
-pub struct LossParts {
-    pub loss: Tensor<1>,
-    pub pg_loss: Tensor<1>,
-    pub v_loss: Tensor<1>,
-    pub entropy: Tensor<1>,
-    pub logratio: Tensor<1>,
 }
 
 /// `(adv − mean) / (std + 1e-8)` with torch's unbiased std: per-minibatch advantage
@@ -45,44 +33,6 @@ pub fn normalize_advantages(adv: &[f32]) -> Vec<f32> {
     adv.iter()
         .map(|&a| ((a as f64 - mean) / (std + 1e-8)) as f32)
         .collect()
-}
-
-/// `loss = pg_loss − ent_coef · entropy + vf_coef · v_loss` with
-/// - the clipped surrogate `pg_loss = mean(max(−A·r, −A·clip(r, 1 − ε, 1 + ε)))`,
-/// - the value loss `0.5 · mean(max((V − R)², (V_old + clip(V − V_old, −ε, ε) − R)²))` when
-///   `clip_vloss`, else `0.5 · mean((V − R)²)`,
-/// - the mean entropy of the policy.
-pub fn ppo_loss(ev: Evaluated, t: &Targets, cfg: &PpoConfig) -> LossParts {
-    let c = cfg.clip_coef;
-    let device = ev.logprob.device();
-    let vec1 = |v: &[f32]| Tensor::<1>::from_data(TensorData::new(v.to_vec(), [v.len()]), &device);
-    let (old_logprob, advantages) = (vec1(&t.old_logprob), vec1(&t.advantages));
-    let (returns, old_values) = (vec1(&t.returns), vec1(&t.old_values));
-    let logratio = ev.logprob - old_logprob;
-    let ratio = logratio.clone().exp();
-    let pg1 = advantages.clone().neg() * ratio.clone();
-    let pg2 = advantages.neg() * ratio.clamp(1.0 - c, 1.0 + c);
-    let pg_loss = pg1.max_pair(pg2).mean();
-
-    let v = ev.value;
-    let unclipped = (v.clone() - returns.clone()).powi_scalar(2);
-    let v_loss = if cfg.clip_vloss {
-        let clipped = old_values.clone() + (v - old_values).clamp(-c, c);
-        let clipped = (clipped - returns).powi_scalar(2);
-        unclipped.max_pair(clipped).mean().mul_scalar(0.5)
-    } else {
-        unclipped.mean().mul_scalar(0.5)
-    };
-    let entropy = ev.entropy.mean();
-    let loss = pg_loss.clone() - entropy.clone().mul_scalar(cfg.ent_coef)
-        + v_loss.clone().mul_scalar(cfg.vf_coef);
-    LossParts {
-        loss,
-        pg_loss,
-        v_loss,
-        entropy,
-        logratio,
-    }
 }
 
 /// The loss's scalars and its gradient with respect to the networks' outputs.
@@ -101,11 +51,15 @@ pub struct HeadGrads {
     pub d_log_std: Vec<f32>,
 }
 
-/// [`ppo_loss`] and its gradient, from the networks' outputs on the host: `out` the actor's
+/// CleanRL's PPO loss and its gradient, from the networks' outputs on the host: `out` the actor's
 /// `[m, k]` outputs, `value` the critic's `[m]`, `log_std` the `[k]` log-std (continuous),
 /// `actions` `[m, width]` (an index as a float for discrete actions).
 ///
-/// Elementwise arithmetic is in float32 as in [`ppo_loss`], means in float64. Where Burn's
+/// `loss = pg_loss − ent_coef · entropy + vf_coef · v_loss` with the clipped surrogate
+/// `pg_loss = mean(max(−A·r, −A·clip(r, 1 − ε, 1 + ε)))`, the value loss
+/// `0.5 · mean(max((V − R)², (V_old + clip(V − V_old, −ε, ε) − R)²))` when `clip_vloss`, else
+/// `0.5 · mean((V − R)²)`, and the policy's mean entropy. Elementwise arithmetic is in float32
+/// (as torch's), means in float64. Where Burn's
 /// `max_pair` and `clamp` pick a branch, so does this: ties go to the unclipped term, and a
 /// clamp passes the gradient on its closed range.
 pub fn host_loss_head(

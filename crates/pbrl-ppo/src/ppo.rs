@@ -1,22 +1,16 @@
 //! The PPO loop: rollout, advantages, `update_epochs` passes of shuffled minibatches.
 
-use crate::agent::{ActionBatch, ActionSpec, Agent, HostAgent};
+use crate::agent::{ActionSpec, Agent, HostAgent};
 use crate::config::{ConfigError, PpoConfig};
 use crate::gae::gae;
-use crate::host_step::HostNets;
-use crate::loss::{Targets, host_loss_head, normalize_advantages, ppo_loss};
+use crate::loss::{Targets, host_loss_head, normalize_advantages};
 use crate::rollout::{RewardSource, Rollout};
-use burn::module::Module;
-use burn::optim::GradientsParams;
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::Device;
 use pbrl_envs::{Env, SyncVectorEnv};
-use pbrl_nn::floats;
-use pbrl_nn::host_adam::Optimizer;
-use pbrl_nn::seed::dot_constant;
+use pbrl_nn::nets::MlpNets;
 use rand::RngExt;
 use rand::rngs::StdRng;
 use serde::Serialize;
-use std::path::Path;
 use std::time::Instant;
 
 /// What one PPO iteration logs: CleanRL's scalars ([`UpdateStats`]), its wall times
@@ -63,10 +57,10 @@ pub struct IterationTimes {
 /// A PPO learner with its vector of training environments.
 pub struct Ppo {
     pub config: PpoConfig,
-    /// On the autodiff device.
-    pub agent: Agent,
+    /// The actor, the critic and the log-std with their optimiser ([`Agent::nets`]).
+    nets: MlpNets,
+    /// A plain copy of them for acting, refreshed after every update.
     host: HostAgent,
-    optim: Optimizer,
     envs: SyncVectorEnv<Box<dyn Env>>,
     spec: ActionSpec,
     obs_dim: usize,
@@ -75,7 +69,6 @@ pub struct Ppo {
     /// Per-environment sums of the env's reward, for envs without `RecordEpisodeStatistics`.
     ep_acc: Vec<(f64, usize)>,
     rng: StdRng,
-    device: Device,
     pub global_step: usize,
 }
 
@@ -114,7 +107,6 @@ impl Ppo {
         let envs = SyncVectorEnv::new(envs);
         let spec = ActionSpec::from_space(envs.single_action_space());
         let obs_dim = envs.single_observation_space().flat_dim();
-        let device = device.clone().autodiff();
         let agent = Agent::new(
             obs_dim,
             spec,
@@ -122,17 +114,16 @@ impl Ppo {
             config.actor_output_gain,
             config.critic_output_gain,
             config.init_log_std,
-            &device,
+            &device.clone().autodiff(),
             &mut rng,
         );
-        let host = HostAgent::from_agent(&agent, spec);
-        let optim = Optimizer::adam(config.adam_epsilon as f32, &device);
+        let nets = agent.nets(config.adam_epsilon as f32, device);
+        let host = HostAgent::from_nets(&nets, spec);
         let n = config.num_envs;
         let mut ppo = Ppo {
             config,
-            agent,
+            nets,
             host,
-            optim,
             envs,
             spec,
             obs_dim,
@@ -140,7 +131,6 @@ impl Ppo {
             next_done: vec![false; n],
             ep_acc: vec![(0.0, 0); n],
             rng,
-            device,
             global_step: 0,
         };
         ppo.reset_envs(reset_seed);
@@ -171,6 +161,11 @@ impl Ppo {
 
     pub fn host_agent(&self) -> &HostAgent {
         &self.host
+    }
+
+    /// The agent's networks as Burn modules, with their current values.
+    pub fn agent(&self) -> Agent {
+        Agent::from_nets(&self.nets)
     }
 
     pub fn action_spec(&self) -> ActionSpec {
@@ -336,7 +331,6 @@ impl Ppo {
         let mut inds: Vec<usize> = (0..b).collect();
         let mut log = UpdateStats::default();
         let mut clipfracs = Vec::new();
-        let mut nets = Trainee::of(self.agent.clone(), &self.device);
         'epochs: for _ in 0..cfg.update_epochs {
             // Fisher–Yates, as np.random.shuffle.
             for i in (1..b).rev() {
@@ -362,9 +356,15 @@ impl Ppo {
                     returns: rows(returns, 1),
                     old_values: rows(&r.values, 1),
                 };
-                let step;
-                (nets, step) =
-                    nets.gradient_step(&mut self.optim, &mb_obs, &actions, &targets, &cfg, lr);
+                let step = gradient_step(
+                    &mut self.nets,
+                    self.spec,
+                    &mb_obs,
+                    &actions,
+                    &targets,
+                    &cfg,
+                    lr,
+                );
                 let (mut kl_old, mut kl, mut clipped) = (0.0, 0.0, 0usize);
                 for &lr_ in &step.logratio {
                     let ratio = (lr_ as f64).exp();
@@ -387,31 +387,8 @@ impl Ppo {
             }
         }
         log.clip_fraction = clipfracs.iter().sum::<f64>() / clipfracs.len().max(1) as f64;
-        self.agent = nets.into_agent(self.agent.clone());
-        self.host = HostAgent::from_agent(&self.agent, self.spec);
+        self.host = HostAgent::from_nets(&self.nets, self.spec);
         log
-    }
-
-    /// Saves the agent's parameters (a Burn burnpack record).
-    pub fn save(&self, path: &Path) -> Result<(), String> {
-        self.agent
-            .clone()
-            .valid()
-            .save_file(path)
-            .map_err(|e| format!("{}: {e}", path.display()))
-    }
-
-    /// Loads parameters saved by [`Ppo::save`] into this learner's agent.
-    pub fn load(&mut self, path: &Path) -> Result<(), String> {
-        let record = burn::store::ModuleRecord::load(path)
-            .map_err(|e| format!("{}: {e}", path.display()))?;
-        self.agent = self
-            .agent
-            .clone()
-            .try_load_record(record)
-            .map_err(|e| format!("{}: {e}", path.display()))?;
-        self.host = HostAgent::from_agent(&self.agent, self.spec);
-        Ok(())
     }
 }
 
@@ -425,147 +402,42 @@ pub struct StepStats {
     pub logratio: Vec<f32>,
 }
 
-/// The networks an update trains: host copies on flex ([`HostNets`], the same bits as Burn's
-/// pass there, without its per-operation cost), the agent's tensors on the other backends.
-enum Trainee {
-    Host(Box<HostNets>),
-    /// Moved through the steps, so that after the first step no other copy shares its
-    /// parameters and the optimiser updates them in place.
-    Tensors(Agent),
-}
-
-impl Trainee {
-    fn of(agent: Agent, device: &Device) -> Self {
-        if pbrl_nn::backend::is_flex(device)
-            && let Some(h) = HostNets::from_agent(&agent)
-        {
-            return Trainee::Host(Box::new(h));
-        }
-        Trainee::Tensors(agent)
-    }
-
-    /// [`gradient_step`] (or [`HostNets::gradient_step`]) on the minibatch `obs` (row-major).
-    fn gradient_step(
-        self,
-        optim: &mut Optimizer,
-        obs: &[f32],
-        actions: &[f32],
-        targets: &Targets,
-        cfg: &PpoConfig,
-        lr: f64,
-    ) -> (Self, StepStats) {
-        match self {
-            Trainee::Host(mut h) => {
-                let adam = optim
-                    .host_mut()
-                    .expect("a CPU backend's optimiser is HostAdam");
-                let step = h.gradient_step(adam, obs, actions, targets, cfg, lr);
-                (Trainee::Host(h), step)
-            }
-            Trainee::Tensors(agent) => {
-                let device = agent.actor.layers[0].weight.val().device();
-                let m = targets.returns.len();
-                let obs = Tensor::<2>::from_data(
-                    TensorData::new(obs.to_vec(), [m, obs.len() / m]),
-                    &device,
-                );
-                let (agent, step) = gradient_step(agent, optim, obs, actions, targets, cfg, lr);
-                (Trainee::Tensors(agent), step)
-            }
-        }
-    }
-
-    /// The trained parameters, in `agent` (the agent the update started from).
-    fn into_agent(self, agent: Agent) -> Agent {
-        match self {
-            Trainee::Host(h) => h.write_into(agent),
-            Trainee::Tensors(trained) => trained,
-        }
-    }
-}
-
-/// One gradient step on one minibatch: loss, backward, global-norm clipping, Adam step.
-///
-/// `actions` holds the minibatch's actions row by row (an index as a float for discrete
-/// actions). On a CPU backend the loss and its gradient with respect to the networks' outputs
-/// come from [`host_loss_head`] and are back-propagated through the networks as the surrogate
-/// `Σ outputs · ∂L/∂outputs` (same gradient; [`pbrl_nn::seed::dot_constant`], one operation per
-/// output instead of the loss's thirty); on a GPU backend the loss is [`ppo_loss`] in tensor
-/// operations.
+/// One gradient step on one minibatch through the seam: the actor's and critic's forward pass,
+/// CleanRL's loss and its gradient with respect to their outputs ([`host_loss_head`]), the
+/// backward pass, global-norm clipping and Adam. `obs` holds the minibatch's observations row
+/// by row, `actions` its actions (an index as a float for discrete actions).
 pub fn gradient_step(
-    agent: Agent,
-    optim: &mut Optimizer,
-    obs: Tensor<2>,
+    nets: &mut MlpNets,
+    spec: ActionSpec,
+    obs: &[f32],
     actions: &[f32],
     targets: &Targets,
     cfg: &PpoConfig,
     lr: f64,
-) -> (Agent, StepStats) {
-    let (stats, grads) = loss_gradients(&agent, obs, actions, targets, cfg);
-    (
-        optim.step(lr, agent, grads, Some(cfg.max_grad_norm)).0,
-        stats,
-    )
-}
-
-/// The loss's scalars and its gradients with respect to the agent's parameters: the forward
-/// and backward halves of [`gradient_step`].
-pub fn loss_gradients(
-    agent: &Agent,
-    obs: Tensor<2>,
-    actions: &[f32],
-    targets: &Targets,
-    cfg: &PpoConfig,
-) -> (StepStats, GradientsParams) {
-    let device = obs.device();
-    let spec = agent.spec();
-    if pbrl_nn::backend::is_host(&device) {
-        let out = agent.actor.forward(obs.clone());
-        let value = agent.critic.forward(obs);
-        let log_std = agent.log_std.as_ref().map(|p| floats(p.val()));
-        let head = host_loss_head(
-            spec,
-            &floats(out.clone()),
-            &floats(value.clone()),
-            log_std.as_deref(),
-            actions,
-            targets,
-            cfg,
-        );
-        let mut surrogate = dot_constant(out, head.d_out) + dot_constant(value, head.d_value);
-        if let Some(p) = &agent.log_std {
-            surrogate = surrogate + dot_constant(p.val(), head.d_log_std);
-        }
-        let stats = StepStats {
-            loss: head.loss,
-            policy_loss: head.pg_loss,
-            value_loss: head.v_loss,
-            entropy: head.entropy,
-            logratio: head.logratio,
-        };
-        (
-            stats,
-            GradientsParams::from_grads(surrogate.backward(), agent),
-        )
-    } else {
-        let batch = ActionBatch::from_floats(spec, actions, &device);
-        let parts = ppo_loss(agent.evaluate(obs, &batch), targets, cfg);
-        let stats = StepStats {
-            loss: scalar(parts.loss.clone()),
-            policy_loss: scalar(parts.pg_loss.clone()),
-            value_loss: scalar(parts.v_loss.clone()),
-            entropy: scalar(parts.entropy.clone()),
-            logratio: floats(parts.logratio.clone()),
-        };
-        (
-            stats,
-            GradientsParams::from_grads(parts.loss.backward(), agent),
-        )
+) -> StepStats {
+    let pass = nets.forward(&[obs, obs]);
+    let head = host_loss_head(
+        spec,
+        pass.outputs[Agent::ACTOR],
+        pass.outputs[Agent::CRITIC],
+        pass.extras.first().copied(),
+        actions,
+        targets,
+        cfg,
+    );
+    let d_extras: Vec<&[f32]> = match spec {
+        ActionSpec::Continuous { .. } => vec![&head.d_log_std],
+        ActionSpec::Discrete { .. } => Vec::new(),
+    };
+    nets.backward(&[&head.d_out, &head.d_value], &d_extras);
+    nets.step(lr, Some(cfg.max_grad_norm));
+    StepStats {
+        loss: head.loss,
+        policy_loss: head.pg_loss,
+        value_loss: head.v_loss,
+        entropy: head.entropy,
+        logratio: head.logratio,
     }
-}
-
-fn scalar(t: Tensor<1>) -> f64 {
-    floats(t)[0] as f64
 }
 
 /// `1 − Var(returns − values) / Var(returns)` (NaN when the returns are constant).

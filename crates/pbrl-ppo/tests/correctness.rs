@@ -1,18 +1,108 @@
 //! PPO's pieces against closed forms, hand computations and finite differences.
 
 use burn::module::Param;
+use burn::optim::GradientsParams;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use pbrl_envs::wrappers::RecordEpisodeStatistics;
 use pbrl_envs::{Env, make};
-use pbrl_nn::host_adam::{HostAdam, Optimizer};
-use pbrl_ppo::agent::{ActionBatch, ActionSpec, Agent, HostAgent, LN_SQRT_2PI};
+use pbrl_nn::surrogate::dot_constant;
+use pbrl_ppo::agent::{ActionBatch, ActionSpec, Agent, Evaluated, HostAgent, LN_SQRT_2PI};
+use pbrl_ppo::config::PpoConfig;
 use pbrl_ppo::gae::gae;
-use pbrl_ppo::host_step::HostNets;
-use pbrl_ppo::loss::{Targets, normalize_advantages, ppo_loss};
-use pbrl_ppo::ppo::{gradient_step, loss_gradients};
-use pbrl_ppo::{Ppo, PpoConfig, RewardSource};
+use pbrl_ppo::loss::{Targets, host_loss_head, normalize_advantages};
+use pbrl_ppo::ppo::StepStats;
+use pbrl_ppo::{Ppo, RewardSource};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
+
+/// The reference: CleanRL's loss term by term in Burn tensor operations, differentiated by
+/// Burn's autodiff. The learner computes it once, on the host ([`host_loss_head`]).
+/// The loss and its parts (each a one-element tensor), and the ratios for the statistics.
+#[derive(Debug, Clone)]
+struct LossParts {
+    loss: Tensor<1>,
+    pg_loss: Tensor<1>,
+    v_loss: Tensor<1>,
+    entropy: Tensor<1>,
+    logratio: Tensor<1>,
+}
+
+/// `loss = pg_loss − ent_coef · entropy + vf_coef · v_loss` with
+/// - the clipped surrogate `pg_loss = mean(max(−A·r, −A·clip(r, 1 − ε, 1 + ε)))`,
+/// - the value loss `0.5 · mean(max((V − R)², (V_old + clip(V − V_old, −ε, ε) − R)²))` when
+///   `clip_vloss`, else `0.5 · mean((V − R)²)`,
+/// - the mean entropy of the policy.
+fn ppo_loss(ev: Evaluated, t: &Targets, cfg: &PpoConfig) -> LossParts {
+    let c = cfg.clip_coef;
+    let device = ev.logprob.device();
+    let vec1 = |v: &[f32]| Tensor::<1>::from_data(TensorData::new(v.to_vec(), [v.len()]), &device);
+    let (old_logprob, advantages) = (vec1(&t.old_logprob), vec1(&t.advantages));
+    let (returns, old_values) = (vec1(&t.returns), vec1(&t.old_values));
+    let logratio = ev.logprob - old_logprob;
+    let ratio = logratio.clone().exp();
+    let pg1 = advantages.clone().neg() * ratio.clone();
+    let pg2 = advantages.neg() * ratio.clamp(1.0 - c, 1.0 + c);
+    let pg_loss = pg1.max_pair(pg2).mean();
+
+    let v = ev.value;
+    let unclipped = (v.clone() - returns.clone()).powi_scalar(2);
+    let v_loss = if cfg.clip_vloss {
+        let clipped = old_values.clone() + (v - old_values).clamp(-c, c);
+        let clipped = (clipped - returns).powi_scalar(2);
+        unclipped.max_pair(clipped).mean().mul_scalar(0.5)
+    } else {
+        unclipped.mean().mul_scalar(0.5)
+    };
+    let entropy = ev.entropy.mean();
+    let loss = pg_loss.clone() - entropy.clone().mul_scalar(cfg.ent_coef)
+        + v_loss.clone().mul_scalar(cfg.vf_coef);
+    LossParts {
+        loss,
+        pg_loss,
+        v_loss,
+        entropy,
+        logratio,
+    }
+}
+
+/// The learner's loss scalars and parameter gradients: the host head on the networks'
+/// outputs, its gradient back-propagated through Burn's graph as `Σ outputs · ∂L/∂outputs`
+/// (what `pbrl_nn::nets` does on a backend without the host pass).
+fn loss_gradients(
+    agent: &Agent,
+    obs: Tensor<2>,
+    actions: &[f32],
+    targets: &Targets,
+    cfg: &PpoConfig,
+) -> (StepStats, GradientsParams) {
+    let out = agent.actor.forward(obs.clone());
+    let value = agent.critic.forward(obs);
+    let log_std = agent.log_std.as_ref().map(|p| floats(p.val()));
+    let head = host_loss_head(
+        agent.spec(),
+        &floats(out.clone()),
+        &floats(value.clone()),
+        log_std.as_deref(),
+        actions,
+        targets,
+        cfg,
+    );
+    let mut surrogate = dot_constant(out, head.d_out) + dot_constant(value, head.d_value);
+    if let Some(p) = &agent.log_std {
+        surrogate = surrogate + dot_constant(p.val(), head.d_log_std);
+    }
+    let stats = StepStats {
+        loss: head.loss,
+        policy_loss: head.pg_loss,
+        value_loss: head.v_loss,
+        entropy: head.entropy,
+        logratio: head.logratio,
+    };
+    (
+        stats,
+        GradientsParams::from_grads(surrogate.backward(), agent),
+    )
+}
 
 fn device() -> Device {
     pbrl_nn::select_device(None).unwrap().0
@@ -388,99 +478,51 @@ fn ppo_loss_gradients_match_finite_differences() {
     }
 }
 
+/// An update through `pbrl_nn::nets` moves the agent as CleanRL's step would: after one
+/// gradient step at a small learning rate the loss (recomputed by the tensor reference) falls.
 #[test]
-fn host_gradient_steps_are_the_burn_paths_bit_for_bit() {
+fn a_gradient_step_through_the_seam_lowers_the_loss() {
     let ad = device().autodiff();
     for spec in [
         ActionSpec::Discrete { n: 3 },
         ActionSpec::Continuous { dim: 2 },
     ] {
         let start = agent(spec, 5, -0.3, &ad);
-        let mut burn_agent = start.clone();
-        let mut host = HostNets::from_agent(&start).expect("tanh networks with biases");
-        let mut burn_optim = Optimizer::adam(1e-5, &ad);
-        let mut host_adam = HostAdam::new(1e-5);
-        // A small max_grad_norm, so that the clipping is active.
-        let cfg = PpoConfig {
-            max_grad_norm: 0.05,
-            ..PpoConfig::cleanrl_discrete()
-        };
+        let mut nets = start.clone().nets(1e-5, &device());
         let mut rng = StdRng::seed_from_u64(11);
-        for step in 0..5 {
-            let b = 24;
-            let obs = random_obs(&mut rng, b, 5);
-            let actions: Vec<f32> = match spec {
-                ActionSpec::Discrete { n } => (0..b).map(|i| ((i + step) % n) as f32).collect(),
-                ActionSpec::Continuous { dim } => (0..b * dim)
+        let b = 24;
+        let obs = random_obs(&mut rng, b, 5);
+        let actions: Vec<f32> = match spec {
+            ActionSpec::Discrete { n } => (0..b).map(|i| (i % n) as f32).collect(),
+            ActionSpec::Continuous { dim } => (0..b * dim)
+                .map(|_| rng.random_range(-1.0f32..1.0))
+                .collect(),
+        };
+        let targets = Targets {
+            old_logprob: (0..b).map(|_| rng.random_range(-2.0f32..0.0)).collect(),
+            advantages: normalize_advantages(
+                &(0..b)
                     .map(|_| rng.random_range(-1.0f32..1.0))
-                    .collect(),
-            };
-            let targets = Targets {
-                old_logprob: (0..b).map(|_| rng.random_range(-2.0f32..0.0)).collect(),
-                advantages: normalize_advantages(
-                    &(0..b)
-                        .map(|_| rng.random_range(-1.0f32..1.0))
-                        .collect::<Vec<_>>(),
-                ),
-                returns: (0..b).map(|_| rng.random_range(-1.0f32..1.0)).collect(),
-                old_values: (0..b).map(|_| rng.random_range(-1.0f32..1.0)).collect(),
-            };
-            let lr = 3e-3;
-            let obs_t = Tensor::<2>::from_data(TensorData::new(obs.clone(), [b, 5]), &ad);
-            let (next, burn_stats) = gradient_step(
-                burn_agent,
-                &mut burn_optim,
-                obs_t,
-                &actions,
-                &targets,
-                &cfg,
-                lr,
-            );
-            burn_agent = next;
-            let host_stats = host.gradient_step(&mut host_adam, &obs, &actions, &targets, &cfg, lr);
-            assert_eq!(
-                host_stats.loss, burn_stats.loss,
-                "{spec:?} step {step} loss"
-            );
-            assert_eq!(
-                host_stats.logratio, burn_stats.logratio,
-                "{spec:?} step {step}"
-            );
-            let written = host.write_into(start.clone());
-            for (i, (h, b)) in written
-                .actor
-                .layers
-                .iter()
-                .chain(&written.critic.layers)
-                .zip(
-                    burn_agent
-                        .actor
-                        .layers
-                        .iter()
-                        .chain(&burn_agent.critic.layers),
-                )
-                .enumerate()
-            {
-                assert_eq!(
-                    floats(h.weight.val()),
-                    floats(b.weight.val()),
-                    "{spec:?} step {step}: layer {i} weight"
-                );
-                assert_eq!(
-                    floats(h.bias.as_ref().expect("bias").val()),
-                    floats(b.bias.as_ref().expect("bias").val()),
-                    "{spec:?} step {step}: layer {i} bias"
-                );
-            }
-            if let (Some(h), Some(b)) = (&written.log_std, &burn_agent.log_std) {
-                assert_eq!(floats(h.val()), floats(b.val()), "{spec:?} log_std");
-            }
-        }
-        // The steps moved the parameters (the comparison is not of two untouched copies).
-        assert_ne!(
-            floats(burn_agent.actor.layers[0].weight.val()),
-            floats(start.actor.layers[0].weight.val())
+                    .collect::<Vec<_>>(),
+            ),
+            returns: (0..b).map(|_| rng.random_range(-1.0f32..1.0)).collect(),
+            old_values: (0..b).map(|_| rng.random_range(-1.0f32..1.0)).collect(),
+        };
+        let cfg = PpoConfig::cleanrl_discrete();
+        let obs_t = Tensor::<2>::from_data(TensorData::new(obs.clone(), [b, 5]), &ad);
+        let batch = ActionBatch::from_floats(spec, &actions, &ad);
+        let loss =
+            |a: &Agent| floats(ppo_loss(a.evaluate(obs_t.clone(), &batch), &targets, &cfg).loss)[0];
+        let before = loss(&start);
+        let step =
+            pbrl_ppo::ppo::gradient_step(&mut nets, spec, &obs, &actions, &targets, &cfg, 1e-3);
+        assert!(
+            (step.loss - before as f64).abs() < 1e-5,
+            "{spec:?}: step loss {} vs {before}",
+            step.loss
         );
+        let after = loss(&Agent::from_nets(&nets));
+        assert!(after < before, "{spec:?}: loss {before} → {after}");
     }
 }
 
@@ -592,36 +634,4 @@ fn bad_configuration_names_the_field() {
         ),
         (1e-5, 0.1, 64)
     );
-}
-
-#[test]
-fn save_and_load_restore_the_agent() {
-    let d = device();
-    let cfg = PpoConfig {
-        num_steps: 32,
-        ..PpoConfig::cleanrl_discrete()
-    };
-    let mut a = Ppo::new(
-        cfg.clone(),
-        cartpole_envs(4),
-        0,
-        StdRng::seed_from_u64(0),
-        &d,
-    )
-    .unwrap();
-    a.iteration(&mut RewardSource::Env, 1e-3);
-    let path = std::env::temp_dir().join(format!("pbrl-agent-{}.bpk", std::process::id()));
-    a.save(&path).unwrap();
-    let mut b = Ppo::new(cfg, cartpole_envs(4), 99, StdRng::seed_from_u64(99), &d).unwrap();
-    let obs = [0.01f32, -0.02, 0.03, 0.04];
-    assert_ne!(
-        a.host_agent().actor_out(&obs),
-        b.host_agent().actor_out(&obs)
-    );
-    b.load(&path).unwrap();
-    assert_eq!(
-        a.host_agent().actor_out(&obs),
-        b.host_agent().actor_out(&obs)
-    );
-    assert_eq!(a.host_agent().value(&obs), b.host_agent().value(&obs));
 }

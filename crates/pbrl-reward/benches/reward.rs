@@ -16,7 +16,7 @@ use std::time::Instant;
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() {
-    let backends = pbrl_nn::backend::BenchArgs::from_env().backends();
+    let backends = pbrl_nn::bench_args::BenchArgs::from_env().backends();
     for backend in &backends {
         let (device, info) = pbrl_nn::select_device(Some(backend)).expect("checked");
         println!("## backend {} ({})", info.backend, info.device);

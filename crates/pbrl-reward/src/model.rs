@@ -22,6 +22,17 @@ pub enum OutputScale {
     Raw,
 }
 
+impl OutputScale {
+    /// The scaling applied to the network's raw outputs `y` (`[n]`).
+    pub fn apply(self, y: Tensor<1>) -> Tensor<1> {
+        match self {
+            OutputScale::Sigmoid { min, max } => sigmoid(y).mul_scalar(max - min).add_scalar(min),
+            OutputScale::NegSigmoid => sigmoid(y).neg(),
+            OutputScale::Raw => y,
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RewardModelConfig {
@@ -124,11 +135,7 @@ impl RewardModel {
 
     /// The output scaling applied to the network's raw outputs `y` (`[n]`).
     pub fn scaled(&self, y: Tensor<1>) -> Tensor<1> {
-        match self.scale {
-            OutputScale::Sigmoid { min, max } => sigmoid(y).mul_scalar(max - min).add_scalar(min),
-            OutputScale::NegSigmoid => sigmoid(y).neg(),
-            OutputScale::Raw => y,
-        }
+        self.scale.apply(y)
     }
 
     /// Rewards of `n` rows of inputs (row-major), without gradients.

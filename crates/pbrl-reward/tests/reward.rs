@@ -3,7 +3,6 @@
 use burn::module::Param;
 use burn::tensor::{Device, Tensor, TensorData};
 use pbrl_envs::{Action, make};
-use pbrl_nn::floats;
 use pbrl_reward::model::ActionEncoding;
 use pbrl_reward::teacher::effective_flip_rate;
 use pbrl_reward::train::TrainError;
@@ -308,8 +307,8 @@ fn bradley_terry_loss_and_padding_match_a_hand_computation() {
         "needs padded segments"
     );
     let (unmasked, masked) = (tiny_trainer(false, 5), tiny_trainer(true, 5));
-    let lu = unmasked.loss_of(unmasked.model(), &pairs).unwrap();
-    let lm = masked.loss_of(masked.model(), &pairs).unwrap();
+    let lu = unmasked.loss_of(&unmasked.model(), &pairs).unwrap();
+    let lm = masked.loss_of(&masked.model(), &pairs).unwrap();
     assert!(
         (lu - hand_loss(&unmasked, &pairs, false)).abs() < 1e-5,
         "unmasked {lu}"
@@ -486,45 +485,6 @@ fn learns_a_linear_reward_from_clean_labels() {
         report.spearman
     );
     assert_eq!(report.effective_flip_rate, 0.0);
-}
-
-#[test]
-fn the_host_pass_trains_the_same_bits_as_burns_graph() {
-    for mask in [false, true] {
-        let mut rng = StdRng::seed_from_u64(4);
-        let (first, second) = (pairs_of(&mut rng, 40), pairs_of(&mut rng, 30));
-        let weights = |tr: &RewardTrainer| -> Vec<Vec<f32>> {
-            tr.model()
-                .net
-                .layers
-                .iter()
-                .flat_map(|l| {
-                    [
-                        floats(l.weight.val()),
-                        floats(l.bias.clone().unwrap().val()),
-                    ]
-                })
-                .collect()
-        };
-        let (mut host, mut graph) = (tiny_trainer(mask, 8), tiny_trainer(mask, 8));
-        graph.set_host_pass(false);
-        let before = weights(&host);
-        // Two calls: the second continues from the first's weights and Adam moments.
-        for pairs in [&first, &second] {
-            let (h, g) = (host.train(pairs).unwrap(), graph.train(pairs).unwrap());
-            assert_eq!(
-                format!("{:?}", h.epochs),
-                format!("{:?}", g.epochs),
-                "mask {mask}"
-            );
-            assert_eq!(weights(&host), weights(&graph), "mask {mask}");
-            // Scoring many rows: the host copy's forward pass against Burn's.
-            let obs: Vec<f32> = (0..200).map(|i| (i as f32 * 0.37).sin()).collect();
-            let actions: Vec<Action> = (0..100).map(|i| Action::Discrete(i % 3)).collect();
-            assert_eq!(host.reward(&obs, &actions), graph.reward(&obs, &actions));
-        }
-        assert_ne!(weights(&host), before, "training moved the weights");
-    }
 }
 
 #[test]

@@ -89,7 +89,7 @@ fn learn(t: &Task, steps: usize, seed: u64, device: &burn::tensor::Device) -> (f
 }
 
 fn main() {
-    let args = pbrl_nn::backend::BenchArgs::from_env();
+    let args = pbrl_nn::bench_args::BenchArgs::from_env();
     let seeds: u64 = args.parse_or("--seeds", 3);
     let task = args.value("--task");
     let steps_override: Option<usize> = args.parse("--steps");

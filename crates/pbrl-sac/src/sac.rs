@@ -4,11 +4,11 @@ use crate::buffer::{Batch, ReplayBuffer};
 use crate::config::{SacConfig, SacConfigError};
 use crate::nets::{Actor, Critics, SoftQ};
 use burn::module::Module;
-use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor, TensorData};
 use pbrl_envs::{Action, Env, EpisodeBatch, Space};
 use pbrl_learner::{EvalStats, RewardSource};
 use pbrl_nn::floats;
+use pbrl_nn::nets::GraphModule;
 use rand::rngs::StdRng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
@@ -101,12 +101,12 @@ pub struct StepLog {
 /// A SAC learner with its training environment.
 pub struct Sac {
     pub config: SacConfig,
-    /// On the autodiff device.
-    pub actor: Actor,
-    pub critics: Critics,
+    /// On the autodiff device, each with its Adam and its inference copy
+    /// (`pbrl_nn::nets::GraphModule`: on a GPU backend a CPU copy for acting one observation
+    /// at a time).
+    actor: GraphModule<Actor>,
+    critics: GraphModule<Critics>,
     targets: Critics,
-    actor_optim: ModuleOptimizer,
-    q_optim: ModuleOptimizer,
     pub log_alpha: f64,
     pub alpha: f64,
     alpha_optim: ScalarAdam,
@@ -119,10 +119,6 @@ pub struct Sac {
     act_dim: usize,
     rng: StdRng,
     device: Device,
-    /// On a GPU backend: a CPU copy of the actor for acting one observation at a time, made
-    /// when first needed after each actor update (`pbrl_nn::backend::small_batch_device`).
-    acting: Option<Actor>,
-    acting_device: Option<Device>,
     /// Steps taken in all.
     pub global_step: usize,
     /// Steps since the replay buffer was last emptied: random actions and learning start
@@ -191,8 +187,8 @@ impl Sac {
         };
         let targets = critics.clone().no_grad();
         let eps = config.adam_epsilon as f32;
-        let actor_optim = pbrl_nn::optim::adam(eps).init();
-        let q_optim = pbrl_nn::optim::adam(eps).init();
+        let actor = GraphModule::new(actor, pbrl_nn::optim::adam(eps).init(), &device);
+        let critics = GraphModule::new(critics, pbrl_nn::optim::adam(eps).init(), &device);
         let (obs, _) = env.reset(Some(reset_seed));
         let (log_alpha, alpha) = if config.autotune {
             (0.0, 1.0)
@@ -205,8 +201,6 @@ impl Sac {
             actor,
             critics,
             targets,
-            actor_optim,
-            q_optim,
             log_alpha,
             alpha,
             alpha_optim: ScalarAdam::default(),
@@ -217,8 +211,6 @@ impl Sac {
             obs_dim,
             act_dim,
             rng,
-            acting: None,
-            acting_device: pbrl_nn::backend::small_batch_device(&device),
             device,
             global_step: 0,
             phase_step: 0,
@@ -239,6 +231,16 @@ impl Sac {
     pub fn reset_env(&mut self, seed: u64) {
         self.obs = self.env.reset(Some(seed)).0;
         self.ep = (0.0, 0);
+    }
+
+    /// The actor (on the autodiff device).
+    pub fn actor(&self) -> &Actor {
+        self.actor.module()
+    }
+
+    /// The twin critics (on the autodiff device).
+    pub fn critics(&self) -> &Critics {
+        self.critics.module()
     }
 
     pub fn buffer_len(&self) -> usize {
@@ -262,16 +264,7 @@ impl Sac {
     /// registered on the device, and acting happens every step.
     pub fn act_batch(&mut self, obs: &[f32], deterministic: bool) -> Vec<f32> {
         let rows = obs.len() / self.obs_dim;
-        let (actor, inner) = match &self.acting_device {
-            Some(host) => {
-                let actor = self
-                    .acting
-                    .get_or_insert_with(|| self.actor.valid().to_device(host))
-                    .clone();
-                (actor, host.clone())
-            }
-            None => (self.actor.valid(), self.device.clone().inner()),
-        };
+        let (actor, inner) = self.actor.inference(&self.device);
         let noise = self.noise_on(rows, &inner);
         let o = mat(obs.to_vec(), rows, self.obs_dim, &inner);
         let s = actor.sample(o, noise);
@@ -339,13 +332,22 @@ impl Sac {
         // Soft Bellman target, without gradients (an untracked copy of the actor records no
         // graph).
         let noise = self.noise(n);
-        let next = self.actor.clone().no_grad().sample(next_obs.clone(), noise);
+        let next = self
+            .actor
+            .module()
+            .clone()
+            .no_grad()
+            .sample(next_obs.clone(), noise);
         let next_a = next.action.detach();
         let next_logp = next.log_prob.detach();
         let min_next = self.targets.min_q(next_obs, next_a);
         let target = soft_bellman_target(rewards, not_done, min_next, next_logp, self.alpha, gamma);
-        let q1 = self.critics.q1.forward(obs.clone(), actions.clone());
-        let q2 = self.critics.q2.forward(obs.clone(), actions);
+        let q1 = self
+            .critics
+            .module()
+            .q1
+            .forward(obs.clone(), actions.clone());
+        let q2 = self.critics.module().q2.forward(obs.clone(), actions);
         let l1 = (q1.clone() - target.clone()).powi_scalar(2).mean();
         let l2 = (q2.clone() - target).powi_scalar(2).mean();
         let mut losses = Losses {
@@ -355,32 +357,24 @@ impl Sac {
             qf2_value: scalar(q2.detach().mean()),
             ..Losses::default()
         };
-        let q_loss = l1 + l2;
-        let grads = GradientsParams::from_grads(q_loss.backward(), &self.critics);
-        self.critics = self
-            .q_optim
-            .step(self.config.q_lr, self.critics.clone(), grads);
+        self.critics.step(self.config.q_lr, l1 + l2);
         let pf = self.config.policy_frequency;
         if self.phase_step.is_multiple_of(pf) {
             // TD3-style delayed update, repeated to compensate for the delay. The critics'
             // parameters are untracked here: their gradients from the actor loss would be
             // discarded anyway (CleanRL zeroes them before the next critic step), so only the
             // gradient with respect to the actions flows back.
-            let frozen = self.critics.clone().no_grad();
+            let frozen = self.critics.module().clone().no_grad();
             for _ in 0..pf {
                 let noise = self.noise(n);
-                let s = self.actor.sample(obs.clone(), noise);
+                let s = self.actor.module().sample(obs.clone(), noise);
                 let min_q = frozen.min_q(obs.clone(), s.action);
                 let actor_loss = (s.log_prob.mul_scalar(self.alpha) - min_q).mean();
                 self.last_actor_loss = scalar(actor_loss.clone());
-                let grads = GradientsParams::from_grads(actor_loss.backward(), &self.actor);
-                self.actor =
-                    self.actor_optim
-                        .step(self.config.policy_lr, self.actor.clone(), grads);
-                self.acting = None;
+                self.actor.step(self.config.policy_lr, actor_loss);
                 if self.config.autotune {
                     let noise = self.noise(n);
-                    let actor = self.actor.clone().no_grad();
+                    let actor = self.actor.module().clone().no_grad();
                     let logp = floats(actor.sample(obs.clone(), noise).log_prob);
                     let (loss, grad) = alpha_loss(self.log_alpha, &logp, self.target_entropy);
                     self.last_alpha_loss = loss;
@@ -398,8 +392,9 @@ impl Sac {
             .phase_step
             .is_multiple_of(self.config.target_network_frequency)
         {
-            let t = std::mem::replace(&mut self.targets, self.critics.clone().no_grad());
-            self.targets = crate::polyak::polyak(&self.critics, t, self.config.tau).no_grad();
+            let critics = self.critics.module();
+            let t = std::mem::replace(&mut self.targets, critics.clone().no_grad());
+            self.targets = crate::polyak::polyak(critics, t, self.config.tau).no_grad();
         }
         losses.actor_loss = self.last_actor_loss;
         losses.alpha = self.alpha;

@@ -161,8 +161,8 @@ fn tiny() -> SacConfig {
 
 fn weights(sac: &Sac) -> (Vec<f32>, Vec<f32>) {
     (
-        floats(sac.actor.mean.weight.val()),
-        floats(sac.critics.q1.net.layers[0].weight.val()),
+        floats(sac.actor().mean.weight.val()),
+        floats(sac.critics().q1.net.layers[0].weight.val()),
     )
 }
 
@@ -242,5 +242,5 @@ fn learned_rewards_reach_the_buffer_and_bad_configs_are_refused() {
     let stats = sac.evaluate(envs, &[Some(1), Some(2), Some(3)], true);
     assert_eq!(stats.returns.len(), 3);
     assert!(stats.returns.iter().all(|&g| g >= 1.0));
-    let _ = sac.actor.clone().no_grad();
+    let _ = sac.actor().clone().no_grad();
 }

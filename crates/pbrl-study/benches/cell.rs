@@ -13,7 +13,7 @@ use std::time::Instant;
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() {
-    let args = pbrl_nn::backend::BenchArgs::from_env();
+    let args = pbrl_nn::bench_args::BenchArgs::from_env();
     let id = args.value("--task").unwrap_or_else(|| "CartPole-v1".into());
     let epsilon: f64 = args.parse_or("--epsilon", 0.0);
     let baseline = !args.flag("--no-baseline");

@@ -53,7 +53,7 @@ fn cell_dir(run: &Path, id: &str) -> PathBuf {
 }
 
 fn main() {
-    let args = pbrl_nn::backend::BenchArgs::from_env();
+    let args = pbrl_nn::bench_args::BenchArgs::from_env();
     let runs: usize = args.parse_or("--runs", 3);
     let jobs: usize = args.parse_or("--jobs", 2);
     assert!(runs >= 1 && jobs >= 1, "--runs and --jobs must be ≥ 1");

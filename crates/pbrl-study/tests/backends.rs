@@ -207,12 +207,6 @@ fn small_batch_work_runs_on_a_fresh_cpu_copy_on_wgpu() {
     let (gpu, info) = pbrl_nn::select_device(Some("wgpu")).unwrap();
     eprintln!("wgpu device: {}", info.device);
     let (cpu, _) = pbrl_nn::select_device(Some("flex")).unwrap();
-    assert!(!pbrl_nn::backend::is_host(&gpu) && pbrl_nn::backend::is_host(&cpu));
-    assert_eq!(
-        pbrl_nn::backend::small_batch_device(&gpu),
-        Some(cpu.clone())
-    );
-    assert_eq!(pbrl_nn::backend::small_batch_device(&cpu), None);
 
     // The reward model: 1 row (CPU copy) against the same row among 100 (GPU), before and
     // after a training call.

@@ -1,26 +1,38 @@
-//! Training the reward model with the Bradley–Terry cross-entropy (docs/protocol.md §2.4):
-//! softmax cross-entropy over the two segment sums [Σ r̂(A), Σ r̂(B)] against the delivered
-//! label, on this call's pairs only (the model persists across calls), random 80/20 split,
-//! shuffled minibatches, Adam.
+//! Training the reward model (docs/protocol.md §2.4): the configured preference loss (the
+//! paper's Bradley–Terry cross-entropy over the two segment sums [Σ r̂(A), Σ r̂(B)] against the
+//! delivered label by default, [`crate::loss`]) on this call's pairs only (the model persists
+//! across calls), a random 80/20 split, shuffled minibatches, Adam. In parts:
+//!
+//! - [`data`]: what the training side sees of a pair ([`data::Delivered`]: no true reward, no
+//!   true label, no flip), its encoding with the paper's padding, the split and the bootstrap;
+//! - [`ensemble`]: the members (one by default), their gradient steps, segment sums,
+//!   preferences and r̂, each member's network through `pbrl_nn::nets`;
+//! - [`filter`]: the epoch loop's rule of which pairs each update trains on (every pair,
+//!   RIME, co-teaching), one type per label filter;
+//! - [`metrics`]: accuracies against the delivered and the true labels, the effective flip
+//!   rate, the correlations with the true reward, a filter's precision and recall: the only
+//!   part that reads the teacher's record.
+
+pub mod data;
+pub mod ensemble;
+pub mod filter;
+pub mod metrics;
+
+pub use metrics::{EpochStats, TrainReport, pearson, ranks};
 
 use crate::loss::{LossError, PreferenceLoss};
 use crate::model::{ActionEncoding, RewardModel};
-use crate::robust::{
-    LabelFilter, RimeState, coteaching_keep, cross_entropy, precision_recall, preference,
-    small_loss,
-};
+use crate::robust::{LabelFilter, precision_recall};
 use crate::segment::Segment;
-use crate::teacher::{LabeledPair, effective_flip_rate};
-use burn::module::Module;
-use burn::optim::GradientsParams;
+use crate::teacher::LabeledPair;
 use burn::tensor::{Device, Tensor, TensorData};
+use data::{Delivered, Encoder, Split};
+use ensemble::{Ensemble, EnsembleSpec};
+use filter::{Epoch, EpochRule};
+use metrics::{EpochFit, Fit};
 use pbrl_nn::floats;
-use pbrl_nn::host_adam::Optimizer;
-use pbrl_nn::host_mlp::{HostMlp, Tape};
 use rand::rngs::StdRng;
-use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
-use std::sync::OnceLock;
 use thiserror::Error;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -132,134 +144,15 @@ pub enum TrainError {
     Loss(#[from] LossError),
 }
 
-/// One epoch's numbers.
-#[derive(Debug, Clone, Serialize)]
-pub struct EpochStats {
-    pub loss: f64,
-    pub train_accuracy: f64,
-    /// Against the delivered (possibly corrupted) labels.
-    pub val_accuracy: f64,
-    /// Against the true labels.
-    pub val_accuracy_true: f64,
-    /// The authors' validation accuracy: the mean of per-batch accuracies over the validation
-    /// pairs in batches of `batch_size` (the last one the remainder), equal segment sums
-    /// counting as "A preferred" and a 0.5 label as "A" (torch's `argmax` on both), against
-    /// the delivered labels.
-    pub val_accuracy_batch_mean: f64,
-    /// The same against the true labels.
-    pub val_accuracy_batch_mean_true: f64,
-}
-
-/// What one training call measured.
-#[derive(Debug, Clone, Serialize)]
-pub struct TrainReport {
-    pub epochs: Vec<EpochStats>,
-    /// The paper's "reward model accuracy": best validation accuracy over the epochs against
-    /// the delivered labels.
-    pub best_val_accuracy: f64,
-    /// Against the true labels, at the epoch of `best_val_accuracy`.
-    pub val_accuracy_true: f64,
-    /// The paper's Fig. 8 number as the authors computed it: the best
-    /// [`EpochStats::val_accuracy_batch_mean`] over the epochs (the first epoch reaching it).
-    pub best_val_accuracy_batch_mean: f64,
-    /// [`EpochStats::val_accuracy_batch_mean_true`] at that epoch.
-    pub val_accuracy_batch_mean_true: f64,
-    pub effective_flip_rate: f64,
-    /// Correlations of r̂ with the true reward on the validation pairs' real transitions.
-    pub pearson: f64,
-    pub spearman: f64,
-    pub train_pairs: usize,
-    pub val_pairs: usize,
-    /// Under a label filter: the training pairs it flipped or left out in the last epoch,
-    /// and their precision and recall against the pairs the teacher really flipped (`None`
-    /// without a filter).
-    pub flagged: Option<usize>,
-    pub flag_precision: Option<f64>,
-    pub flag_recall: Option<f64>,
-}
-
-impl TrainReport {
-    /// The report of a round with no labelled pair, where nothing was trained: no epochs,
-    /// every metric NaN.
-    pub fn untrained() -> Self {
-        TrainReport {
-            epochs: Vec::new(),
-            best_val_accuracy: f64::NAN,
-            val_accuracy_true: f64::NAN,
-            best_val_accuracy_batch_mean: f64::NAN,
-            val_accuracy_batch_mean_true: f64::NAN,
-            effective_flip_rate: f64::NAN,
-            pearson: f64::NAN,
-            spearman: f64::NAN,
-            train_pairs: 0,
-            val_pairs: 0,
-            flagged: None,
-            flag_precision: None,
-            flag_recall: None,
-        }
-    }
-}
-
-/// One member of the reward model's ensemble: its network, its optimiser, and the copies it
-/// scores with.
-struct Member {
-    model: RewardModel,
-    optim: Optimizer,
-    /// On a GPU backend, a CPU copy of the model for [`RewardTrainer::reward`] on a few rows
-    /// (SAC asks for one reward per step), made when first needed after each training call.
-    small_batch: OnceLock<RewardModel>,
-    /// On flex, a host copy of the network for [`RewardTrainer::reward`] (`None` where
-    /// [`HostMlp`] does not apply), made when first needed after each training call.
-    host_net: OnceLock<Option<HostMlp>>,
-    /// The host pass's buffers: the training step's, and the accuracy passes' (their sizes
-    /// differ).
-    tapes: [Tape; 2],
-}
-
-impl Member {
-    fn new(
-        model_cfg: &crate::model::RewardModelConfig,
-        input_dim: usize,
-        adam_epsilon: f64,
-        device: &Device,
-        rng: &mut StdRng,
-    ) -> Self {
-        Member {
-            model: RewardModel::new(model_cfg, input_dim, device, rng),
-            optim: Optimizer::adam(adam_epsilon as f32, device),
-            small_batch: OnceLock::new(),
-            host_net: OnceLock::new(),
-            tapes: Default::default(),
-        }
-    }
-
-    /// The cached copies are stale once the model has changed.
-    fn changed(&mut self) {
-        self.small_batch = OnceLock::new();
-        self.host_net = OnceLock::new();
-    }
-}
-
 /// The reward model (an ensemble of [`TrainConfig::ensemble`] members, one by default: the
-/// paper's), its optimisers, and the stream its splits and shuffles are drawn from.
+/// paper's), its optimisers, its label filter's rule, and the stream its splits and shuffles
+/// are drawn from.
 pub struct RewardTrainer {
-    members: Vec<Member>,
+    ensemble: Ensemble,
     pub config: TrainConfig,
-    encoding: ActionEncoding,
-    obs_dim: usize,
-    device: Device,
+    rule: Box<dyn EpochRule>,
     rng: StdRng,
-    /// Whether flex trains the network on a host copy (the default) or through
-    /// Burn's graph ([`RewardTrainer::set_host_pass`]).
-    host_pass: bool,
-    /// RIME's statistics, carried from call to call.
-    rime: RimeState,
-    /// Epochs trained so far in all calls (co-teaching's clock).
-    epochs_done: usize,
 }
-
-/// [`RewardTrainer::reward`] on at most this many rows runs on the small-batch device.
-const SMALL_BATCH_ROWS: usize = 64;
 
 impl std::fmt::Debug for RewardTrainer {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -269,19 +162,10 @@ impl std::fmt::Debug for RewardTrainer {
     }
 }
 
-/// The encoded rows of a set of pairs: `[pairs, 2, segment_len]` rows of inputs, masks of
-/// the real rows, labels, and the true rewards of the real rows.
-struct Encoded {
-    inputs: Vec<f32>,
-    mask: Vec<f32>,
-    labels: Vec<f32>,
-    true_labels: Vec<f32>,
-}
-
 impl RewardTrainer {
-    /// A fresh model on `device` (an autodiff copy is used); its weights, splits and shuffles
-    /// are drawn from `rng`, the caller's stream for this model (the first member's weights
-    /// first, then a seed for each further member's).
+    /// A fresh model for `device`; its weights, splits and shuffles are drawn from `rng`, the
+    /// caller's stream for this model (the first member's weights first, then a seed for each
+    /// further member's).
     pub fn new(
         model_cfg: &crate::model::RewardModelConfig,
         config: TrainConfig,
@@ -291,47 +175,37 @@ impl RewardTrainer {
         mut rng: StdRng,
     ) -> Result<Self, TrainError> {
         config.validate()?;
-        let device = device.clone().autodiff();
-        let input_dim = obs_dim + encoding.width();
-        let mut members = vec![Member::new(
-            model_cfg,
-            input_dim,
-            config.adam_epsilon,
-            &device,
-            &mut rng,
-        )];
-        for _ in 1..config.members() {
-            let mut own = StdRng::seed_from_u64(rng.random());
-            members.push(Member::new(
-                model_cfg,
-                input_dim,
-                config.adam_epsilon,
-                &device,
-                &mut own,
-            ));
-        }
+        let spec = EnsembleSpec {
+            model: model_cfg,
+            members: config.members(),
+            adam_epsilon: config.adam_epsilon,
+            encoder: Encoder {
+                encoding,
+                obs_dim,
+                segment_len: config.segment_len,
+            },
+            mask_padding: config.mask_padding,
+            loss: config.loss,
+            learning_rate: config.learning_rate,
+        };
+        let ensemble = Ensemble::new(spec, device, &mut rng);
         Ok(RewardTrainer {
-            members,
+            ensemble,
+            rule: filter::rule(config.filter),
             config,
-            encoding,
-            obs_dim,
-            device,
             rng,
-            host_pass: true,
-            rime: RimeState::new(),
-            epochs_done: 0,
         })
     }
 
-    /// The first member's model (the only one outside an ensemble). It changes only by
-    /// [`RewardTrainer::train`].
-    pub fn model(&self) -> &RewardModel {
-        &self.members[0].model
+    /// The first member's model (the only one outside an ensemble), with its current values.
+    /// It changes only by [`RewardTrainer::train`].
+    pub fn model(&self) -> RewardModel {
+        self.ensemble.model(0)
     }
 
     /// The members of the ensemble (1: a single model).
     pub fn members(&self) -> usize {
-        self.members.len()
+        self.ensemble.len()
     }
 
     /// The report of a round with no labelled pair, where nothing is trained (every metric
@@ -349,77 +223,25 @@ impl RewardTrainer {
         report
     }
 
-    /// `false`: train through Burn's autodiff graph even on flex, instead of on a
-    /// host copy of the network (the same bits, slower): the reference the tests hold the
-    /// host pass to.
-    pub fn set_host_pass(&mut self, on: bool) {
-        self.host_pass = on;
-    }
-
     pub fn input_dim(&self) -> usize {
-        self.obs_dim + self.encoding.width()
+        self.ensemble.encoder.input_dim()
     }
 
     /// The model's input row for (obs, action).
     pub fn encode_row(&self, obs: &[f64], action: Option<&pbrl_envs::Action>, out: &mut Vec<f32>) {
-        out.extend(obs.iter().map(|&x| x as f32));
-        self.encoding.push(action, out);
+        self.ensemble.encoder.row(obs, action, out);
     }
 
-    /// r̂ for `n` observations (row-major) and actions: what PPO is trained on. An ensemble's
-    /// r̂ is its members' mean.
+    /// r̂ for `n` observations (row-major) and actions: what the learner is trained on. An
+    /// ensemble's r̂ is its members' mean.
     pub fn reward(&self, obs: &[f32], actions: &[pbrl_envs::Action]) -> Vec<f32> {
-        let mut rows = Vec::with_capacity(actions.len() * self.input_dim());
-        for (o, a) in obs.chunks_exact(self.obs_dim).zip(actions) {
+        let encoder = &self.ensemble.encoder;
+        let mut rows = Vec::with_capacity(actions.len() * encoder.input_dim());
+        for (o, a) in obs.chunks_exact(encoder.obs_dim).zip(actions) {
             rows.extend_from_slice(o);
-            self.encoding.push(Some(a), &mut rows);
+            encoder.encoding.push(Some(a), &mut rows);
         }
-        if self.members.len() == 1 {
-            return self.member_reward(&self.members[0], &rows, actions.len());
-        }
-        let mut sum = vec![0.0f32; actions.len()];
-        for m in &self.members {
-            for (s, r) in sum
-                .iter_mut()
-                .zip(self.member_reward(m, &rows, actions.len()))
-            {
-                *s += r;
-            }
-        }
-        let k = self.members.len() as f32;
-        sum.into_iter().map(|s| s / k).collect()
-    }
-
-    /// One member's r̂ of the encoded `rows` (`n` of them).
-    fn member_reward(&self, m: &Member, rows: &[f32], n: usize) -> Vec<f32> {
-        // Off the autodiff graph: a tracked forward that is never backpropagated would leave
-        // its nodes registered on the device's graph, and a learner calling this every step
-        // (SAC) would slow down step after step.
-        let device = self.device.clone().inner();
-        if self.host_pass
-            && pbrl_nn::backend::is_flex(&device)
-            && let Some(h) = m.host_net.get_or_init(|| HostMlp::from_mlp(&m.model.net))
-        {
-            // The network on the host (the bits of its Burn forward pass), the scaling in
-            // tensor operations.
-            let y = h.predict(rows);
-            let len = y.len();
-            let y = Tensor::<1>::from_data(TensorData::new(y, [len]), &device);
-            return floats(m.model.valid().scaled(y));
-        }
-        if n <= SMALL_BATCH_ROWS
-            && let Some(host) = pbrl_nn::backend::small_batch_device(&device)
-        {
-            let model = m
-                .small_batch
-                .get_or_init(|| m.model.valid().to_device(&host));
-            return model
-                .clone()
-                .predict(rows.to_vec(), self.input_dim(), &host);
-        }
-        m.model
-            .valid()
-            .predict(rows.to_vec(), self.input_dim(), &device)
+        self.ensemble.reward(&rows)
     }
 
     /// Every member's P(A ≻ B) = σ(Σ r̂(A) − Σ r̂(B)) of each pair (`[member][pair]`), with the
@@ -428,590 +250,93 @@ impl RewardTrainer {
         &mut self,
         pairs: &[(Segment, Segment)],
     ) -> Result<Vec<Vec<f64>>, TrainError> {
-        let e = self.encode(pairs.iter().map(|(a, b)| (a, b, 0.0, 0.0)))?;
+        let candidates: Vec<Delivered> = pairs
+            .iter()
+            .map(|(a, b)| Delivered::candidate(a, b))
+            .collect();
+        let e = self.ensemble.encoder.encode(&candidates)?;
         let idx: Vec<usize> = (0..pairs.len()).collect();
-        let mut members = std::mem::take(&mut self.members);
-        let mut out = Vec::with_capacity(members.len());
-        for m in &mut members {
-            let host = if self.host_pass && pbrl_nn::backend::is_flex(&self.device) {
-                HostMlp::from_mlp(&m.model.net)
-            } else {
-                None
-            };
-            let s = self.host_sums(&m.model, &e, &idx, host.as_ref(), &mut m.tapes[1]);
-            out.push(
-                (0..pairs.len())
-                    .map(|k| preference(s[2 * k], s[2 * k + 1]))
-                    .collect(),
-            );
-        }
-        self.members = members;
-        Ok(out)
-    }
-
-    fn encode<'a>(
-        &self,
-        pairs: impl Iterator<Item = (&'a Segment, &'a Segment, f64, f64)>,
-    ) -> Result<Encoded, TrainError> {
-        let l = self.config.segment_len;
-        let (lo, _) = pairs.size_hint();
-        let mut e = Encoded {
-            inputs: Vec::with_capacity(lo * 2 * l * self.input_dim()),
-            mask: Vec::with_capacity(lo * 2 * l),
-            labels: Vec::new(),
-            true_labels: Vec::new(),
-        };
-        for (a, b, label, true_label) in pairs {
-            for s in [a, b] {
-                if s.len() > l {
-                    return Err(TrainError::SegmentTooLong {
-                        len: s.len(),
-                        max: l,
-                    });
-                }
-                for t in 0..l {
-                    if t < s.len() {
-                        self.encode_row(&s.obs[t], Some(&s.actions[t]), &mut e.inputs);
-                    } else if t == s.len() {
-                        // The paper's padding: the terminal observation with a padded action...
-                        self.encode_row(&s.final_obs, None, &mut e.inputs);
-                    } else {
-                        // ...then zero observations with padded actions.
-                        self.encode_row(&vec![0.0; self.obs_dim], None, &mut e.inputs);
-                    }
-                    e.mask.push(f32::from(u8::from(t < s.len())));
-                }
-            }
-            e.labels.push(label as f32);
-            e.true_labels.push(true_label as f32);
-        }
-        Ok(e)
-    }
-
-    fn encode_labeled(&self, pairs: &[LabeledPair]) -> Result<Encoded, TrainError> {
-        self.encode(pairs.iter().map(|p| (&p.a, &p.b, p.label, p.true_label)))
-    }
-
-    /// Segment sums `[pairs, 2]` of the encoded pairs `idx`, by `model` on `device` (the
-    /// autodiff device to train, the plain one to evaluate).
-    fn sums(&self, model: &RewardModel, device: &Device, e: &Encoded, idx: &[usize]) -> Tensor<2> {
-        let (x, m) = self.gather(e, idx);
-        let x = Tensor::<2>::from_data(TensorData::new(x, [m.len(), self.input_dim()]), device);
-        self.segment_sums(model.forward(x), m, device)
-    }
-
-    /// The input rows and padding masks of the encoded pairs `idx`, in order.
-    fn gather(&self, e: &Encoded, idx: &[usize]) -> (Vec<f32>, Vec<f32>) {
-        let (l, d) = (self.config.segment_len, self.input_dim());
-        let rows = 2 * l;
-        let mut x = Vec::with_capacity(idx.len() * rows * d);
-        let mut m = Vec::with_capacity(idx.len() * rows);
-        for &i in idx {
-            x.extend_from_slice(&e.inputs[i * rows * d..(i + 1) * rows * d]);
-            m.extend_from_slice(&e.mask[i * rows..(i + 1) * rows]);
-        }
-        (x, m)
-    }
-
-    /// `[pairs, 2]` sums of the rewards `r` (one per row of [`RewardTrainer::gather`]) over each
-    /// segment's rows, padding masked out when `mask_padding`.
-    fn segment_sums(&self, r: Tensor<1>, mask: Vec<f32>, device: &Device) -> Tensor<2> {
-        let l = self.config.segment_len;
-        let n = mask.len() / (2 * l);
-        let r = r.reshape([n, 2, l]);
-        let r = if self.config.mask_padding {
-            r * Tensor::<3>::from_data(TensorData::new(mask, [n, 2, l]), device)
-        } else {
-            r
-        };
-        r.sum_dim(2).reshape([n, 2])
-    }
-
-    /// One training step of member `m` on pairs `batch` (labels from `labels`) with the
-    /// network's layers on the host ([`pbrl_nn::host_mlp`], on flex): the network's forward and
-    /// backward passes and Adam on `host`, the output scaling, segment sums and loss in tensor
-    /// operations on its output (a leaf of the graph), as [`RewardTrainer::bt_loss`] computes
-    /// them. The same bits as the step through Burn's graph; returns the loss.
-    fn host_step(
-        &self,
-        m: &mut Member,
-        host: &mut HostMlp,
-        tape: &mut Tape,
-        e: &Encoded,
-        labels: &[f32],
-        batch: &[usize],
-    ) -> f64 {
-        let (x, mask) = self.gather(e, batch);
-        let y = host.forward(&x, tape);
-        let y = Tensor::<1>::from_data(TensorData::new(y.to_vec(), [y.len()]), &self.device)
-            .require_grad();
-        let sums = self.segment_sums(m.model.scaled(y.clone()), mask, &self.device);
-        let labels: Vec<f32> = batch.iter().map(|&i| labels[i]).collect();
-        let loss = self.config.loss.of(sums, &labels, &self.device);
-        let value = floats(loss.clone())[0] as f64;
-        let grads = loss.backward();
-        let dy = floats(
-            y.grad(&grads)
-                .expect("the network's output is on the graph"),
-        );
-        host.backward(tape, &dy);
-        let adam = m
-            .optim
-            .host_mut()
-            .expect("a CPU backend's optimiser is HostAdam");
-        adam.step_host(
-            self.config.learning_rate,
-            host.params_with_grads(tape),
-            None,
-        );
-        value
-    }
-
-    /// One training step of member `m` on pairs `batch`: on its host copy where there is one,
-    /// else through Burn's graph. Returns the loss.
-    fn step(
-        &self,
-        m: &mut Member,
-        host: &mut Option<(HostMlp, Tape)>,
-        e: &Encoded,
-        labels: &[f32],
-        batch: &[usize],
-    ) -> f64 {
-        if let Some((h, tape)) = host {
-            return self.host_step(m, h, tape, e, labels, batch);
-        }
-        let loss = self.bt_loss(&m.model, e, labels, batch);
-        let value = floats(loss.clone())[0] as f64;
-        let grads = GradientsParams::from_grads(loss.backward(), &m.model);
-        let lr = self.config.learning_rate;
-        m.model = m.optim.step(lr, m.model.clone(), grads, None).0;
-        value
+        Ok(self.ensemble.preferences(&e, &idx))
     }
 
     /// The training loss ([`TrainConfig::loss`]; the paper's Bradley–Terry cross-entropy by
-    /// default) of `pairs` under `model`.
+    /// default) of `pairs` under `model`, through Burn's graph on `model`'s device: the
+    /// loss as a function of a model's weights, for finite differences.
     pub fn loss_of(&self, model: &RewardModel, pairs: &[LabeledPair]) -> Result<f64, TrainError> {
-        let e = self.encode_labeled(pairs)?;
+        let delivered: Vec<Delivered> = pairs.iter().map(Delivered::of).collect();
+        let encoder = &self.ensemble.encoder;
+        let e = encoder.encode(&delivered)?;
         let idx: Vec<usize> = (0..pairs.len()).collect();
-        let loss = self.bt_loss(model, &e, &e.labels, &idx);
-        Ok(floats(loss)[0] as f64)
-    }
-
-    /// The training loss of pairs `idx` with labels from `labels` ([`TrainConfig::loss`]; the
-    /// paper's: the Bradley–Terry cross-entropy −mean(y · log σ_A + (1 − y) · log σ_B) with
-    /// (σ_A, σ_B) = softmax(Σ r̂(A), Σ r̂(B)), y = P(A preferred)).
-    fn bt_loss(
-        &self,
-        model: &RewardModel,
-        e: &Encoded,
-        labels: &[f32],
-        idx: &[usize],
-    ) -> Tensor<1> {
-        let labels: Vec<f32> = idx.iter().map(|&i| labels[i]).collect();
-        self.config.loss.of(
-            self.sums(model, &self.device, e, idx),
-            &labels,
-            &self.device,
-        )
-    }
-
-    /// `model`'s segment sums of pairs `idx`, `[A, B]` per pair (empty for none); the network's
-    /// pass on `host` (the training's host copy and a tape of its own) where there is one (in
-    /// `tape`), the same bits.
-    fn host_sums(
-        &self,
-        model: &RewardModel,
-        e: &Encoded,
-        idx: &[usize],
-        host: Option<&HostMlp>,
-        tape: &mut Tape,
-    ) -> Vec<f32> {
-        if idx.is_empty() {
-            return Vec::new();
-        }
-        // Off the autodiff graph: nothing backpropagates through these sums, and a tracked
-        // forward would keep every layer's activations of all the pairs alive for nothing.
-        let device = self.device.clone().inner();
-        let Some(h) = host else {
-            return floats(self.sums(&model.valid(), &device, e, idx));
-        };
-        let (x, mask) = self.gather(e, idx);
-        let y = h.forward(&x, tape);
-        let y = Tensor::<1>::from_data(TensorData::new(y.to_vec(), [y.len()]), &device);
-        floats(self.segment_sums(model.valid().scaled(y), mask, &device))
-    }
-
-    /// The ensemble's segment sums of pairs `idx` (the members' mean; the one member's own
-    /// outside an ensemble), with each member's host copy in `hosts` where there is one.
-    fn ensemble_sums(
-        &self,
-        members: &mut [Member],
-        hosts: &[Option<(HostMlp, Tape)>],
-        e: &Encoded,
-        idx: &[usize],
-    ) -> Vec<f32> {
-        let mut all = members.iter_mut().zip(hosts).map(|(m, h)| {
-            self.host_sums(
-                &m.model,
-                e,
-                idx,
-                h.as_ref().map(|(h, _)| h),
-                &mut m.tapes[1],
-            )
-        });
-        let first = all.next().unwrap_or_default();
-        let mut sum = first;
-        let mut k = 1.0f32;
-        for s in all {
-            for (a, b) in sum.iter_mut().zip(s) {
-                *a += b;
-            }
-            k += 1.0;
-        }
-        if k > 1.0 {
-            for a in &mut sum {
-                *a /= k;
-            }
-        }
-        sum
-    }
-
-    /// Every member's P(A ≻ B) of pairs `idx` (`[member][k]`, k indexing `idx`).
-    fn member_preferences(
-        &self,
-        members: &mut [Member],
-        hosts: &[Option<(HostMlp, Tape)>],
-        e: &Encoded,
-        idx: &[usize],
-    ) -> Vec<Vec<f64>> {
-        members
-            .iter_mut()
-            .zip(hosts)
-            .map(|(m, h)| {
-                let s = self.host_sums(
-                    &m.model,
-                    e,
-                    idx,
-                    h.as_ref().map(|(h, _)| h),
-                    &mut m.tapes[1],
-                );
-                (0..idx.len())
-                    .map(|k| preference(s[2 * k], s[2 * k + 1]))
-                    .collect()
-            })
-            .collect()
-    }
-
-    /// The authors' accuracy from segment sums `s` of pairs `idx`: per batch of `batch_size`
-    /// pairs, the share whose `argmax` of the sums (A on equal sums) matches the `argmax` of
-    /// the label (A for 1 and 0.5), then the mean of the batches' shares.
-    fn batch_mean_accuracy(s: &[f32], idx: &[usize], labels: &[f32], batch_size: usize) -> f64 {
-        if idx.is_empty() {
-            return f64::NAN;
-        }
-        let shares: Vec<f64> = idx
-            .chunks(batch_size)
-            .enumerate()
-            .map(|(b, batch)| {
-                let right = batch
-                    .iter()
-                    .enumerate()
-                    .filter(|&(k, &i)| {
-                        let k = b * batch_size + k;
-                        (s[2 * k] >= s[2 * k + 1]) == (labels[i] >= 0.5)
-                    })
-                    .count();
-                right as f64 / batch.len() as f64
-            })
-            .collect();
-        shares.iter().sum::<f64>() / shares.len() as f64
-    }
-
-    /// Accuracy of the preferences that segment sums `s` of pairs `idx` express, against
-    /// `labels` (0.5 labels are not counted).
-    fn pooled_accuracy(s: &[f32], idx: &[usize], labels: &[f32]) -> f64 {
-        if idx.is_empty() {
-            return f64::NAN;
-        }
-        let (mut right, mut counted) = (0, 0);
-        for (k, &i) in idx.iter().enumerate() {
-            let y = labels[i];
-            if y == 0.5 {
-                continue;
-            }
-            counted += 1;
-            right += usize::from((s[2 * k] > s[2 * k + 1]) == (y > 0.5));
-        }
-        if counted == 0 {
-            f64::NAN
-        } else {
-            right as f64 / counted as f64
-        }
+        let (x, mask) = encoder.gather(&e, &idx);
+        let device = model.net.layers[0].weight.val().device();
+        let x = Tensor::<2>::from_data(
+            TensorData::new(x, [mask.len(), encoder.input_dim()]),
+            &device,
+        );
+        let sums = self.ensemble.segment_sums(model.forward(x), mask, &device);
+        Ok(floats(self.config.loss.of(sums, &e.labels, &device))[0] as f64)
     }
 
     /// Trains on `pairs` (this call's only), returning the metrics of docs/protocol.md §2.4 and
     /// §6.5. Outside an ensemble and without a filter, the paper's training: shuffled
     /// minibatches of the training split, every epoch. An ensemble's members each train on
-    /// their own bootstrap of the training split (without a filter), in turn, each epoch;
-    /// under RIME every member trains on the epoch's trusted and flipped pairs; under
-    /// co-teaching both models see the same minibatches, each updated on the other's
-    /// small-loss pairs.
+    /// their own bootstrap of the training split (without a filter), in turn, each epoch; a
+    /// label filter decides which pairs each update sees ([`filter`]).
     pub fn train(&mut self, pairs: &[LabeledPair]) -> Result<TrainReport, TrainError> {
         if pairs.is_empty() {
             return Err(TrainError::EmptyDataset);
         }
-        let e = self.encode_labeled(pairs)?;
-        let mut order: Vec<usize> = (0..pairs.len()).collect();
-        shuffle(&mut order, &mut self.rng);
-        let n_val = ((pairs.len() as f64) * self.config.val_fraction).round() as usize;
-        let n_val = n_val.min(pairs.len() - 1);
-        let (train_idx, val_idx) = order.split_at(pairs.len() - n_val);
-        let (train_idx, val_idx) = (train_idx.to_vec(), val_idx.to_vec());
-        let filter = self.config.filter;
-        let k = self.members.len();
-        // Each member's pairs: the training split (in the order each epoch shuffles it), or
-        // an ensemble member's bootstrap of it.
-        let mut sets: Vec<Vec<usize>> = (0..k)
-            .map(|_| {
-                if k == 1 || !filter.is_none() {
-                    train_idx.clone()
-                } else {
-                    (0..train_idx.len())
-                        .map(|_| train_idx[self.rng.random_range(0..train_idx.len())])
-                        .collect()
-                }
-            })
-            .collect();
-        let truly: Vec<bool> = {
-            let mut t = vec![false; pairs.len()];
-            for &i in &train_idx {
-                t[i] = pairs[i].flipped;
-            }
-            t
-        };
-        let mut flagged: Option<Vec<usize>> = None;
-        let mut epochs = Vec::new();
-        // On flex the network trains on a host copy (Burn's bits there), written back after each
-        // epoch.
-        // The buffers are the members', kept from call to call: allocated afresh, tens of
-        // megabytes would be faulted in and zeroed by the kernel at every call.
-        let mut members = std::mem::take(&mut self.members);
-        let on_host = self.host_pass && pbrl_nn::backend::is_flex(&self.device);
-        let mut hosts: Vec<Option<(HostMlp, Tape)>> = members
-            .iter_mut()
-            .map(|m| {
-                let tape = std::mem::take(&mut m.tapes[0]);
-                if on_host {
-                    HostMlp::from_mlp(&m.model.net).map(|h| (h, tape))
-                } else {
-                    None
-                }
-            })
-            .collect();
+        let delivered: Vec<Delivered> = pairs.iter().map(Delivered::of).collect();
+        let fit = self.fit(&delivered)?;
+        let ensemble = &self.ensemble;
+        Ok(metrics::report(pairs, &fit, &ensemble.encoder, |rows| {
+            ensemble.reward_f64(rows)
+        }))
+    }
+
+    /// The training side of [`RewardTrainer::train`]: it sees only what was delivered.
+    fn fit(&mut self, pairs: &[Delivered]) -> Result<Fit, TrainError> {
+        let e = self.ensemble.encoder.encode(pairs)?;
+        let split = Split::draw(pairs.len(), self.config.val_fraction, &mut self.rng);
+        let k = self.ensemble.len();
+        let plain = k == 1 && self.config.filter.is_none();
+        let bootstrap = k > 1 && self.config.filter.is_none();
+        let mut sets = split.member_sets(k, bootstrap, &mut self.rng);
+        let mut epochs = Vec::with_capacity(self.config.epochs);
+        let mut flagged = None;
         for _ in 0..self.config.epochs {
-            let mut labels = std::borrow::Cow::Borrowed(&e.labels);
-            if let LabelFilter::Rime(c) = filter {
-                let probs = self.member_preferences(&mut members, &hosts, &e, &train_idx);
-                let ce: Vec<f64> = (0..train_idx.len())
-                    .map(|j| {
-                        let p = probs.iter().map(|m| m[j]).sum::<f64>() / k as f64;
-                        cross_entropy(f64::from(e.labels[train_idx[j]]), p)
-                    })
-                    .collect();
-                let d = self.rime.decide(&c, &train_idx, &ce);
-                let flipped = labels.to_mut();
-                for &i in &d.flipped {
-                    flipped[i] = 1.0 - flipped[i];
-                }
-                let mut keep: Vec<usize> = d.trusted.iter().chain(&d.flipped).copied().collect();
-                keep.sort_unstable();
-                flagged = Some(d.flagged());
-                for s in &mut sets {
-                    s.clone_from(&keep);
-                }
-            }
-            let (mut loss_sum, mut batches) = (0.0, 0);
-            if let LabelFilter::CoTeaching {
-                forget_rate,
-                warmup,
-            } = filter
-            {
-                let keep = coteaching_keep(forget_rate, warmup, self.epochs_done);
-                shuffle(&mut sets[0], &mut self.rng);
-                let mut dropped = Vec::new();
-                for batch in sets[0].chunks(self.config.batch_size) {
-                    let probs = self.member_preferences(&mut members, &hosts, &e, batch);
-                    let kept: Vec<Vec<usize>> = probs
-                        .iter()
-                        .map(|p| {
-                            let losses: Vec<f64> = batch
-                                .iter()
-                                .zip(p)
-                                .map(|(&i, &p)| cross_entropy(f64::from(e.labels[i]), p))
-                                .collect();
-                            small_loss(batch, &losses, keep)
-                        })
-                        .collect();
-                    dropped.extend(batch.iter().filter(|i| !kept[0].contains(i)));
-                    for (m, (member, host)) in members.iter_mut().zip(&mut hosts).enumerate() {
-                        // Each model learns from the pairs its peer found easy.
-                        let peer = &kept[1 - m];
-                        loss_sum += self.step(member, host, &e, &labels, peer);
-                        batches += 1;
-                    }
-                }
-                dropped.sort_unstable();
-                flagged = Some(dropped);
-            } else {
-                for (m, (member, host)) in members.iter_mut().zip(&mut hosts).enumerate() {
-                    shuffle(&mut sets[m], &mut self.rng);
-                    for batch in sets[m].chunks(self.config.batch_size) {
-                        batches += 1;
-                        loss_sum += self.step(member, host, &e, &labels, batch);
-                    }
-                }
-            }
-            self.epochs_done += 1;
-            for (m, host) in members.iter_mut().zip(&hosts) {
-                if let Some((h, _)) = host {
-                    m.model.net = h.write_into(m.model.net.clone());
-                }
-                m.changed();
+            let done = self.rule.epoch(Epoch {
+                ensemble: &mut self.ensemble,
+                data: &e,
+                split: &split,
+                sets: &mut sets,
+                rng: &mut self.rng,
+                batch_size: self.config.batch_size,
+            });
+            if done.flagged.is_some() {
+                flagged = done.flagged;
             }
             // The paper's path measures training accuracy on the split as this epoch ordered
             // it; the others on the split.
-            let acc_idx = if k == 1 && filter.is_none() {
-                &sets[0]
+            let acc_idx = if plain {
+                sets[0].clone()
             } else {
-                &train_idx
+                split.train.clone()
             };
-            let val = self.ensemble_sums(&mut members, &hosts, &e, &val_idx);
-            let train_sums = self.ensemble_sums(&mut members, &hosts, &e, acc_idx);
-            let b = self.config.batch_size;
-            epochs.push(EpochStats {
-                loss: loss_sum / batches as f64,
-                train_accuracy: Self::pooled_accuracy(&train_sums, acc_idx, &e.labels),
-                val_accuracy: Self::pooled_accuracy(&val, &val_idx, &e.labels),
-                val_accuracy_true: Self::pooled_accuracy(&val, &val_idx, &e.true_labels),
-                val_accuracy_batch_mean: Self::batch_mean_accuracy(&val, &val_idx, &e.labels, b),
-                val_accuracy_batch_mean_true: Self::batch_mean_accuracy(
-                    &val,
-                    &val_idx,
-                    &e.true_labels,
-                    b,
-                ),
+            let val_sums = self.ensemble.mean_sums(&e, &split.val);
+            let train_sums = self.ensemble.mean_sums(&e, &acc_idx);
+            epochs.push(EpochFit {
+                loss: done.loss_sum / done.batches as f64,
+                acc_idx,
+                train_sums,
+                val_sums,
             });
         }
-        for (m, host) in members.iter_mut().zip(hosts) {
-            m.tapes[0] = host.map(|(_, t)| t).unwrap_or_default();
-        }
-        self.members = members;
-        // The first epoch reaching the best value (the authors keep the first epoch that beats
-        // the best so far, strictly).
-        let first_best = |score: fn(&EpochStats) -> f64| {
-            epochs
-                .iter()
-                .enumerate()
-                .max_by(|a, b| score(a.1).total_cmp(&score(b.1)).then(b.0.cmp(&a.0)))
-                .map_or(0, |(i, _)| i)
-        };
-        let best = first_best(|e| e.val_accuracy);
-        let best_paper = first_best(|e| e.val_accuracy_batch_mean);
-        // Correlation of r̂ with the true reward on the held-out real transitions.
-        let (mut pred_rows, mut truth) = (Vec::new(), Vec::new());
-        for &i in &val_idx {
-            for s in [&pairs[i].a, &pairs[i].b] {
-                for t in 0..s.len() {
-                    self.encode_row(&s.obs[t], Some(&s.actions[t]), &mut pred_rows);
-                    truth.push(s.rewards[t]);
-                }
-            }
-        }
-        let pred: Vec<f64> = if truth.is_empty() {
-            Vec::new()
-        } else {
-            let device = self.device.clone().inner();
-            let mut sum: Vec<f64> = vec![0.0; truth.len()];
-            for m in &self.members {
-                let p = m
-                    .model
-                    .valid()
-                    .predict(pred_rows.clone(), self.input_dim(), &device);
-                for (s, v) in sum.iter_mut().zip(p) {
-                    *s += f64::from(v);
-                }
-            }
-            let k = self.members.len() as f64;
-            if self.members.len() > 1 {
-                sum.iter_mut().for_each(|s| *s /= k);
-            }
-            sum
-        };
-        let (flag_precision, flag_recall) = flagged.as_ref().map_or((None, None), |f| {
-            let (p, r) = precision_recall(f, &truly);
-            (Some(p), Some(r))
-        });
-        Ok(TrainReport {
-            best_val_accuracy: epochs[best].val_accuracy,
-            val_accuracy_true: epochs[best].val_accuracy_true,
-            best_val_accuracy_batch_mean: epochs[best_paper].val_accuracy_batch_mean,
-            val_accuracy_batch_mean_true: epochs[best_paper].val_accuracy_batch_mean_true,
+        Ok(Fit {
+            split,
             epochs,
-            effective_flip_rate: effective_flip_rate(pairs),
-            pearson: pearson(&pred, &truth),
-            spearman: pearson(&ranks(&pred), &ranks(&truth)),
-            train_pairs: train_idx.len(),
-            val_pairs: val_idx.len(),
-            flagged: flagged.map(|f| f.len()),
-            flag_precision,
-            flag_recall,
+            flagged,
+            batch_size: self.config.batch_size,
         })
     }
-}
-
-fn shuffle(v: &mut [usize], rng: &mut StdRng) {
-    for i in (1..v.len()).rev() {
-        let j = rng.random_range(0..=i);
-        v.swap(i, j);
-    }
-}
-
-/// Pearson's correlation (NaN when either side is constant or empty).
-pub fn pearson(x: &[f64], y: &[f64]) -> f64 {
-    let n = x.len() as f64;
-    if x.len() < 2 || x.len() != y.len() {
-        return f64::NAN;
-    }
-    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
-    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
-    for (a, b) in x.iter().zip(y) {
-        sxy += (a - mx) * (b - my);
-        sxx += (a - mx).powi(2);
-        syy += (b - my).powi(2);
-    }
-    if sxx == 0.0 || syy == 0.0 {
-        f64::NAN
-    } else {
-        sxy / (sxx * syy).sqrt()
-    }
-}
-
-/// Ranks with ties averaged (for Spearman's correlation).
-pub fn ranks(x: &[f64]) -> Vec<f64> {
-    let mut idx: Vec<usize> = (0..x.len()).collect();
-    idx.sort_by(|&a, &b| x[a].total_cmp(&x[b]));
-    let mut r = vec![0.0; x.len()];
-    let mut i = 0;
-    while i < idx.len() {
-        let mut j = i;
-        while j + 1 < idx.len() && x[idx[j + 1]] == x[idx[i]] {
-            j += 1;
-        }
-        let avg = (i + j) as f64 / 2.0 + 1.0;
-        for k in i..=j {
-            r[idx[k]] = avg;
-        }
-        i = j + 1;
-    }
-    r
 }

@@ -1,0 +1,83 @@
+//! A benchmark's command line: the one parser every bench of the workspace reads its flags
+//! with (`cargo xtask bench NAME -- ARGS`).
+
+use crate::backend::{BackendError, BackendInfo, COMPILED, select_device};
+use burn::tensor::Device;
+
+/// Flags are `--name VALUE` or bare `--name`; a value
+/// that does not parse stops the bench with a message naming the flag.
+#[derive(Debug, Clone)]
+pub struct BenchArgs {
+    args: Vec<String>,
+}
+
+impl BenchArgs {
+    /// The process's arguments.
+    pub fn from_env() -> Self {
+        Self::new(std::env::args().collect())
+    }
+
+    pub fn new(args: Vec<String>) -> Self {
+        BenchArgs { args }
+    }
+
+    /// The value after `flag` (`--task ID` gives `ID`), if given.
+    pub fn value(&self, flag: &str) -> Option<String> {
+        self.args
+            .iter()
+            .position(|a| a == flag)
+            .and_then(|i| self.args.get(i + 1))
+            .cloned()
+    }
+
+    /// Whether the bare flag `flag` is given.
+    pub fn flag(&self, flag: &str) -> bool {
+        self.args.iter().any(|a| a == flag)
+    }
+
+    /// The value after `flag` parsed as a `T`, if given.
+    pub fn parse<T: std::str::FromStr>(&self, flag: &str) -> Option<T> {
+        self.value(flag).map(|v| {
+            v.parse().unwrap_or_else(|_| {
+                panic!(
+                    "{flag} {v}: not a valid {}",
+                    std::any::type_name::<T>()
+                        .rsplit("::")
+                        .next()
+                        .unwrap_or("value")
+                )
+            })
+        })
+    }
+
+    /// The value after `flag` parsed as a `T`, or `default`.
+    pub fn parse_or<T: std::str::FromStr>(&self, flag: &str, default: T) -> T {
+        self.parse(flag).unwrap_or(default)
+    }
+
+    /// The backends the bench measures: those named by `--backends a,b`, else every backend
+    /// compiled in. A name not compiled in stops the bench saying which feature to enable.
+    pub fn backends(&self) -> Vec<String> {
+        match self.value("--backends") {
+            None => COMPILED.iter().map(|s| s.to_string()).collect(),
+            Some(list) => list
+                .split(',')
+                .map(|name| {
+                    select_device(Some(name))
+                        .map(|_| name.to_string())
+                        .unwrap_or_else(|e| panic!("--backends: {e}"))
+                })
+                .collect(),
+        }
+    }
+
+    /// The device of a bench that runs on one backend: the first of [`Self::backends`].
+    pub fn device(&self) -> (Device, BackendInfo) {
+        let first = self
+            .backends()
+            .into_iter()
+            .next()
+            .unwrap_or_else(|| panic!("{}", BackendError::None));
+        select_device(Some(&first)).unwrap_or_else(|e| panic!("{e}"))
+    }
+}
