@@ -20,6 +20,14 @@ pub struct EnvSpec {
     entry_point: EntryPoint,
 }
 
+impl EnvSpec {
+    /// Whether the task's actions are continuous (a `Box` action space), known without
+    /// making the environment.
+    pub fn continuous_actions(&self) -> bool {
+        matches!(self.entry_point, EntryPoint::Mujoco(_))
+    }
+}
+
 #[derive(Debug, Clone, Copy)]
 enum EntryPoint {
     CartPole,

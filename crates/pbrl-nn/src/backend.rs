@@ -53,7 +53,7 @@ pub struct BackendInfo {
 
 /// Where a device's tensors live and which kernels compute on them: the one question pbrl-nn
 /// asks of a device ([`kernels`]), so that every choice between two implementations follows
-/// from one answer. Outside pbrl-nn nothing asks (`tests/seam.rs` in pbrl-study checks the
+/// from one answer. Outside pbrl-nn nothing asks (`tests/architecture.rs` in pbrl-study checks the
 /// sources): the learners go through [`crate::nets`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Kernels {

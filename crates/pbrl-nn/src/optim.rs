@@ -1,8 +1,10 @@
-//! CleanRL's optimiser settings: Adam with ε = 1e-5, learning rate annealed linearly to 0.
+//! The optimiser settings: Adam with the caller's ε (CleanRL's 1e-5 for PPO and SAC, torch's
+//! default 1e-8 for the reward model, each from its config), CleanRL's learning rate annealed
+//! linearly to 0.
 
 use burn::optim::AdamConfig;
 
-/// `optim.Adam(params, lr, eps=1e-5)`; the learning rate is passed at each step.
+/// `optim.Adam(params, lr, eps=epsilon)`; the learning rate is passed at each step.
 pub fn adam(epsilon: f32) -> AdamConfig {
     AdamConfig::new().with_epsilon(epsilon)
 }

@@ -24,7 +24,7 @@
 
 use crate::report::{Curve, Series, TASK_ORDER, accuracies, curves, tasks, tie_shares};
 use anyhow::{Context, Result, anyhow};
-use pbrl_results::RewardSource;
+use pbrl_results::CellReward;
 use pbrl_results::{CellRecord, read_study};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -90,7 +90,7 @@ fn colour(series: Series, rank: usize) -> RGBColor {
     ];
     match series {
         Series::Baseline => RGBColor(0, 0, 0),
-        Series::Control(RewardSource::Constant) => RGBColor(150, 100, 40),
+        Series::Control(CellReward::Constant) => RGBColor(150, 100, 40),
         Series::Control(_) => RGBColor(130, 130, 130),
         Series::Pbrl { .. } => PBRL[rank % PBRL.len()],
     }

@@ -3,7 +3,7 @@
 
 use crate::stats::{self, Interval};
 use anyhow::{Context, Result};
-use pbrl_results::RewardSource;
+use pbrl_results::CellReward;
 use pbrl_results::{CellRecord, read_study, write_atomic};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -24,7 +24,7 @@ pub enum Series {
         epsilon: f64,
     },
     /// A control: PPO on the untrained reward model, or on a constant reward.
-    Control(RewardSource),
+    Control(CellReward),
     Baseline,
 }
 
@@ -33,7 +33,7 @@ impl Series {
     pub fn name(self, learner: &str) -> String {
         match self {
             Series::Pbrl { epsilon } => format!("ε = {epsilon}"),
-            Series::Control(RewardSource::Constant) => format!("{learner} on a constant reward"),
+            Series::Control(CellReward::Constant) => format!("{learner} on a constant reward"),
             Series::Control(_) => format!("{learner} on an untrained reward model"),
             Series::Baseline => format!("{learner} with task reward"),
         }
@@ -127,7 +127,7 @@ pub fn curves(records: &[CellRecord], task: &str) -> Vec<Curve> {
     let mut by: BTreeMap<(u8, u64), Curve> = BTreeMap::new();
     for r in records.iter().filter(|r| r.spec.task.env_id == task) {
         let (agent_series, k) = match r.spec.reward {
-            RewardSource::Learned => (
+            CellReward::Learned => (
                 Series::Pbrl {
                     epsilon: r.spec.epsilon,
                 },
@@ -274,7 +274,7 @@ fn fmt_ms((m, s): (f64, f64)) -> String {
 fn series_header(
     records: &[CellRecord],
     epsilons: &[f64],
-    controls: &[RewardSource],
+    controls: &[CellReward],
     extra: &[&str],
 ) -> String {
     let learner = learner(records);
@@ -292,8 +292,8 @@ fn table_head(cols: &[String]) -> String {
 }
 
 /// The control series present in `records`, in their order.
-pub fn controls(records: &[CellRecord]) -> Vec<RewardSource> {
-    let mut c: Vec<RewardSource> = records
+pub fn controls(records: &[CellRecord]) -> Vec<CellReward> {
+    let mut c: Vec<CellReward> = records
         .iter()
         .map(|r| r.spec.reward)
         .filter(|r| !r.is_learned())

@@ -39,7 +39,7 @@ pub const SWEEPS: &str = "sweeps.tsv";
 /// What a cell's agent is trained on.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
-pub enum RewardSource {
+pub enum CellReward {
     /// The reward model trained on the teacher's preferences (Algorithm 1).
     #[default]
     Learned,
@@ -51,17 +51,17 @@ pub enum RewardSource {
     Constant,
 }
 
-impl RewardSource {
+impl CellReward {
     pub fn is_learned(&self) -> bool {
-        *self == RewardSource::Learned
+        *self == CellReward::Learned
     }
 
     /// The control's name (`untrained`, `constant`), as in study files and directories.
     pub fn name(self) -> &'static str {
         match self {
-            RewardSource::Learned => "learned",
-            RewardSource::Untrained => "untrained",
-            RewardSource::Constant => "constant",
+            CellReward::Learned => "learned",
+            CellReward::Untrained => "untrained",
+            CellReward::Constant => "constant",
         }
     }
 }
@@ -78,12 +78,12 @@ pub fn cell_rel_dir(env_id: &str, epsilon: f64, seed: u64) -> PathBuf {
 pub fn cell_dir(
     env_id: &str,
     method: Option<&str>,
-    reward: RewardSource,
+    reward: CellReward,
     epsilon: f64,
     seed: u64,
 ) -> PathBuf {
     match reward {
-        RewardSource::Learned => {
+        CellReward::Learned => {
             let base = match method {
                 Some(m) => PathBuf::from(env_id).join(m),
                 None => PathBuf::from(env_id),
@@ -133,7 +133,7 @@ pub struct CellKey {
     #[serde(default)]
     pub method: Option<String>,
     #[serde(default)]
-    pub reward: RewardSource,
+    pub reward: CellReward,
     pub task: TaskKey,
     /// Present in appendix-E (SAC) cells.
     #[serde(default, rename = "sac")]

@@ -82,7 +82,7 @@ fn main() {
             if fresh {
                 let _ = std::fs::remove_dir_all(&run);
             }
-            if !pbrl_study::results::is_done(&cell_dir(&run, id)) {
+            if !pbrl_study::cell_dir::is_done(&cell_dir(&run, id)) {
                 pending.push((id, file, run));
             }
         }

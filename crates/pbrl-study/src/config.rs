@@ -9,7 +9,7 @@
 use crate::streams::{CellStreams, Draws};
 pub use crate::task::{Quirks, SacCell, TaskConfig, TeacherSpec};
 use anyhow::{Context, Result, bail};
-pub use pbrl_results::{RewardSource, cell_rel_dir};
+pub use pbrl_results::{CellReward, cell_rel_dir};
 use pbrl_reward::{LabelFilter, OutputScale, PreferenceLoss, QuerySelection, RimeConfig, TieRule};
 use pbrl_sac::SacConfig;
 use serde::{Deserialize, Serialize};
@@ -322,7 +322,7 @@ pub struct StudyFile {
     /// none): PPO on an untrained reward model, or on a constant reward. They tell whether a
     /// task's result depends on the preferences at all.
     #[serde(default)]
-    pub controls: Vec<RewardSource>,
+    pub controls: Vec<CellReward>,
     /// `"ppo"` (the main study, default) or `"sac"` (appendix E; needs a `[sac]` table).
     #[serde(default)]
     pub learner: Learner,
@@ -422,8 +422,8 @@ pub struct CellSpec {
     pub method: Option<String>,
     /// What the PPO agent trains on; absent (and not written) for the learned reward. A
     /// control cell has no teacher draws and no baseline; its ε is 0 and unused.
-    #[serde(default, skip_serializing_if = "RewardSource::is_learned")]
-    pub reward: RewardSource,
+    #[serde(default, skip_serializing_if = "CellReward::is_learned")]
+    pub reward: CellReward,
     /// Independent or common random numbers across the ε cells of a seed.
     #[serde(default)]
     pub draws: Draws,
@@ -466,7 +466,7 @@ impl CellSpec {
             ensemble: 1,
             queries: QuerySelection::Uniform,
             method: None,
-            reward: RewardSource::Learned,
+            reward: CellReward::Learned,
             draws: Draws::Independent,
             continues: None,
             task,
@@ -517,8 +517,8 @@ impl CellSpec {
             sac.validate()
                 .with_context(|| origin.display().to_string())?;
             anyhow::ensure!(
-                self.task.reward_clip.is_some(),
-                "{}: appendix E (SAC) runs on the MuJoCo tasks only, not {}",
+                self.task.continuous_actions(),
+                "{}: appendix E (SAC) needs continuous actions; {} has discrete ones",
                 origin.display(),
                 self.task.env_id
             );
@@ -635,9 +635,42 @@ pub fn load_task(path: &Path) -> Result<TaskConfig> {
     Ok(task)
 }
 
-/// Loads a study file and its task files, and resolves the grid into cells.
+/// Loads a study file and its task files, and resolves the grid into cells: the grid checked
+/// ([`check_grid`]), the protocol's switches and the teacher resolved ([`resolve_quirks`]), the
+/// learner resolved ([`resolve_learner`]), then every task's cells expanded ([`expand_cells`]).
 pub fn load_study(path: &Path) -> Result<Study> {
     let file: StudyFile = parse_toml(path, &read(path)?)?;
+    check_grid(&file, path)?;
+    let (mut quirks, teacher) = resolve_quirks(&file, path)?;
+    let sac = resolve_learner(&file, &mut quirks, path)?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    let mut cells = Vec::new();
+    let mut seen = std::collections::BTreeSet::new();
+    for rel in &file.tasks {
+        let task = load_task_for(&file, sac, &base.join(rel), path)?;
+        if !seen.insert(task.env_id.clone()) {
+            bail!("{}: tasks: {} is listed twice", path.display(), task.env_id);
+        }
+        let resolved = Resolved {
+            file: &file,
+            quirks: &quirks,
+            teacher: &teacher,
+            sac,
+            path,
+        };
+        cells.extend(expand_cells(&resolved, &task)?);
+    }
+    Ok(Study {
+        name: file.name.clone(),
+        source: path.to_path_buf(),
+        file,
+        cells,
+    })
+}
+
+/// The grid of a study file, checked: tasks, seeds and ε or controls present, each ε in
+/// [0, 1], nothing listed twice, method names usable as directories, one way to give the loss.
+fn check_grid(file: &StudyFile, path: &Path) -> Result<()> {
     let at = |key: &str| format!("{}: {key}", path.display());
     if file.tasks.is_empty()
         || (file.epsilons.is_empty() && file.controls.is_empty())
@@ -708,7 +741,12 @@ pub fn load_study(path: &Path) -> Result<Study> {
             bail!("{}: {s} is listed twice", at("seeds"));
         }
     }
-    let base = path.parent().unwrap_or(Path::new("."));
+    Ok(())
+}
+
+/// The protocol's quirk switches with the study's overrides, and the teacher (whose tie rule
+/// is the same switch as `[quirks] ties`).
+fn resolve_quirks(file: &StudyFile, path: &Path) -> Result<(Quirks, TeacherSpec)> {
     let mut quirks = file.protocol.quirks();
     let q = &file.quirks;
     if let Some(v) = q.ties {
@@ -747,19 +785,24 @@ pub fn load_study(path: &Path) -> Result<Study> {
         teacher
             .config(0.0, quirks.ties)
             .validate()
-            .with_context(|| at("teacher"))?;
+            .with_context(|| format!("{}: teacher", path.display()))?;
     }
-    let draws = if file.common_random_numbers {
-        Draws::Common
-    } else {
-        Draws::Independent
-    };
-    let sac = match (file.learner, &file.sac) {
-        (Learner::Ppo, None) => None,
+    Ok((quirks, teacher))
+}
+
+/// The study's `[sac]` table for a SAC study (`None`: PPO); a SAC study trains every cell on
+/// an environment of its own, so §6.6 is switched off in `quirks`.
+fn resolve_learner<'a>(
+    file: &'a StudyFile,
+    quirks: &mut Quirks,
+    path: &Path,
+) -> Result<Option<&'a SacStudy>> {
+    match (file.learner, &file.sac) {
+        (Learner::Ppo, None) => Ok(None),
         (Learner::Sac, Some(s)) => {
             // §6.6 is about PPO's observation normaliser, which SAC cells do not have: each
             // SAC cell trains on an environment of its own.
-            if q.shared_training_env == Some(true) {
+            if file.quirks.shared_training_env == Some(true) {
                 bail!(
                     "{}: quirks.shared_training_env applies to PPO studies only (SAC cells have \
                      no observation normaliser to share)",
@@ -767,7 +810,7 @@ pub fn load_study(path: &Path) -> Result<Study> {
                 );
             }
             quirks.shared_training_env = false;
-            Some(s)
+            Ok(Some(s))
         }
         (Learner::Ppo, Some(_)) => {
             bail!("{}: a [sac] table needs learner = \"sac\"", path.display())
@@ -777,116 +820,121 @@ pub fn load_study(path: &Path) -> Result<Study> {
              eval_episodes, baseline_steps)",
             path.display()
         ),
+    }
+}
+
+/// A task file of the study with the study's budget overrides (and, under SAC, its reward
+/// scale), checked.
+fn load_task_for(
+    file: &StudyFile,
+    sac: Option<&SacStudy>,
+    task_path: &Path,
+    path: &Path,
+) -> Result<TaskConfig> {
+    let at = |key: &str| format!("{}: {key}", path.display());
+    let mut task = load_task(task_path)?;
+    let o = &file.overrides;
+    task.outer_iterations = o.outer_iterations.unwrap_or(task.outer_iterations);
+    task.ppo_iterations = o.ppo_iterations.unwrap_or(task.ppo_iterations);
+    task.pairs = o.pairs.unwrap_or(task.pairs);
+    task.eval_episodes = o.eval_episodes.unwrap_or(task.eval_episodes);
+    task.ppo.num_steps = o.num_steps.unwrap_or(task.ppo.num_steps);
+    validate_task(&task).with_context(|| at("overrides"))?;
+    if let Some(s) = sac {
+        s.cell(&task.env_id).validate().with_context(|| at("sac"))?;
+        task.reward_model.scale = s.reward_scale;
+        if !task.continuous_actions() {
+            bail!(
+                "{}: appendix E (SAC) needs continuous actions; {} has discrete ones",
+                at("tasks"),
+                task.env_id
+            );
+        }
+    }
+    Ok(task)
+}
+
+/// What every cell of a study shares once resolved.
+struct Resolved<'a> {
+    file: &'a StudyFile,
+    quirks: &'a Quirks,
+    teacher: &'a TeacherSpec,
+    sac: Option<&'a SacStudy>,
+    path: &'a Path,
+}
+
+/// The cells of one task: its ε × seed grid once per method (once without a methods axis),
+/// then its controls, each on a training environment of its own (§6.6 chains the ε cells of a
+/// seed; a control is not one of them).
+fn expand_cells(r: &Resolved, task: &TaskConfig) -> Result<Vec<CellSpec>> {
+    let (file, quirks) = (r.file, r.quirks);
+    let at = |key: &str| format!("{}: {key}", r.path.display());
+    let draws = if file.common_random_numbers {
+        Draws::Common
+    } else {
+        Draws::Independent
+    };
+    let cell = |epsilon: f64, seed: u64, method: Method, name: Option<String>| CellSpec {
+        study: file.name.clone(),
+        protocol: file.protocol,
+        seed,
+        epsilon,
+        baseline: false,
+        quirks: quirks.clone(),
+        teacher: r.teacher.clone(),
+        loss: method.loss,
+        filter: method.filter,
+        ensemble: method.ensemble,
+        queries: method.queries,
+        method: name,
+        reward: CellReward::Learned,
+        draws,
+        continues: None,
+        task: task.clone(),
+        sac: r.sac.map(|s| s.cell(&task.env_id)),
+    };
+    // Without a methods axis, one pass with the study's loss; with one, a pass per method.
+    let passes: Vec<(Option<String>, Option<&LossTable>)> = if file.methods.is_empty() {
+        vec![(None, file.reward_loss.as_ref())]
+    } else {
+        file.methods
+            .iter()
+            .map(|m| (Some(m.method_name()), Some(m)))
+            .collect()
     };
     let mut cells = Vec::new();
-    let mut seen = std::collections::BTreeSet::new();
-    for rel in &file.tasks {
-        let mut task = load_task(&base.join(rel))?;
-        let o = &file.overrides;
-        task.outer_iterations = o.outer_iterations.unwrap_or(task.outer_iterations);
-        task.ppo_iterations = o.ppo_iterations.unwrap_or(task.ppo_iterations);
-        task.pairs = o.pairs.unwrap_or(task.pairs);
-        task.eval_episodes = o.eval_episodes.unwrap_or(task.eval_episodes);
-        task.ppo.num_steps = o.num_steps.unwrap_or(task.ppo.num_steps);
-        validate_task(&task).with_context(|| at("overrides"))?;
-        if let Some(s) = sac {
-            s.cell(&task.env_id).validate().with_context(|| at("sac"))?;
-            task.reward_model.scale = s.reward_scale;
-            if task.reward_clip.is_none() {
-                bail!(
-                    "{}: appendix E (SAC) runs on the MuJoCo tasks only, not {}",
-                    at("tasks"),
-                    task.env_id
-                );
-            }
-        }
-        if !seen.insert(task.env_id.clone()) {
-            bail!("{}: {} is listed twice", at("tasks"), task.env_id);
-        }
-        // Without a methods axis, one pass with the study's loss; with one, a pass per method.
-        let passes: Vec<(Option<String>, Option<&LossTable>)> = if file.methods.is_empty() {
-            vec![(None, file.reward_loss.as_ref())]
+    for (name, table) in &passes {
+        let key = if name.is_some() {
+            "methods"
         } else {
-            file.methods
-                .iter()
-                .map(|m| (Some(m.method_name()), Some(m)))
-                .collect()
+            "reward_loss"
         };
-        for (method, loss_table) in &passes {
-            let key = if method.is_some() {
-                "methods"
-            } else {
-                "reward_loss"
+        for (j, &epsilon) in file.epsilons.iter().enumerate() {
+            let method = match table {
+                None => Method::paper(),
+                Some(t) => t.resolve(epsilon).with_context(|| at(key))?,
             };
-            let method_of = |epsilon: f64| -> Result<Method> {
-                match loss_table {
-                    None => Ok(Method::paper()),
-                    Some(t) => t.resolve(epsilon).with_context(|| at(key)),
-                }
-            };
-            for (j, &epsilon) in file.epsilons.iter().enumerate() {
-                for &seed in &file.seeds {
-                    cells.push(CellSpec {
-                        study: file.name.clone(),
-                        protocol: file.protocol,
-                        seed,
-                        epsilon,
-                        baseline: file.baseline && epsilon == 0.0,
-                        quirks: quirks.clone(),
-                        teacher: teacher.clone(),
-                        loss: method_of(epsilon)?.loss,
-                        filter: method_of(epsilon)?.filter,
-                        ensemble: method_of(epsilon)?.ensemble,
-                        queries: method_of(epsilon)?.queries,
-                        method: method.clone(),
-                        reward: RewardSource::Learned,
-                        draws,
-                        continues: (quirks.shared_training_env && j > 0)
-                            .then(|| file.epsilons[j - 1]),
-                        task: task.clone(),
-                        sac: sac.map(|s| s.cell(&task.env_id)),
-                    });
-                }
-            }
-        }
-        // The controls: each cell on a training environment of its own (§6.6 chains the ε
-        // cells of a seed; a control is not one of them).
-        for &control in &file.controls {
-            if sac.is_some() {
-                bail!("{}: controls apply to PPO studies only", at("controls"));
-            }
             for &seed in &file.seeds {
                 cells.push(CellSpec {
-                    study: file.name.clone(),
-                    protocol: file.protocol,
-                    seed,
-                    epsilon: 0.0,
-                    baseline: false,
-                    quirks: Quirks {
-                        shared_training_env: false,
-                        ..quirks.clone()
-                    },
-                    teacher: teacher.clone(),
-                    loss: PreferenceLoss::Bt,
-                    filter: LabelFilter::None,
-                    ensemble: 1,
-                    queries: QuerySelection::Uniform,
-                    method: None,
-                    reward: control,
-                    draws,
-                    continues: None,
-                    task: task.clone(),
-                    sac: None,
+                    baseline: file.baseline && epsilon == 0.0,
+                    continues: (quirks.shared_training_env && j > 0).then(|| file.epsilons[j - 1]),
+                    ..cell(epsilon, seed, method.clone(), name.clone())
                 });
             }
         }
     }
-    Ok(Study {
-        name: file.name.clone(),
-        source: path.to_path_buf(),
-        file,
-        cells,
-    })
+    for &control in &file.controls {
+        if r.sac.is_some() {
+            bail!("{}: controls apply to PPO studies only", at("controls"));
+        }
+        for &seed in &file.seeds {
+            let mut c = cell(0.0, seed, Method::paper(), None);
+            c.quirks.shared_training_env = false;
+            c.reward = control;
+            cells.push(c);
+        }
+    }
+    Ok(cells)
 }
 
 /// Reads a cell's resolved `config.toml`.

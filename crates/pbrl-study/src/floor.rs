@@ -172,7 +172,7 @@ impl Recorded {
     /// `meta.json`, written by a version that records evaluation and pair steps).
     pub fn read(dir: &Path) -> Result<Self> {
         anyhow::ensure!(
-            crate::results::is_done(dir),
+            crate::cell_dir::is_done(dir),
             "{} is not a complete cell",
             dir.display()
         );

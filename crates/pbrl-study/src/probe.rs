@@ -8,7 +8,7 @@
 //! more discounted reward than one that stays safe). Nothing is written to a results directory.
 
 use crate::cell::{NEAR_END, probe_first_round};
-use crate::config::{RewardSource, Study};
+use crate::config::{CellReward, Study};
 use anyhow::{Result, bail};
 use std::fmt::Write as _;
 
@@ -75,7 +75,7 @@ pub fn probe_table(
         .filter(|c| {
             c.task.env_id == task
                 && c.epsilon == epsilon
-                && c.reward == RewardSource::Learned
+                && c.reward == CellReward::Learned
                 && c.sac.is_none()
                 && (seeds.is_empty() || seeds.contains(&c.seed))
         })

@@ -19,9 +19,9 @@
 //! a result only once its `DONE` marker is renamed into place, so a task killed or requeued
 //! midway leaves nothing a later run could mistake for one.
 
-use crate::config::{CellSpec, Study};
-use crate::results::{self, is_done, prepare_cell_dir};
-use crate::sweep::check_same;
+use crate::cell_dir::{self, is_done, prepare_cell_dir};
+use crate::config::Study;
+use crate::units::{Unit, check_same, read_units, unit_dirs, write_units};
 use anyhow::{Context, Result, bail};
 use pbrl_nn::BackendInfo;
 use std::fmt::Write as _;
@@ -60,67 +60,6 @@ pub struct Submission {
     pub report_job: Option<String>,
     pub script: PathBuf,
     pub units: PathBuf,
-}
-
-/// The units of `study` in a sweep's order, each as its cells' directories under `out`.
-pub fn unit_dirs<'a>(study: &'a Study, out: &Path) -> Vec<Vec<(PathBuf, &'a CellSpec)>> {
-    study
-        .units()
-        .into_iter()
-        .map(|u| {
-            u.into_iter()
-                .map(|i| {
-                    let spec = &study.cells[i];
-                    (out.join("cells").join(spec.rel_dir()), spec)
-                })
-                .collect()
-        })
-        .collect()
-}
-
-/// Writes the units table (`index  cells  directories`, directories relative to `out`).
-pub fn write_units(path: &Path, units: &[Vec<(PathBuf, &CellSpec)>], out: &Path) -> Result<()> {
-    let mut s = String::from("index\tcells\tdirectories\n");
-    for (i, u) in units.iter().enumerate() {
-        let dirs: Vec<String> = u
-            .iter()
-            .map(|(d, _)| {
-                d.strip_prefix(out)
-                    .unwrap_or(d)
-                    .to_string_lossy()
-                    .to_string()
-            })
-            .collect();
-        writeln!(s, "{i}\t{}\t{}", u.len(), dirs.join(","))?;
-    }
-    if let Some(parent) = path.parent() {
-        std::fs::create_dir_all(parent)
-            .with_context(|| format!("cannot create {}", parent.display()))?;
-    }
-    results::write_atomic(path, s.as_bytes())
-}
-
-/// Reads a units table: per unit, its cell directories (absolute, under `out`).
-pub fn read_units(path: &Path, out: &Path) -> Result<Vec<Vec<PathBuf>>> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    text.lines()
-        .skip(1)
-        .enumerate()
-        .map(|(i, line)| {
-            let cols: Vec<&str> = line.split('\t').collect();
-            match cols.as_slice() {
-                [idx, _, dirs] if idx.parse() == Ok(i) => {
-                    Ok(dirs.split(',').map(|d| out.join(d)).collect())
-                }
-                _ => bail!(
-                    "{}: line {}: not `index  cells  directories`",
-                    path.display(),
-                    i + 2
-                ),
-            }
-        })
-        .collect()
 }
 
 /// `sbatch`'s `--array` list for `indices` (ascending): runs as `a-b`, e.g. `0-3,7,12-15`.
@@ -276,7 +215,7 @@ pub fn submit(study: &Study, out: &Path, opts: &SlurmOptions) -> Result<Submissi
     let slurm = out.join("slurm");
     std::fs::create_dir_all(slurm.join("logs"))
         .with_context(|| format!("cannot create {}", slurm.display()))?;
-    results::write_atomic(
+    cell_dir::write_atomic(
         &out.join("study.toml"),
         crate::config::to_toml(&study.file)?.as_bytes(),
     )?;
@@ -298,7 +237,7 @@ pub fn submit(study: &Study, out: &Path, opts: &SlurmOptions) -> Result<Submissi
         }
     }
     let script_path = slurm.join("sweep.sbatch");
-    results::write_atomic(&script_path, script(study, &out, opts).as_bytes())?;
+    cell_dir::write_atomic(&script_path, script(study, &out, opts).as_bytes())?;
     let mut sub = Submission {
         indices: indices.clone(),
         array_jobs: Vec::new(),
@@ -309,6 +248,46 @@ pub fn submit(study: &Study, out: &Path, opts: &SlurmOptions) -> Result<Submissi
     if opts.dry_run || indices.is_empty() {
         return Ok(sub);
     }
+    refuse_busy(&slurm, &units, &indices)?;
+    // The cells to compute are cleared and given their config.toml now, before any task runs.
+    for &i in &indices {
+        for (dir, spec) in &units[i] {
+            if !is_done(dir) {
+                prepare_cell_dir(dir, spec)?;
+            }
+        }
+    }
+    let throttle = opts
+        .max_parallel
+        .map(|n| format!("%{n}"))
+        .unwrap_or_default();
+    for (offset, part) in split_arrays(&indices, max_array_size()) {
+        let mut args = vec![
+            format!("--array={}{throttle}", array_list(&part)),
+            format!("--export=ALL,PBRL_UNIT_OFFSET={offset}"),
+        ];
+        args.extend(opts.sbatch_args.iter().cloned());
+        args.push(script_path.to_string_lossy().to_string());
+        sub.array_jobs.push(sbatch(&args)?);
+    }
+    sub.report_job = Some(submit_report(study, &out, opts, &sub.array_jobs)?);
+    let mut log = std::fs::read_to_string(slurm.join("jobs.tsv"))
+        .unwrap_or_else(|_| "array_jobs\treport_job\tindices\n".into());
+    writeln!(
+        log,
+        "{}\t{}\t{}",
+        sub.array_jobs.join(","),
+        sub.report_job.as_deref().unwrap_or(""),
+        array_list(&indices)
+    )?;
+    cell_dir::write_atomic(&slurm.join("jobs.tsv"), log.as_bytes())?;
+    Ok(sub)
+}
+
+/// Refuses to submit while an earlier submission's array tasks are queued or running (they
+/// would compute the same units), or while a live worker holds a cell of a unit to submit (a
+/// local sweep, say: its cell is not cleared under it).
+fn refuse_busy(slurm: &Path, units: &[Unit], indices: &[usize]) -> Result<()> {
     // An earlier submission whose tasks are still queued or running would compute the same
     // units: wait for it (or cancel it) first.
     if let Ok(jobs) = std::fs::read_to_string(slurm.join("jobs.tsv")) {
@@ -334,7 +313,7 @@ pub fn submit(study: &Study, out: &Path, opts: &SlurmOptions) -> Result<Submissi
         }
     }
     // A unit a live worker still computes (a local sweep, say) is not cleared under it.
-    for &i in &indices {
+    for &i in indices {
         for (dir, _) in &units[i] {
             if let Some(h) = std::fs::read_to_string(dir.join(RUNNING))
                 .ok()
@@ -355,30 +334,19 @@ pub fn submit(study: &Study, out: &Path, opts: &SlurmOptions) -> Result<Submissi
             }
         }
     }
-    // The cells to compute are cleared and given their config.toml now, before any task runs.
-    for &i in &indices {
-        for (dir, spec) in &units[i] {
-            if !is_done(dir) {
-                prepare_cell_dir(dir, spec)?;
-            }
-        }
-    }
-    let throttle = opts
-        .max_parallel
-        .map(|n| format!("%{n}"))
-        .unwrap_or_default();
-    for (offset, part) in split_arrays(&indices, max_array_size()) {
-        let mut args = vec![
-            format!("--array={}{throttle}", array_list(&part)),
-            format!("--export=ALL,PBRL_UNIT_OFFSET={offset}"),
-        ];
-        args.extend(opts.sbatch_args.iter().cloned());
-        args.push(script_path.to_string_lossy().to_string());
-        sub.array_jobs.push(sbatch(&args)?);
-    }
+    Ok(())
+}
+
+/// Submits the plot-and-report job, run after every array job in `array_jobs` ends; its id.
+fn submit_report(
+    study: &Study,
+    out: &Path,
+    opts: &SlurmOptions,
+    array_jobs: &[String],
+) -> Result<String> {
     let q = |p: &Path| shell_quote(&p.to_string_lossy());
     let mut args = vec![
-        format!("--dependency=afterany:{}", sub.array_jobs.join(":")),
+        format!("--dependency=afterany:{}", array_jobs.join(":")),
         format!("--job-name=pbrl-{}-report", study.name),
         "--ntasks=1".into(),
         "--cpus-per-task=1".into(),
@@ -394,20 +362,9 @@ pub fn submit(study: &Study, out: &Path, opts: &SlurmOptions) -> Result<Submissi
     args.push(format!(
         "--wrap={exe} plot {dir} && {exe} report {dir}",
         exe = q(&opts.exe),
-        dir = q(&out)
+        dir = q(out)
     ));
-    sub.report_job = Some(sbatch(&args)?);
-    let mut log = std::fs::read_to_string(slurm.join("jobs.tsv"))
-        .unwrap_or_else(|_| "array_jobs\treport_job\tindices\n".into());
-    writeln!(
-        log,
-        "{}\t{}\t{}",
-        sub.array_jobs.join(","),
-        sub.report_job.as_deref().unwrap_or(""),
-        array_list(&indices)
-    )?;
-    results::write_atomic(&slurm.join("jobs.tsv"), log.as_bytes())?;
-    Ok(sub)
+    sbatch(&args)
 }
 
 /// A unit's state in `pbrl status`.
@@ -525,7 +482,7 @@ fn cells_on_disk(cells: &Path) -> Result<Vec<PathBuf>> {
     let mut found = Vec::new();
     let mut stack = vec![cells.to_path_buf()];
     while let Some(d) = stack.pop() {
-        if d.join(results::CONFIG).is_file() {
+        if d.join(cell_dir::CONFIG).is_file() {
             found.push(d);
             continue;
         }

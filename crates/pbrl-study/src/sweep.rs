@@ -12,8 +12,9 @@
 //! else. A worker exits by itself when its parent dies (its stdin closes), so no orphan keeps
 //! writing into a directory that a re-run is about to clear.
 
-use crate::config::{CellSpec, Study, load_cell, to_toml};
-use crate::results::{self, CONFIG, is_done, prepare_cell_dir};
+use crate::cell_dir::{self, is_done, prepare_cell_dir};
+use crate::config::{CellSpec, Study, to_toml};
+use crate::units::{Unit, check_same, unit_dirs, write_units};
 use anyhow::{Context, Result, bail};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use pbrl_nn::BackendInfo;
@@ -96,37 +97,6 @@ fn label(spec: &CellSpec) -> String {
     }
 }
 
-/// Checks that a completed cell was computed from the same configuration, on the same
-/// backend, device and thread count.
-pub fn check_same(dir: &Path, spec: &CellSpec, backend: &BackendInfo) -> Result<()> {
-    let on_disk = load_cell(&dir.join(CONFIG))?;
-    if &on_disk != spec {
-        bail!(
-            "{} was computed with a different configuration than this study asks for; \
-             use another --out directory (or delete that cell to recompute it)",
-            dir.display()
-        );
-    }
-    let meta = results::read_meta(dir)?;
-    let then = (&meta.backend, &meta.device, meta.threads);
-    let now = (&backend.backend, &backend.device, backend.threads);
-    if then != now {
-        bail!(
-            "{} was computed on backend {} ({}, {} thread(s)) and this sweep runs on {} ({}, {} \
-             thread(s)); a results directory holds one backend's results: use another --out \
-             directory (or the same --backend as before)",
-            dir.display(),
-            then.0,
-            then.1,
-            then.2,
-            now.0,
-            now.1,
-            now.2
-        );
-    }
-    Ok(())
-}
-
 /// A worker and the cells of its unit, in order.
 struct Running {
     child: Child,
@@ -138,6 +108,27 @@ struct Running {
 }
 
 impl Running {
+    /// Why the worker, exited with `status`, left cells incomplete (the first one, the later
+    /// ones of its seed group, its last lines of stderr), if it did and the sweep was not
+    /// interrupted. Clears its bar.
+    fn failure(self, status: std::process::ExitStatus) -> Option<String> {
+        let err = self.stderr.join().unwrap_or_default();
+        self.bar.finish_and_clear();
+        if self.next >= self.cells.len() || interrupted() {
+            return None;
+        }
+        let tail: Vec<&str> = err.lines().rev().take(5).collect();
+        let tail: Vec<&str> = tail.into_iter().rev().collect();
+        let rest = self.cells.len() - self.next;
+        let label = &self.cells[self.next].1;
+        let also = if rest > 1 {
+            format!(" (and the {} later cell(s) of its seed group)", rest - 1)
+        } else {
+            String::new()
+        };
+        Some(format!("{label}{also} ({status}): {}", tail.join(" | ")))
+    }
+
     /// Counts the cells completed since the last call on the overall bar (and as lines when
     /// stderr is not a terminal); returns how many.
     fn count_done(&mut self, overall: &ProgressBar, tty: bool, total: usize) -> usize {
@@ -180,39 +171,17 @@ pub fn record_sweep(out: &Path, wall_secs: f64, summary: &SweepSummary) -> Resul
         summary.computed,
         summary.interrupted
     ));
-    results::write_atomic(&path, text.as_bytes())
+    cell_dir::write_atomic(&path, text.as_bytes())
 }
 
 /// Runs (or resumes) `study` into `out`.
 pub fn sweep(study: &Study, out: &Path, opts: &SweepOptions) -> Result<SweepSummary> {
     anyhow::ensure!(opts.jobs >= 1, "--jobs must be at least 1");
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    results::write_atomic(&out.join("study.toml"), to_toml(&study.file)?.as_bytes())?;
+    cell_dir::write_atomic(&out.join("study.toml"), to_toml(&study.file)?.as_bytes())?;
     // The units, as `pbrl status` reads them (the same table a SLURM submission writes).
-    crate::slurm::write_units(
-        &out.join("units.tsv"),
-        &crate::slurm::unit_dirs(study, out),
-        out,
-    )?;
-    let cells_root = out.join("cells");
-    let mut pending: Vec<Vec<(PathBuf, &CellSpec)>> = Vec::new();
-    let mut skipped = 0;
-    for unit in study.units() {
-        let mut todo = Vec::new();
-        for i in unit {
-            let spec = &study.cells[i];
-            let dir = cells_root.join(spec.rel_dir());
-            if is_done(&dir) {
-                check_same(&dir, spec, &opts.backend_info)?;
-                skipped += 1;
-            } else {
-                todo.push((dir, spec));
-            }
-        }
-        if !todo.is_empty() {
-            pending.push(todo);
-        }
-    }
+    write_units(&out.join("units.tsv"), &unit_dirs(study, out), out)?;
+    let (mut pending, skipped) = pending_units(study, out, &opts.backend_info)?;
     let total = study.cells.len();
     let tty = std::io::stderr().is_terminal();
     let mp = MultiProgress::with_draw_target(if tty {
@@ -220,17 +189,7 @@ pub fn sweep(study: &Study, out: &Path, opts: &SweepOptions) -> Result<SweepSumm
     } else {
         ProgressDrawTarget::hidden()
     });
-    let overall = mp.add(ProgressBar::new(total as u64));
-    overall.set_style(
-        ProgressStyle::with_template(
-            "{prefix} [{bar:30}] {pos}/{len} cells, {elapsed} elapsed, ETA {eta}",
-        )
-        .expect("valid template")
-        .progress_chars("=> "),
-    );
-    overall.set_prefix(study.name.clone());
-    overall.set_position(skipped as u64);
-    overall.reset_eta();
+    let overall = mp.add(overall_bar(study, total, skipped));
     if !tty {
         eprintln!(
             "pbrl sweep {}: {total} cells, {skipped} already complete, {} to run in {} units of \
@@ -263,50 +222,8 @@ pub fn sweep(study: &Study, out: &Path, opts: &SweepOptions) -> Result<SweepSumm
             let Some(unit) = pending.pop() else {
                 break;
             };
-            for (dir, spec) in &unit {
-                prepare_cell_dir(dir, spec)?;
-            }
-            let mut cmd = Command::new(&opts.exe);
-            cmd.arg("cell")
-                .args(unit.iter().map(|(dir, _)| dir))
-                .args(["--progress-lines", "--exit-with-parent"]);
-            if let Some(b) = &opts.backend {
-                cmd.args(["--backend", b]);
-            }
-            let mut child = cmd
-                .stdin(Stdio::piped())
-                .stdout(Stdio::piped())
-                .stderr(Stdio::piped())
-                .spawn()
-                .with_context(|| format!("cannot start {}", opts.exe.display()))?;
-            let stdout = child.stdout.take().expect("piped");
-            let tx = tx.clone();
-            std::thread::spawn(move || {
-                for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-                    if tx.send((slot, line)).is_err() {
-                        break;
-                    }
-                }
-            });
-            let mut stderr = child.stderr.take().expect("piped");
-            let stderr = std::thread::spawn(move || {
-                let mut s = String::new();
-                let _ = stderr.read_to_string(&mut s);
-                s
-            });
             let bar = mp.insert_before(&overall, ProgressBar::new_spinner());
-            bar.set_style(
-                ProgressStyle::with_template("  {spinner} {prefix}: {msg}").expect("valid"),
-            );
-            bar.set_prefix(label(unit[0].1));
-            bar.enable_steady_tick(Duration::from_millis(250));
-            *entry = Some(Running {
-                child,
-                cells: unit.into_iter().map(|(d, s)| (d, label(s))).collect(),
-                next: 0,
-                bar,
-                stderr,
-            });
+            *entry = Some(start_unit(opts, slot, unit, tx.clone(), bar)?);
         }
         if running.iter().all(Option::is_none) {
             break;
@@ -327,19 +244,7 @@ pub fn sweep(study: &Study, out: &Path, opts: &SweepOptions) -> Result<SweepSumm
             };
             let mut r = entry.take().expect("checked");
             computed += r.count_done(&overall, tty, total);
-            let err = r.stderr.join().unwrap_or_default();
-            r.bar.finish_and_clear();
-            if r.next < r.cells.len() && !interrupted() {
-                let tail: Vec<&str> = err.lines().rev().take(5).collect();
-                let tail: Vec<&str> = tail.into_iter().rev().collect();
-                let rest = r.cells.len() - r.next;
-                let label = &r.cells[r.next].1;
-                let also = if rest > 1 {
-                    format!(" (and the {} later cell(s) of its seed group)", rest - 1)
-                } else {
-                    String::new()
-                };
-                let msg = format!("{label}{also} ({status}): {}", tail.join(" | "));
+            if let Some(msg) = r.failure(status) {
                 mp.println(format!("  failed: {msg}")).ok();
                 if !tty {
                     eprintln!("  failed: {msg}");
@@ -357,5 +262,101 @@ pub fn sweep(study: &Study, out: &Path, opts: &SweepOptions) -> Result<SweepSumm
         computed,
         interrupted: interrupted(),
         failures,
+    })
+}
+
+/// The units with cells still to compute (each unit's cells not yet complete, in order), and
+/// how many cells are complete already (each checked to be the one the study asks for).
+fn pending_units<'a>(
+    study: &'a Study,
+    out: &Path,
+    backend: &BackendInfo,
+) -> Result<(Vec<Unit<'a>>, usize)> {
+    let cells_root = out.join("cells");
+    let mut pending = Vec::new();
+    let mut skipped = 0;
+    for unit in study.units() {
+        let mut todo = Vec::new();
+        for i in unit {
+            let spec = &study.cells[i];
+            let dir = cells_root.join(spec.rel_dir());
+            if is_done(&dir) {
+                check_same(&dir, spec, backend)?;
+                skipped += 1;
+            } else {
+                todo.push((dir, spec));
+            }
+        }
+        if !todo.is_empty() {
+            pending.push(todo);
+        }
+    }
+    Ok((pending, skipped))
+}
+
+/// The sweep's overall bar: cells done of `total`, `skipped` of them before it started.
+fn overall_bar(study: &Study, total: usize, skipped: usize) -> ProgressBar {
+    let overall = ProgressBar::new(total as u64);
+    overall.set_style(
+        ProgressStyle::with_template(
+            "{prefix} [{bar:30}] {pos}/{len} cells, {elapsed} elapsed, ETA {eta}",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    overall.set_prefix(study.name.clone());
+    overall.set_position(skipped as u64);
+    overall.reset_eta();
+    overall
+}
+
+/// Starts the worker of `unit` in `slot` (its cell directories prepared): its progress lines
+/// go to `tx`, its state to `bar`.
+fn start_unit(
+    opts: &SweepOptions,
+    slot: usize,
+    unit: Unit,
+    tx: mpsc::Sender<(usize, String)>,
+    bar: ProgressBar,
+) -> Result<Running> {
+    for (dir, spec) in &unit {
+        prepare_cell_dir(dir, spec)?;
+    }
+    let mut cmd = Command::new(&opts.exe);
+    cmd.arg("cell")
+        .args(unit.iter().map(|(dir, _)| dir))
+        .args(["--progress-lines", "--exit-with-parent"]);
+    if let Some(b) = &opts.backend {
+        cmd.args(["--backend", b]);
+    }
+    let mut child = cmd
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .with_context(|| format!("cannot start {}", opts.exe.display()))?;
+    let stdout = child.stdout.take().expect("piped");
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if tx.send((slot, line)).is_err() {
+                break;
+            }
+        }
+    });
+    let mut stderr = child.stderr.take().expect("piped");
+    let stderr = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = stderr.read_to_string(&mut s);
+        s
+    });
+    bar.set_style(ProgressStyle::with_template("  {spinner} {prefix}: {msg}").expect("valid"));
+    bar.set_prefix(label(unit[0].1));
+    bar.enable_steady_tick(Duration::from_millis(250));
+    Ok(Running {
+        child,
+        cells: unit.into_iter().map(|(d, s)| (d, label(s))).collect(),
+        next: 0,
+        bar,
+        stderr,
     })
 }

@@ -77,6 +77,19 @@ pub struct TaskConfig {
 }
 
 impl TaskConfig {
+    /// Whether the task runs behind the paper's continuous-control wrappers (docs/protocol.md
+    /// §4: reward and action clipping, observation normalisation and clipping), which
+    /// `reward_clip` switches on: then each training environment has an observation
+    /// normaliser.
+    pub fn normalises_observations(&self) -> bool {
+        self.reward_clip.is_some()
+    }
+
+    /// Whether the task's actions are continuous (appendix E's SAC needs them).
+    pub fn continuous_actions(&self) -> bool {
+        pbrl_envs::registry::spec(&self.env_id).is_ok_and(|s| s.continuous_actions())
+    }
+
     /// The paper's configuration of `env_id`.
     pub fn paper(env_id: &str) -> Option<Self> {
         let (continuous, pairs, reward_lr, scale, clip) = match env_id {

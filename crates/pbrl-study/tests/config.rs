@@ -277,7 +277,10 @@ fn sac_studies_need_their_table_and_mujoco_tasks() {
         "{head}learner = \"sac\"\ntasks = [\"cartpole.toml\"]\n{sac_table}"
     ))
     .unwrap_err();
-    assert!(m.contains("MuJoCo") && m.contains("CartPole-v1"), "{m}");
+    assert!(
+        m.contains("continuous actions") && m.contains("CartPole-v1"),
+        "{m}"
+    );
     let m = study(&format!(
         "{head}learner = \"sac\"\ntasks = [\"pendulum.toml\"]\n{}",
         sac_table.replace("eval_every = 50", "eval_every = 0")

@@ -4,7 +4,7 @@
 
 use pbrl_reward::OutputScale;
 use pbrl_study::cell::midpoint;
-use pbrl_study::config::{RewardSource, load_study, to_toml};
+use pbrl_study::config::{CellReward, load_study, to_toml};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -211,7 +211,7 @@ fn bad_controls_are_errors_naming_the_key() {
     let d = setup("alone", "epsilons = []\ncontrols = [\"constant\"]\n");
     let s = load_study(&d.join("study.toml")).unwrap();
     assert_eq!(s.cells.len(), 1);
-    assert_eq!(s.cells[0].reward, RewardSource::Constant);
+    assert_eq!(s.cells[0].reward, CellReward::Constant);
 }
 
 #[test]

@@ -5,7 +5,7 @@ use clap::{Args, Parser, Subcommand};
 use pbrl_report::{figures, report};
 use pbrl_study::config::{self, CellSpec, Protocol};
 use pbrl_study::env_cmd::{self, Start};
-use pbrl_study::{results, slurm, sweep};
+use pbrl_study::{cell_dir, slurm, sweep};
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -278,7 +278,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Status(a) => status(&a.dir, &mut out)?,
         Command::Compress(a) => {
             let (mut cells, mut files) = (0, 0);
-            for r in results::read_study(&a.dir)? {
+            for r in cell_dir::read_study(&a.dir)? {
                 files += pbrl_results::compress_cell(&r.dir)?;
                 cells += 1;
             }
@@ -337,21 +337,21 @@ fn run_one(a: RunArgs) -> Result<()> {
         spec.epsilon
     );
     let dir = a.out.join("cells").join(spec.rel_dir());
-    if results::is_done(&dir) {
+    if cell_dir::is_done(&dir) {
         eprintln!("pbrl: {} is already complete; nothing to do", dir.display());
         return Ok(());
     }
     let (device, info) = device(a.backend.as_deref())?;
-    results::prepare_cell_dir(&dir, &spec)?;
+    cell_dir::prepare_cell_dir(&dir, &spec)?;
     let bar = spinner(format!(
         "{} ε={} seed {}",
         spec.task.env_id, spec.epsilon, spec.seed
     ));
-    results::run_cell_dir(&dir, &device, &info, &mut |m| {
+    cell_dir::run_cell_dir(&dir, &device, &info, &mut |m| {
         bar.set_message(m.to_string())
     })?;
     bar.finish_and_clear();
-    let meta = results::read_cell(&dir)?.meta;
+    let meta = cell_dir::read_cell(&dir)?.meta;
     eprintln!(
         "pbrl: cell complete in {:.1} s: {}",
         meta.wall_secs,
@@ -376,16 +376,16 @@ fn cell(a: CellArgs) -> Result<()> {
     let (device, info) = device(a.backend.as_deref())?;
     for dir in &a.dirs {
         // A unit run again (a requeued or resubmitted SLURM task) skips what is complete.
-        if results::is_done(dir) {
+        if cell_dir::is_done(dir) {
             eprintln!("pbrl: {} is already complete", dir.display());
             continue;
         }
         // Who computes the cell, for `pbrl status`; not a result (only DONE is one).
         let lock = dir.join(slurm::RUNNING);
-        results::write_atomic(&lock, slurm::Holder::this().line().as_bytes())?;
+        cell_dir::write_atomic(&lock, slurm::Holder::this().line().as_bytes())?;
         if a.progress_lines {
             let mut last = std::time::Instant::now() - std::time::Duration::from_secs(1);
-            results::run_cell_dir(dir, &device, &info, &mut |m| {
+            cell_dir::run_cell_dir(dir, &device, &info, &mut |m| {
                 // At most a few lines a second: the parent only shows the latest.
                 if last.elapsed().as_millis() >= 200 {
                     last = std::time::Instant::now();
@@ -394,8 +394,9 @@ fn cell(a: CellArgs) -> Result<()> {
             })?;
         } else {
             let bar = spinner(dir.display().to_string());
-            let r =
-                results::run_cell_dir(dir, &device, &info, &mut |m| bar.set_message(m.to_string()));
+            let r = cell_dir::run_cell_dir(dir, &device, &info, &mut |m| {
+                bar.set_message(m.to_string())
+            });
             bar.finish_and_clear();
             r?;
         }

@@ -1,5 +1,5 @@
 //! The learners Algorithm 1 ([`crate::cell`]) can train: each implements
-//! [`crate::cell::CellLearner`] over its crate, and [`of`] picks one from a cell's
+//! [`crate::cell_learner::CellLearner`] over its crate, and [`of`] picks one from a cell's
 //! configuration. A new learner adds its module here and one arm to [`of`].
 //!
 //! - [`ppo`]: PPO, the paper's learner (`pbrl-ppo`).
@@ -8,9 +8,7 @@
 pub mod ppo;
 pub mod sac;
 
-pub use ppo::Carry;
-
-use crate::cell::CellLearner;
+use crate::cell_learner::{Carry, CellLearner};
 use crate::config::CellSpec;
 use crate::streams::CellStreams;
 use anyhow::Result;

@@ -7,12 +7,12 @@
 //! at any cell), and in the ε = 0 cell the baseline trains on it first in every outer
 //! iteration, continuing where the previous agent left it.
 
-use crate::cell::{CellLearner, Evaluation, LearnerOutput, Table};
+use crate::cell_learner::{Carry, CellLearner, Evaluation, LearnerOutput, Table};
 use crate::config::CellSpec;
 use crate::streams::{Agent, CellStreams, Purpose};
 use crate::task::{Quirks, TaskConfig};
 use anyhow::Result;
-use pbrl_envs::wrappers::{NormalizeObservation, RunningMeanStd, SharedRms};
+use pbrl_envs::wrappers::{NormalizeObservation, SharedRms};
 use pbrl_envs::{Action, Env, make};
 use pbrl_learner::{EvalStats, RewardSource};
 use pbrl_ppo::{IterationLog, Ppo, evaluate};
@@ -20,7 +20,7 @@ use pbrl_results::PhaseTimes;
 use pbrl_results::csv::table;
 use rand::RngExt;
 use rand::rngs::StdRng;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use std::time::Instant;
 
 /// One PPO iteration of one agent, with the evaluation that followed it.
@@ -127,15 +127,6 @@ fn add_iteration(times: &mut PhaseTimes, row: &PpoRow) {
     times.evaluation += row.eval_secs;
 }
 
-/// What a cell hands to the next cell of its seed group under §6.6: the observation
-/// statistics of the training environments (one per environment, or one shared by all under
-/// the clean §6.3; empty on tasks without a normaliser). Every ε pass starts with
-/// `reset(seed)`, which restores everything else an environment holds.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Carry {
-    pub observation_rms: Vec<RunningMeanStd>,
-}
-
 /// The observation statistics behind one set of training environments: none on tasks
 /// without a normaliser; else one per environment (paper §6.3), or one for all of them that
 /// pair collection and evaluation use too (clean §6.3).
@@ -148,7 +139,7 @@ struct Normalisers {
 impl Normalisers {
     fn new(task: &TaskConfig, quirks: &Quirks, carry: Option<&Carry>) -> anyhow::Result<Self> {
         let shared = quirks.shared_normalizer;
-        let count = match (task.reward_clip.is_some(), shared) {
+        let count = match (task.normalises_observations(), shared) {
             (false, _) => 0,
             (true, true) => 1,
             (true, false) => task.ppo.num_envs,
@@ -230,7 +221,7 @@ fn eval_agent(
 
 /// One agent of a cell while it trains: its learner, the statistics it evaluates with, and
 /// its evaluation stream.
-struct Trainee {
+struct PpoAgent {
     name: &'static str,
     ppo: Ppo,
     rms: Option<SharedRms>,
@@ -238,7 +229,7 @@ struct Trainee {
     times: PhaseTimes,
 }
 
-impl Trainee {
+impl PpoAgent {
     /// One outer iteration's PPO iterations, `first..first + ppo_iterations` (global,
     /// 1-based), on `reward`, each followed by an evaluation.
     fn train(
@@ -252,7 +243,7 @@ impl Trainee {
     ) {
         let task = &spec.task;
         let total = task.outer_iterations * task.ppo_iterations;
-        let Trainee {
+        let PpoAgent {
             name,
             ppo,
             rms,
@@ -301,8 +292,8 @@ impl Trainee {
 pub(crate) struct PpoLearner<'a> {
     spec: &'a CellSpec,
     norms: Normalisers,
-    pbrl: Trainee,
-    baseline: Option<Trainee>,
+    pbrl: PpoAgent,
+    baseline: Option<PpoAgent>,
     rows: Vec<PpoRow>,
 }
 
@@ -324,7 +315,7 @@ impl<'a> PpoLearner<'a> {
                 device,
             )
         };
-        let pbrl = Trainee {
+        let pbrl = PpoAgent {
             name: "pbrl",
             ppo: new_ppo(norms.train_envs(task), Agent::Pbrl)?,
             rms: norms.agent_rms().cloned(),
@@ -335,7 +326,7 @@ impl<'a> PpoLearner<'a> {
         // and these stand by, untouched after their reset.
         let base_norms = Normalisers::new(task, quirks, None)?;
         let baseline = if spec.baseline {
-            Some(Trainee {
+            Some(PpoAgent {
                 name: "baseline",
                 ppo: new_ppo(base_norms.train_envs(task), Agent::Baseline)?,
                 rms: if quirks.shared_training_env {

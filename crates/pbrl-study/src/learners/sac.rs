@@ -10,7 +10,7 @@
 //! continuous run (one buffer, one warm-up). No observation normalisation and no clipping
 //! wrappers (§4).
 
-use crate::cell::{CellLearner, Evaluation, LearnerOutput, Table};
+use crate::cell_learner::{CellLearner, Evaluation, LearnerOutput, Table};
 use crate::config::CellSpec;
 use crate::streams::{Agent, CellStreams, Purpose};
 use crate::task::{SacCell, TaskConfig};
@@ -99,14 +99,14 @@ fn plain_env(task: &TaskConfig) -> Box<dyn Env> {
 }
 
 /// One SAC agent of a cell while it trains.
-struct Trainee {
+struct SacAgent {
     name: &'static str,
     sac: Sac,
     eval_rng: StdRng,
     times: PhaseTimes,
 }
 
-impl Trainee {
+impl SacAgent {
     /// `steps` steps on `reward`, evaluating every `eval_every` of the agent's own steps.
     /// `times.rollout` gets the random warm-up steps, `times.update` the training steps
     /// (environment step and update).
@@ -178,7 +178,7 @@ pub(crate) struct SacLearner<'a> {
     cell: &'a SacCell,
     streams: &'a CellStreams,
     device: burn::tensor::Device,
-    pbrl: Trainee,
+    pbrl: SacAgent,
     rows: Vec<SacRow>,
 }
 
@@ -190,7 +190,7 @@ impl<'a> SacLearner<'a> {
         device: &burn::tensor::Device,
     ) -> Result<Self> {
         cell.validate()?;
-        let pbrl = Trainee {
+        let pbrl = SacAgent {
             name: "pbrl",
             sac: Self::new_sac(spec, cell, streams, device, Agent::Pbrl)?,
             eval_rng: streams.rng(Agent::Pbrl, Purpose::Evaluation),
@@ -261,7 +261,7 @@ impl CellLearner for SacLearner<'_> {
 
     fn finish(mut self: Box<Self>, progress: &mut dyn FnMut(&str)) -> Result<LearnerOutput> {
         let baseline_times = if self.spec.baseline {
-            let mut base = Trainee {
+            let mut base = SacAgent {
                 name: "baseline",
                 sac: Self::new_sac(
                     self.spec,

@@ -2,8 +2,8 @@
 //! `pbrl-results`' format (re-exported here); this module writes them, the marker last.
 
 use crate::cell::{CellResult, OuterRow, run_cell};
+use crate::cell_learner::Carry;
 use crate::config::{CellSpec, load_cell, to_toml};
-use crate::learners::Carry;
 use anyhow::{Context, Result};
 use pbrl_nn::BackendInfo;
 use serde::Serialize;
