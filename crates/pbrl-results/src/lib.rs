@@ -129,8 +129,9 @@ pub struct CellKey {
     pub study: String,
     pub seed: u64,
     pub epsilon: f64,
-    /// The reward-learning method, in a study with a methods axis.
-    #[serde(default)]
+    /// The reward-learning method's name, in a study with a methods axis: `method.name` (or,
+    /// in cells written before the method tables, `method` itself).
+    #[serde(default, deserialize_with = "method_name")]
     pub method: Option<String>,
     #[serde(default)]
     pub reward: CellReward,
@@ -138,6 +139,27 @@ pub struct CellKey {
     /// Present in appendix-E (SAC) cells.
     #[serde(default, rename = "sac")]
     sac_table: Option<serde::de::IgnoredAny>,
+}
+
+/// A cell's `method`: its name as a string (cells written before the method tables), or the
+/// `name` of its `[method]` table (every other key of it ignored).
+fn method_name<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<String>, D::Error> {
+    #[derive(Deserialize)]
+    struct Table {
+        #[serde(default)]
+        name: Option<String>,
+    }
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Spelling {
+        Name(String),
+        Table(Table),
+    }
+    Ok(match Option::<Spelling>::deserialize(d)? {
+        None => None,
+        Some(Spelling::Name(n)) => Some(n),
+        Some(Spelling::Table(t)) => t.name,
+    })
 }
 
 impl CellKey {

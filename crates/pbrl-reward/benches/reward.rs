@@ -58,6 +58,7 @@ fn main() {
             let mut tr = RewardTrainer::new(
                 &RewardModelConfig::paper(scale),
                 TrainConfig::paper(lr),
+                &pbrl_reward::Method::default(),
                 obs_dim,
                 enc,
                 &device,

@@ -5,11 +5,14 @@
 //!   and mistake teachers) with label corruption; every pair keeps its true and delivered label;
 //! - [`loss`]: the preference loss: Bradley–Terry and its noise-robust variants;
 //! - [`robust`]: ensembles, label filters (RIME, co-teaching) and informative queries;
+//! - [`method`]: a reward-learning method (loss, filter, queries, ensemble size), resolved per
+//!   cell;
 //! - [`model`]: the reward model r̂(s, a), observation ⊕ action → 3×256 tanh → 1, scaled;
 //! - [`train`]: Bradley–Terry cross-entropy training with the paper's padding or masking, and
 //!   its metrics (accuracies, effective flip rate, correlations with the true reward).
 
 pub mod loss;
+pub mod method;
 pub mod model;
 pub mod robust;
 pub mod segment;
@@ -17,6 +20,7 @@ pub mod teacher;
 pub mod train;
 
 pub use loss::PreferenceLoss;
+pub use method::{Method, MethodError};
 pub use model::{OutputScale, RewardModel, RewardModelConfig};
 pub use robust::{LabelFilter, QuerySelection, RimeConfig};
 pub use segment::{Segment, collect_pair};

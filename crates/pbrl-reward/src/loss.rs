@@ -35,20 +35,39 @@ pub enum PreferenceLoss {
         margin: f64,
     },
     Conservative {
+        #[serde(default = "cell_epsilon", skip_serializing_if = "is_cell_epsilon")]
         epsilon_hat: f64,
     },
     Unbiased {
+        #[serde(default = "cell_epsilon", skip_serializing_if = "is_cell_epsilon")]
         epsilon_hat: f64,
     },
     FlipAware {
+        #[serde(default = "cell_epsilon", skip_serializing_if = "is_cell_epsilon")]
         epsilon_hat: f64,
     },
     RandomResponse {
+        #[serde(default = "cell_epsilon", skip_serializing_if = "is_cell_epsilon")]
         epsilon_hat: f64,
     },
     Gce {
         q: f64,
     },
+}
+
+/// An assumed flip rate a study file leaves out: the cell's own ε, filled in by
+/// [`PreferenceLoss::resolve`] (and [`crate::robust::LabelFilter::resolve`]) when the study
+/// resolves its cells. NaN until then, so that an unresolved rate fails every range check.
+pub const CELL_EPSILON: f64 = f64::NAN;
+
+/// [`CELL_EPSILON`], as a serde default.
+pub fn cell_epsilon() -> f64 {
+    CELL_EPSILON
+}
+
+/// Whether `x` is [`CELL_EPSILON`] (left out of a file when written).
+pub fn is_cell_epsilon(x: &f64) -> bool {
+    x.is_nan()
 }
 
 /// A parameter outside the range its loss allows.
@@ -63,6 +82,38 @@ pub struct LossError {
 impl PreferenceLoss {
     pub fn is_bt(&self) -> bool {
         *self == PreferenceLoss::Bt
+    }
+
+    /// Whether an assumed flip rate is left to the cell's ε ([`CELL_EPSILON`]).
+    pub fn takes_cell_epsilon(&self) -> bool {
+        match *self {
+            PreferenceLoss::Conservative { epsilon_hat: e }
+            | PreferenceLoss::Unbiased { epsilon_hat: e }
+            | PreferenceLoss::FlipAware { epsilon_hat: e }
+            | PreferenceLoss::RandomResponse { epsilon_hat: e } => e.is_nan(),
+            _ => false,
+        }
+    }
+
+    /// The loss of a cell with corruption `epsilon`: an assumed flip rate left out becomes
+    /// `epsilon` (the method is told the truth).
+    pub fn resolve(self, epsilon: f64) -> Self {
+        let fill = |e: f64| if e.is_nan() { epsilon } else { e };
+        match self {
+            PreferenceLoss::Conservative { epsilon_hat: e } => PreferenceLoss::Conservative {
+                epsilon_hat: fill(e),
+            },
+            PreferenceLoss::Unbiased { epsilon_hat: e } => PreferenceLoss::Unbiased {
+                epsilon_hat: fill(e),
+            },
+            PreferenceLoss::FlipAware { epsilon_hat: e } => PreferenceLoss::FlipAware {
+                epsilon_hat: fill(e),
+            },
+            PreferenceLoss::RandomResponse { epsilon_hat: e } => PreferenceLoss::RandomResponse {
+                epsilon_hat: fill(e),
+            },
+            other => other,
+        }
     }
 
     /// Its name in a config file.

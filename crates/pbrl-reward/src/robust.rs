@@ -22,7 +22,17 @@ pub enum LabelFilter {
     /// Co-teaching (Han et al., NeurIPS 2018): two models; in every minibatch each keeps the
     /// fraction R(t) = 1 − forget_rate·min(t / warmup, 1) of the pairs with its smallest
     /// losses, and the other model is updated on them (t: epochs since the cell began).
-    CoTeaching { forget_rate: f64, warmup: usize },
+    CoTeaching {
+        /// Absent: the cell's ε ([`crate::loss::CELL_EPSILON`] until resolved).
+        #[serde(
+            default = "crate::loss::cell_epsilon",
+            skip_serializing_if = "crate::loss::is_cell_epsilon"
+        )]
+        forget_rate: f64,
+        /// Han et al.'s T_k: 10 epochs.
+        #[serde(default = "ten")]
+        warmup: usize,
+    },
 }
 
 /// RIME's settings; the defaults are its scripts' (α = 0.5, β from 3 to 1 over 60 epochs,
@@ -46,6 +56,9 @@ pub struct RimeConfig {
     pub tau: f64,
 }
 
+fn ten() -> usize {
+    10
+}
 fn half() -> f64 {
     0.5
 }
@@ -94,6 +107,30 @@ fn check(field: &'static str, value: f64, ok: bool, why: &'static str) -> Result
 impl LabelFilter {
     pub fn is_none(&self) -> bool {
         *self == LabelFilter::None
+    }
+
+    /// Its name in a config file.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            LabelFilter::None => "none",
+            LabelFilter::Rime(_) => "rime",
+            LabelFilter::CoTeaching { .. } => "co_teaching",
+        }
+    }
+
+    /// The filter of a cell with corruption `epsilon`: co-teaching's forget rate, left out,
+    /// becomes `epsilon` (Han et al. forget the noise rate's share).
+    pub fn resolve(self, epsilon: f64) -> Self {
+        match self {
+            LabelFilter::CoTeaching {
+                forget_rate,
+                warmup,
+            } if forget_rate.is_nan() => LabelFilter::CoTeaching {
+                forget_rate: epsilon,
+                warmup,
+            },
+            other => other,
+        }
     }
 
     /// The ensemble size the filter needs, if it fixes one (co-teaching: two models).
@@ -288,14 +325,29 @@ pub enum QuerySelection {
     Uniform,
     /// From `pool` × the pairs, those with the largest standard deviation of the members'
     /// P(A ≻ B) (B-Pref and PEBBLE's disagreement sampling).
-    Disagreement { pool: usize },
+    Disagreement {
+        #[serde(default = "ten")]
+        pool: usize,
+    },
     /// From `pool` × the pairs, those with the largest entropy of the ensemble's mean P(A ≻ B).
-    Entropy { pool: usize },
+    Entropy {
+        #[serde(default = "ten")]
+        pool: usize,
+    },
 }
 
 impl QuerySelection {
     pub fn is_uniform(&self) -> bool {
         *self == QuerySelection::Uniform
+    }
+
+    /// Its name in a config file.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            QuerySelection::Uniform => "uniform",
+            QuerySelection::Disagreement { .. } => "disagreement",
+            QuerySelection::Entropy { .. } => "entropy",
+        }
     }
 
     /// Candidates collected per pair sent to the teacher.

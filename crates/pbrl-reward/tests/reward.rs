@@ -200,6 +200,7 @@ fn bad_configuration_names_the_field() {
             segment_len: 2,
             ..TrainConfig::paper(1e-3)
         },
+        &pbrl_reward::Method::default(),
         2,
         ActionEncoding::Values { dim: 1 },
         &d,
@@ -235,6 +236,7 @@ fn tiny_trainer(mask: bool, seed: u64) -> RewardTrainer {
     RewardTrainer::new(
         &cfg,
         tc,
+        &pbrl_reward::Method::default(),
         2,
         ActionEncoding::OneHot { n: 3 },
         &device(),
@@ -465,6 +467,7 @@ fn learns_a_linear_reward_from_clean_labels() {
     let mut tr = RewardTrainer::new(
         &cfg,
         tc,
+        &pbrl_reward::Method::default(),
         2,
         ActionEncoding::Values { dim: 1 },
         &device(),

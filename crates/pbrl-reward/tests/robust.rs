@@ -6,8 +6,8 @@ use pbrl_envs::Action;
 use pbrl_reward::model::ActionEncoding;
 use pbrl_reward::train::TrainError;
 use pbrl_reward::{
-    LabelFilter, LabeledPair, OutputScale, RewardModelConfig, RewardTrainer, RimeConfig, Segment,
-    TeacherConfig, TrainConfig,
+    LabelFilter, LabeledPair, Method, OutputScale, RewardModelConfig, RewardTrainer, RimeConfig,
+    Segment, TeacherConfig, TrainConfig,
 };
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
@@ -62,13 +62,18 @@ fn trainer(
     let tc = TrainConfig {
         epochs,
         segment_len: LEN,
-        ensemble,
-        filter,
         ..TrainConfig::paper(1e-3)
+    };
+    // A filter that fixes its members (co-teaching: two) takes no ensemble size.
+    let method = Method {
+        filter,
+        ensemble: (filter.members().is_none() && ensemble != 1).then_some(ensemble),
+        ..Method::default()
     };
     RewardTrainer::new(
         &cfg,
         tc,
+        &method,
         2,
         ActionEncoding::Values { dim: 1 },
         &device(),

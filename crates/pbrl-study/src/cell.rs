@@ -70,9 +70,6 @@ fn teacher_and_training(spec: &CellSpec) -> Result<(TeacherConfig, TrainConfig)>
     let train = TrainConfig {
         mask_padding: spec.quirks.mask_padding,
         segment_len: spec.task.segment_len,
-        loss: spec.loss,
-        ensemble: spec.ensemble,
-        filter: spec.filter,
         ..spec.task.reward_train.clone()
     };
     Ok((teacher, train))
@@ -106,8 +103,8 @@ fn collect_candidates(
     space: &Space,
 ) -> Vec<(Segment, Segment)> {
     let task = &spec.task;
-    let mut candidates = Vec::with_capacity(task.pairs * spec.queries.pool());
-    for _ in 0..task.pairs * spec.queries.pool() {
+    let mut candidates = Vec::with_capacity(task.pairs * spec.method.queries.pool());
+    for _ in 0..task.pairs * spec.method.queries.pool() {
         let reset_seed = rngs.pairs.random_range(0..=65534u64);
         let mut env = learner.pair_env();
         let actions = &mut rngs.actions;
@@ -158,9 +155,9 @@ fn preference_round(
     let mut ties = 0;
     let mut candidates = collect_candidates(spec, d, rngs, learner, space);
     let collect_steps = candidates.iter().map(|(a, b)| a.len() + b.len()).sum();
-    if !spec.queries.is_uniform() {
+    if !spec.method.queries.is_uniform() {
         let probs = trainer.preferences(&candidates)?;
-        let chosen = spec.queries.select(&probs, task.pairs);
+        let chosen = spec.method.queries.select(&probs, task.pairs);
         let mut keep = chosen.into_iter().peekable();
         candidates = candidates
             .into_iter()
@@ -230,6 +227,7 @@ fn setup<'a>(
     let trainer = RewardTrainer::new(
         &spec.task.reward_model,
         train_cfg,
+        &spec.method,
         probe.observation_space().flat_dim(),
         ActionEncoding::from_space(&space),
         device,

@@ -10,6 +10,7 @@ use crate::streams::{CellStreams, Draws};
 pub use crate::task::{Quirks, SacCell, TaskConfig, TeacherSpec};
 use anyhow::{Context, Result, bail};
 pub use pbrl_results::{CellReward, cell_rel_dir};
+pub use pbrl_reward::Method;
 use pbrl_reward::{LabelFilter, OutputScale, PreferenceLoss, QuerySelection, RimeConfig, TieRule};
 use pbrl_sac::SacConfig;
 use serde::{Deserialize, Serialize};
@@ -90,30 +91,12 @@ pub enum QueryKind {
     Entropy,
 }
 
-/// What a `[reward_loss]` table resolves to for one cell.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Method {
-    pub loss: PreferenceLoss,
-    pub filter: LabelFilter,
-    pub ensemble: usize,
-    pub queries: QuerySelection,
-}
-
-impl Method {
-    /// The paper's: one model, the Bradley–Terry loss, every pair, uniform queries.
-    pub fn paper() -> Self {
-        Method {
-            loss: PreferenceLoss::Bt,
-            filter: LabelFilter::None,
-            ensemble: 1,
-            queries: QuerySelection::Uniform,
-        }
-    }
-}
-
-/// A study's `[reward_loss]` table: the loss reward training minimises in every cell
-/// (default: the paper's `bt`). `epsilon_hat`, the flip rate a method assumes, defaults to
-/// each cell's own ε (the method is told the truth); a number mis-specifies it on purpose.
+/// The flat spelling of a method, from before the method tables (`pbrl_reward::Method`: `loss`,
+/// `filter`, `queries`, `ensemble`): a study's `[reward_loss]` table, or a `[[methods]]` entry
+/// with `kind = …` and its parameters beside it. Read so that the study files of published
+/// results stay readable; new study files use `[method]`. `epsilon_hat`, the flip rate a
+/// method assumes, defaults to each cell's own ε (the method is told the truth); a number
+/// mis-specifies it on purpose.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LossTable {
@@ -267,11 +250,70 @@ impl LossTable {
             self.queries.unwrap_or_default()
         );
         Ok(Method {
+            name: None,
             loss,
             filter,
-            ensemble,
             queries,
+            ensemble: (ensemble != 1).then_some(ensemble),
         })
+    }
+}
+
+/// An entry of `[[methods]]`: a method's tables (`pbrl_reward::Method`), or the flat spelling
+/// (`kind = …`, [`LossTable`]) of study files written before them. An entry that mixes the
+/// two spellings of the same setting is an error naming both.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum MethodEntry {
+    Tables(Method),
+    Flat(LossTable),
+}
+
+impl<'de> Deserialize<'de> for MethodEntry {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        let table = toml::Table::deserialize(d)?;
+        // The tables' keys: `loss` and `filter`, and `queries` as a table (the flat spelling's
+        // `queries` is a string).
+        let new_keys: Vec<&str> = ["loss", "filter", "queries"]
+            .into_iter()
+            .filter(|k| table.get(*k).is_some_and(|v| v.is_table()))
+            .collect();
+        let value = toml::Value::Table(table.clone());
+        if table.contains_key("kind") {
+            if let Some(k) = new_keys.first() {
+                return Err(D::Error::custom(format!(
+                    "`kind` (the flat spelling) and `{k}` (a method table) give the same \
+                     setting; use the tables: loss = {{ kind = … }}, filter = {{ kind = … }}"
+                )));
+            }
+            return value
+                .try_into()
+                .map(MethodEntry::Flat)
+                .map_err(D::Error::custom);
+        }
+        value
+            .try_into()
+            .map(MethodEntry::Tables)
+            .map_err(D::Error::custom)
+    }
+}
+
+impl MethodEntry {
+    /// Its name on the methods axis.
+    pub fn name(&self) -> String {
+        match self {
+            MethodEntry::Tables(m) => m.display_name(),
+            MethodEntry::Flat(t) => t.method_name(),
+        }
+    }
+
+    /// Its method in a cell with corruption `epsilon`.
+    pub fn resolve(&self, epsilon: f64) -> Result<Method> {
+        match self {
+            MethodEntry::Tables(m) => Ok(m.resolve(epsilon)?),
+            MethodEntry::Flat(t) => t.resolve(epsilon),
+        }
     }
 }
 
@@ -311,13 +353,18 @@ pub struct StudyFile {
     pub common_random_numbers: bool,
     /// The teacher (default: the paper's).
     pub teacher: Option<TeacherTable>,
-    /// The reward-training loss (default: the paper's Bradley–Terry cross-entropy).
+    /// The reward-learning method of every cell (`pbrl_reward::Method`: `[method.loss]`,
+    /// `[method.filter]`, `[method.queries]`, `method.ensemble`; default: the paper's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub method: Option<Method>,
+    /// The same in the flat spelling of study files written before the method tables.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reward_loss: Option<LossTable>,
-    /// A methods axis instead (`[[methods]]`, each a `[reward_loss]` table with an optional
-    /// `name`): every (task, ε, seed) cell once per method, on the same random streams (the
-    /// same pairs, labels and initial weights), in `cells/ENV/METHOD/eps-ε/seed-N`.
+    /// A methods axis instead (`[[methods]]`, each a method's tables with an optional `name`):
+    /// every (task, ε, seed) cell once per method, on the same random streams (the same pairs,
+    /// labels and initial weights), in `cells/ENV/METHOD/eps-ε/seed-N`.
     #[serde(default)]
-    pub methods: Vec<LossTable>,
+    pub methods: Vec<MethodEntry>,
     /// Control series run beside the ε grid, one cell per task, control and seed (default:
     /// none): PPO on an untrained reward model, or on a constant reward. They tell whether a
     /// task's result depends on the preferences at all.
@@ -331,14 +378,6 @@ pub struct StudyFile {
 
 fn yes() -> bool {
     true
-}
-
-fn one_member() -> usize {
-    1
-}
-
-fn is_one(n: &usize) -> bool {
-    *n == 1
 }
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -394,8 +433,10 @@ impl SacStudy {
 }
 
 /// One cell, fully resolved: what `pbrl cell` runs and what its results directory records.
+/// Read through [`CellFile`], which also takes the flat method keys of the cells written
+/// before the method tables.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(try_from = "CellFile")]
 pub struct CellSpec {
     pub study: String,
     pub protocol: Protocol,
@@ -405,21 +446,11 @@ pub struct CellSpec {
     pub quirks: Quirks,
     #[serde(default)]
     pub teacher: TeacherSpec,
-    /// The reward-training loss; absent (and not written) for the paper's `bt`.
-    #[serde(default, skip_serializing_if = "PreferenceLoss::is_bt")]
-    pub loss: PreferenceLoss,
-    /// The label filter of reward training; absent (and not written) for none.
-    #[serde(default, skip_serializing_if = "LabelFilter::is_none")]
-    pub filter: LabelFilter,
-    /// Members of the reward model's ensemble; absent (and not written) for the paper's 1.
-    #[serde(default = "one_member", skip_serializing_if = "is_one")]
-    pub ensemble: usize,
-    /// Query selection; absent (and not written) for the paper's uniform pairs.
-    #[serde(default, skip_serializing_if = "QuerySelection::is_uniform")]
-    pub queries: QuerySelection,
-    /// The method's name in a study with a methods axis; absent (and not written) otherwise.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub method: Option<String>,
+    /// The reward-learning method, resolved for this cell (its name on a methods axis, the
+    /// loss with its assumed flip rate, the filter, the queries, the ensemble size); absent
+    /// (and not written) for the paper's.
+    #[serde(default, skip_serializing_if = "Method::is_paper")]
+    pub method: Method,
     /// What the PPO agent trains on; absent (and not written) for the learned reward. A
     /// control cell has no teacher draws and no baseline; its ε is 0 and unused.
     #[serde(default, skip_serializing_if = "CellReward::is_learned")]
@@ -438,12 +469,108 @@ pub struct CellSpec {
     pub sac: Option<SacCell>,
 }
 
+/// A cell's `config.toml` as read: [`CellSpec`]'s keys, with the method as its table
+/// (`[method]`) or, in cells written before the method tables, as the flat keys `loss`,
+/// `filter`, `ensemble`, `queries` and `method = "NAME"`. A file that mixes the two spellings
+/// is an error naming both.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CellFile {
+    study: String,
+    protocol: Protocol,
+    seed: u64,
+    epsilon: f64,
+    baseline: bool,
+    quirks: Quirks,
+    #[serde(default)]
+    teacher: TeacherSpec,
+    #[serde(default)]
+    method: Option<MethodField>,
+    #[serde(default)]
+    loss: Option<PreferenceLoss>,
+    #[serde(default)]
+    filter: Option<LabelFilter>,
+    #[serde(default)]
+    ensemble: Option<usize>,
+    #[serde(default)]
+    queries: Option<QuerySelection>,
+    #[serde(default)]
+    reward: CellReward,
+    #[serde(default)]
+    draws: Draws,
+    #[serde(default)]
+    continues: Option<f64>,
+    task: TaskConfig,
+    #[serde(default)]
+    sac: Option<SacCell>,
+}
+
+/// A cell's `method`: its table, or (the flat spelling) its name alone.
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum MethodField {
+    Name(String),
+    Table(Method),
+}
+
+impl TryFrom<CellFile> for CellSpec {
+    type Error = String;
+
+    fn try_from(f: CellFile) -> Result<Self, String> {
+        let flat: Vec<&str> = [
+            ("loss", f.loss.is_some()),
+            ("filter", f.filter.is_some()),
+            ("ensemble", f.ensemble.is_some()),
+            ("queries", f.queries.is_some()),
+        ]
+        .into_iter()
+        .filter_map(|(k, given)| given.then_some(k))
+        .collect();
+        let method = match f.method {
+            Some(MethodField::Table(m)) => {
+                if let Some(k) = flat.first() {
+                    return Err(format!(
+                        "`{k}` (the flat spelling) and `method.{k}` (the method table) give the \
+                         same setting; keep the [method] table"
+                    ));
+                }
+                m
+            }
+            name => Method {
+                name: match name {
+                    Some(MethodField::Name(n)) => Some(n),
+                    _ => None,
+                },
+                loss: f.loss.unwrap_or_default(),
+                filter: f.filter.unwrap_or_default(),
+                queries: f.queries.unwrap_or_default(),
+                ensemble: f.ensemble.filter(|&n| n != 1),
+            },
+        };
+        Ok(CellSpec {
+            study: f.study,
+            protocol: f.protocol,
+            seed: f.seed,
+            epsilon: f.epsilon,
+            baseline: f.baseline,
+            quirks: f.quirks,
+            teacher: f.teacher,
+            method,
+            reward: f.reward,
+            draws: f.draws,
+            continues: f.continues,
+            task: f.task,
+            sac: f.sac,
+        })
+    }
+}
+
 impl CellSpec {
     /// `ENV_ID/eps-ε/seed-N`, the cell's directory under a study's `cells/`.
     pub fn rel_dir(&self) -> PathBuf {
         pbrl_results::cell_dir(
             &self.task.env_id,
-            self.method.as_deref(),
+            self.method.name.as_deref(),
             self.reward,
             self.epsilon,
             self.seed,
@@ -461,11 +588,7 @@ impl CellSpec {
             baseline: false,
             quirks: protocol.quirks(),
             teacher: TeacherSpec::paper(),
-            loss: PreferenceLoss::Bt,
-            filter: LabelFilter::None,
-            ensemble: 1,
-            queries: QuerySelection::Uniform,
-            method: None,
+            method: Method::default(),
             reward: CellReward::Learned,
             draws: Draws::Independent,
             continues: None,
@@ -503,7 +626,8 @@ impl CellSpec {
             .config(e, self.quirks.ties)
             .validate()
             .with_context(|| origin.display().to_string())?;
-        self.loss
+        self.method
+            .loss
             .validate()
             .with_context(|| origin.display().to_string())?;
         if let Some(p) = self.continues {
@@ -570,7 +694,7 @@ impl Study {
         let mut group_of: BTreeMap<(String, Option<String>, u64), usize> = BTreeMap::new();
         for (i, c) in self.cells.iter().enumerate() {
             if c.quirks.shared_training_env {
-                let key = (c.task.env_id.clone(), c.method.clone(), c.seed);
+                let key = (c.task.env_id.clone(), c.method.name.clone(), c.seed);
                 if let Some(&u) = group_of.get(&key) {
                     units[u].push(i);
                     continue;
@@ -682,15 +806,22 @@ fn check_grid(file: &StudyFile, path: &Path) -> Result<()> {
             path.display()
         );
     }
-    if !file.methods.is_empty() && file.reward_loss.is_some() {
+    if file.method.is_some() && file.reward_loss.is_some() {
         bail!(
-            "{}: give either [reward_loss] (one loss for every cell) or [[methods]] (a methods \
+            "{}: [method] and [reward_loss] (its flat spelling, from before the method tables) \
+             give the same setting; keep [method]",
+            path.display()
+        );
+    }
+    if !file.methods.is_empty() && (file.reward_loss.is_some() || file.method.is_some()) {
+        bail!(
+            "{}: give either [method] (one method for every cell) or [[methods]] (a methods \
              axis), not both",
             path.display()
         );
     }
     for (i, m) in file.methods.iter().enumerate() {
-        let name = m.method_name();
+        let name = m.name();
         if name.is_empty()
             || !name
                 .chars()
@@ -709,7 +840,7 @@ fn check_grid(file: &StudyFile, path: &Path) -> Result<()> {
                 path.display()
             );
         }
-        if file.methods[..i].iter().any(|o| o.method_name() == name) {
+        if file.methods[..i].iter().any(|o| o.name() == name) {
             bail!(
                 "{}: two methods are named {name:?}; give them distinct names",
                 at("methods")
@@ -874,7 +1005,7 @@ fn expand_cells(r: &Resolved, task: &TaskConfig) -> Result<Vec<CellSpec>> {
     } else {
         Draws::Independent
     };
-    let cell = |epsilon: f64, seed: u64, method: Method, name: Option<String>| CellSpec {
+    let cell = |epsilon: f64, seed: u64, method: Method| CellSpec {
         study: file.name.clone(),
         protocol: file.protocol,
         seed,
@@ -882,43 +1013,41 @@ fn expand_cells(r: &Resolved, task: &TaskConfig) -> Result<Vec<CellSpec>> {
         baseline: false,
         quirks: quirks.clone(),
         teacher: r.teacher.clone(),
-        loss: method.loss,
-        filter: method.filter,
-        ensemble: method.ensemble,
-        queries: method.queries,
-        method: name,
+        method,
         reward: CellReward::Learned,
         draws,
         continues: None,
         task: task.clone(),
         sac: r.sac.map(|s| s.cell(&task.env_id)),
     };
-    // Without a methods axis, one pass with the study's loss; with one, a pass per method.
-    let passes: Vec<(Option<String>, Option<&LossTable>)> = if file.methods.is_empty() {
-        vec![(None, file.reward_loss.as_ref())]
-    } else {
-        file.methods
-            .iter()
-            .map(|m| (Some(m.method_name()), Some(m)))
-            .collect()
+    // Without a methods axis, one pass with the study's method; with one, a pass per method.
+    let single = |epsilon: f64| -> Result<Method> {
+        match (&file.method, &file.reward_loss) {
+            (Some(m), _) => Ok(m.resolve(epsilon).with_context(|| at("method"))?),
+            (None, Some(t)) => t.resolve(epsilon).with_context(|| at("reward_loss")),
+            (None, None) => Ok(Method::default()),
+        }
     };
     let mut cells = Vec::new();
-    for (name, table) in &passes {
-        let key = if name.is_some() {
-            "methods"
-        } else {
-            "reward_loss"
-        };
+    let passes: Vec<Option<&MethodEntry>> = if file.methods.is_empty() {
+        vec![None]
+    } else {
+        file.methods.iter().map(Some).collect()
+    };
+    for entry in passes {
         for (j, &epsilon) in file.epsilons.iter().enumerate() {
-            let method = match table {
-                None => Method::paper(),
-                Some(t) => t.resolve(epsilon).with_context(|| at(key))?,
+            let method = match entry {
+                None => single(epsilon)?,
+                Some(m) => Method {
+                    name: Some(m.name()),
+                    ..m.resolve(epsilon).with_context(|| at("methods"))?
+                },
             };
             for &seed in &file.seeds {
                 cells.push(CellSpec {
                     baseline: file.baseline && epsilon == 0.0,
                     continues: (quirks.shared_training_env && j > 0).then(|| file.epsilons[j - 1]),
-                    ..cell(epsilon, seed, method.clone(), name.clone())
+                    ..cell(epsilon, seed, method.clone())
                 });
             }
         }
@@ -928,7 +1057,7 @@ fn expand_cells(r: &Resolved, task: &TaskConfig) -> Result<Vec<CellSpec>> {
             bail!("{}: controls apply to PPO studies only", at("controls"));
         }
         for &seed in &file.seeds {
-            let mut c = cell(0.0, seed, Method::paper(), None);
+            let mut c = cell(0.0, seed, Method::default());
             c.quirks.shared_training_env = false;
             c.reward = control;
             cells.push(c);

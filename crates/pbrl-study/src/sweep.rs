@@ -80,6 +80,7 @@ impl SweepSummary {
 fn label(spec: &CellSpec) -> String {
     let method = spec
         .method
+        .name
         .as_deref()
         .map_or(String::new(), |m| format!(" {m}"));
     if spec.reward.is_learned() {

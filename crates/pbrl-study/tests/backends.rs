@@ -227,6 +227,7 @@ fn small_batch_work_runs_on_a_fresh_cpu_copy_on_wgpu() {
     let mut tr = RewardTrainer::new(
         &model_cfg,
         TrainConfig::paper(1e-2),
+        &pbrl_reward::Method::default(),
         4,
         ActionEncoding::from_space(&space),
         &gpu,

@@ -56,7 +56,7 @@ fn each_method_has_its_cells_and_under_6_6_its_own_seed_groups() {
     assert!(
         to_toml(&study.cells[2])
             .unwrap()
-            .contains("method = \"flip_aware\"")
+            .contains("[method]\nname = \"flip_aware\"")
     );
     let plain = setup("plain", "paper", "");
     let s = load_study(&plain.join("study.toml")).unwrap();
@@ -172,12 +172,19 @@ fn ensembles_filters_and_informative_queries_run_as_methods() {
     let d = setup("robust", "clean", ROBUST);
     let study = load_study(&d.join("study.toml")).unwrap();
     let rime = &study.cells[2];
-    assert_eq!(rime.method.as_deref(), Some("rime"));
-    assert_eq!(rime.ensemble, 3, "RIME's default ensemble, as its scripts'");
-    assert!(matches!(rime.filter, pbrl_reward::LabelFilter::Rime(_)));
+    assert_eq!(rime.method.name.as_deref(), Some("rime"));
+    assert_eq!(
+        rime.method.members(),
+        3,
+        "RIME's default ensemble, as its scripts'"
+    );
+    assert!(matches!(
+        rime.method.filter,
+        pbrl_reward::LabelFilter::Rime(_)
+    ));
     let text = to_toml(rime).unwrap();
     assert!(
-        text.contains("[filter]") && text.contains("kind = \"rime\""),
+        text.contains("[method.filter]") && text.contains("kind = \"rime\""),
         "{text}"
     );
     // A cell round-trips through its config.toml.

@@ -26,7 +26,7 @@ fn losses(d: &Path) -> Vec<PreferenceLoss> {
         .unwrap()
         .cells
         .iter()
-        .map(|c| c.loss)
+        .map(|c| c.method.loss)
         .collect()
 }
 
@@ -102,10 +102,11 @@ fn cells_record_and_train_with_their_loss() {
     let bt = run("bt", "");
     let fa = run("fa", "[reward_loss]\nkind = \"flip_aware\"\n");
     let config = |d: &Path| std::fs::read_to_string(d.join("config.toml")).unwrap();
-    // The paper's loss leaves the cell's config as it always was; another one is written down.
-    assert!(!config(&bt).contains("[loss]"), "{}", config(&bt));
+    // The paper's method leaves the cell's config as it always was; another one is written
+    // down in the method's table.
+    assert!(!config(&bt).contains("method"), "{}", config(&bt));
     assert!(
-        config(&fa).contains("[loss]\nkind = \"flip_aware\"\nepsilon_hat = 0.2"),
+        config(&fa).contains("[method.loss]\nkind = \"flip_aware\"\nepsilon_hat = 0.2"),
         "{}",
         config(&fa)
     );
@@ -121,4 +122,65 @@ fn cells_record_and_train_with_their_loss() {
     let (a, b) = (final_loss(&bt), final_loss(&fa));
     assert_eq!(a.len(), b.len());
     assert_ne!(a, b, "flip_aware trained exactly as bt did");
+}
+
+/// The method tables (`[method]`, `[[methods]]` with `loss`, `filter`, `queries`) resolve as the
+/// flat spelling does; a file that gives one setting in both spellings is an error naming both.
+#[test]
+fn the_method_tables_resolve_like_the_flat_keys_and_mixing_them_is_an_error() {
+    let tables = setup(
+        "tables",
+        "[0.0, 0.2]",
+        "[method]\nloss = { kind = \"flip_aware\" }\n",
+    );
+    let flat = setup(
+        "flat",
+        "[0.0, 0.2]",
+        "[reward_loss]\nkind = \"flip_aware\"\n",
+    );
+    assert_eq!(losses(&tables), losses(&flat));
+    let study = |d: &Path| load_study(&d.join("study.toml")).unwrap();
+    let axis = setup(
+        "axis",
+        "[0.2]",
+        "[[methods]]\nname = \"rime\"\nfilter = { kind = \"rime\" }\n\n[[methods]]\nname = \"co\"\nfilter = { kind = \"co_teaching\" }\n",
+    );
+    let old = setup(
+        "axis-flat",
+        "[0.2]",
+        "[[methods]]\nkind = \"rime\"\n\n[[methods]]\nname = \"co\"\nkind = \"coteaching\"\n",
+    );
+    assert_eq!(study(&axis).cells, study(&old).cells);
+    let both = setup(
+        "both",
+        "[0.2]",
+        "[reward_loss]\nkind = \"bt\"\n\n[method]\nloss = { kind = \"gce\", q = 0.7 }\n",
+    );
+    let e = error(&both);
+    assert!(e.contains("[method]") && e.contains("[reward_loss]"), "{e}");
+    let mixed = setup(
+        "mixed",
+        "[0.2]",
+        "[[methods]]\nname = \"m\"\nkind = \"unbiased\"\nloss = { kind = \"unbiased\" }\n",
+    );
+    let e = error(&mixed);
+    assert!(e.contains("`kind`") && e.contains("`loss`"), "{e}");
+    let stray = setup(
+        "stray",
+        "[0.2]",
+        "[method]\nloss = { kind = \"bt\", margin = 0.1 }\n",
+    );
+    let e = error(&stray);
+    assert!(e.contains("margin") && e.contains("bt"), "{e}");
+    // A cell's config.toml that mixes the flat keys with the method table.
+    let cell = study(&axis).cells[0].clone();
+    let mut text = pbrl_study::config::to_toml(&cell).unwrap();
+    text = format!("ensemble = 4\n{text}");
+    let path = axis.join("mixed-cell.toml");
+    std::fs::write(&path, text).unwrap();
+    let e = format!("{:#}", pbrl_study::config::load_cell(&path).unwrap_err());
+    assert!(
+        e.contains("`ensemble`") && e.contains("`method.ensemble`"),
+        "{e}"
+    );
 }

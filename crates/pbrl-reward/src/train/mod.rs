@@ -20,9 +20,10 @@ pub mod metrics;
 
 pub use metrics::{EpochStats, TrainReport, pearson, ranks};
 
-use crate::loss::{LossError, PreferenceLoss};
+use crate::loss::LossError;
+use crate::method::Method;
 use crate::model::{ActionEncoding, RewardModel};
-use crate::robust::{LabelFilter, precision_recall};
+use crate::robust::precision_recall;
 use crate::segment::Segment;
 use crate::teacher::LabeledPair;
 use burn::tensor::{Device, Tensor, TensorData};
@@ -53,22 +54,6 @@ pub struct TrainConfig {
     /// read from or written to files: the study sets it from quirk §6.2 (`mask_padding`).
     #[serde(skip)]
     pub mask_padding: bool,
-    /// The loss minimised (default: the paper's Bradley–Terry cross-entropy). Not read from or
-    /// written to task files: the study sets it from its `[reward_loss]` table.
-    #[serde(skip)]
-    pub loss: PreferenceLoss,
-    /// Members of the reward model's ensemble (1: the paper's single model; a filter may fix
-    /// it, [`LabelFilter::members`]). Not read from or written to task files: the study sets
-    /// it from its method.
-    #[serde(skip, default = "one_member")]
-    pub ensemble: usize,
-    /// Which labels each update trusts (default: all). Set by the study from its method.
-    #[serde(skip)]
-    pub filter: LabelFilter,
-}
-
-fn one_member() -> usize {
-    1
 }
 
 fn fifty() -> usize {
@@ -86,15 +71,7 @@ impl TrainConfig {
             val_fraction: 0.2,
             segment_len: 50,
             mask_padding: false,
-            loss: PreferenceLoss::Bt,
-            ensemble: 1,
-            filter: LabelFilter::None,
         }
-    }
-
-    /// The members the model has: the filter's number where it fixes one, else `ensemble`.
-    pub fn members(&self) -> usize {
-        self.filter.members().unwrap_or(self.ensemble)
     }
 
     pub fn validate(&self) -> Result<(), TrainError> {
@@ -117,14 +94,6 @@ impl TrainConfig {
                 format!("{} is outside [0, 1)", self.val_fraction),
             );
         }
-        self.loss.validate()?;
-        if self.ensemble == 0 {
-            return bad("ensemble", "an ensemble needs at least 1 member".into());
-        }
-        self.filter.validate().map_err(|e| TrainError::Invalid {
-            field: "filter",
-            problem: e.to_string(),
-        })?;
         Ok(())
     }
 }
@@ -144,12 +113,14 @@ pub enum TrainError {
     Loss(#[from] LossError),
 }
 
-/// The reward model (an ensemble of [`TrainConfig::ensemble`] members, one by default: the
+/// The reward model (an ensemble of [`Method::members`] members, one by default: the
 /// paper's), its optimisers, its label filter's rule, and the stream its splits and shuffles
 /// are drawn from.
 pub struct RewardTrainer {
     ensemble: Ensemble,
     pub config: TrainConfig,
+    /// The method it trains by (resolved for its cell: no assumed flip rate left open).
+    method: Method,
     rule: Box<dyn EpochRule>,
     rng: StdRng,
 }
@@ -163,21 +134,33 @@ impl std::fmt::Debug for RewardTrainer {
 }
 
 impl RewardTrainer {
-    /// A fresh model for `device`; its weights, splits and shuffles are drawn from `rng`, the
-    /// caller's stream for this model (the first member's weights first, then a seed for each
-    /// further member's).
+    /// A fresh model for `device`, trained by `method` (resolved: [`Method::resolve`]); its
+    /// weights, splits and shuffles are drawn from `rng`, the caller's stream for this model
+    /// (the first member's weights first, then a seed for each further member's).
     pub fn new(
         model_cfg: &crate::model::RewardModelConfig,
         config: TrainConfig,
+        method: &Method,
         obs_dim: usize,
         encoding: ActionEncoding,
         device: &Device,
         mut rng: StdRng,
     ) -> Result<Self, TrainError> {
         config.validate()?;
+        method.loss.validate()?;
+        if method.members() == 0 {
+            return Err(TrainError::Invalid {
+                field: "ensemble",
+                problem: "an ensemble needs at least 1 member".into(),
+            });
+        }
+        method.filter.validate().map_err(|e| TrainError::Invalid {
+            field: "filter",
+            problem: e.to_string(),
+        })?;
         let spec = EnsembleSpec {
             model: model_cfg,
-            members: config.members(),
+            members: method.members(),
             adam_epsilon: config.adam_epsilon,
             encoder: Encoder {
                 encoding,
@@ -185,14 +168,15 @@ impl RewardTrainer {
                 segment_len: config.segment_len,
             },
             mask_padding: config.mask_padding,
-            loss: config.loss,
+            loss: method.loss,
             learning_rate: config.learning_rate,
         };
         let ensemble = Ensemble::new(spec, device, &mut rng);
         Ok(RewardTrainer {
             ensemble,
-            rule: filter::rule(config.filter),
+            rule: filter::rule(method.filter),
             config,
+            method: method.clone(),
             rng,
         })
     }
@@ -214,7 +198,7 @@ impl RewardTrainer {
     /// filter's columns (precision and recall NaN: nothing flagged, no flip to find).
     pub fn untrained_report(&self) -> TrainReport {
         let mut report = TrainReport::untrained();
-        if !self.config.filter.is_none() {
+        if !self.method.filter.is_none() {
             let (p, r) = precision_recall(&[], &[]);
             report.flagged = Some(0);
             report.flag_precision = Some(p);
@@ -259,8 +243,7 @@ impl RewardTrainer {
         Ok(self.ensemble.preferences(&e, &idx))
     }
 
-    /// The training loss ([`TrainConfig::loss`]; the paper's Bradley–Terry cross-entropy by
-    /// default) of `pairs` under `model`, through Burn's graph on `model`'s device: the
+    /// The training loss (the method's; the paper's Bradley–Terry cross-entropy by default) of `pairs` under `model`, through Burn's graph on `model`'s device: the
     /// loss as a function of a model's weights, for finite differences.
     pub fn loss_of(&self, model: &RewardModel, pairs: &[LabeledPair]) -> Result<f64, TrainError> {
         let delivered: Vec<Delivered> = pairs.iter().map(Delivered::of).collect();
@@ -274,7 +257,7 @@ impl RewardTrainer {
             &device,
         );
         let sums = self.ensemble.segment_sums(model.forward(x), mask, &device);
-        Ok(floats(self.config.loss.of(sums, &e.labels, &device))[0] as f64)
+        Ok(floats(self.method.loss.of(sums, &e.labels, &device))[0] as f64)
     }
 
     /// Trains on `pairs` (this call's only), returning the metrics of docs/protocol.md §2.4 and
@@ -299,8 +282,8 @@ impl RewardTrainer {
         let e = self.ensemble.encoder.encode(pairs)?;
         let split = Split::draw(pairs.len(), self.config.val_fraction, &mut self.rng);
         let k = self.ensemble.len();
-        let plain = k == 1 && self.config.filter.is_none();
-        let bootstrap = k > 1 && self.config.filter.is_none();
+        let plain = k == 1 && self.method.filter.is_none();
+        let bootstrap = k > 1 && self.method.filter.is_none();
         let mut sets = split.member_sets(k, bootstrap, &mut self.rng);
         let mut epochs = Vec::with_capacity(self.config.epochs);
         let mut flagged = None;

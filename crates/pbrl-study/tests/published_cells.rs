@@ -1,0 +1,58 @@
+//! The published cells stay what their study files compute: for every results directory in
+//! `docs/results/` whose study file is in `configs/studies/`, the study resolves to cells equal
+//! to the committed cells' `config.toml` (read as committed, through the flat method keys of
+//! the cells written before the method tables), and the directory's `study.toml` copy still
+//! parses. A resumed sweep of a published study would refuse a cell that differs.
+
+use pbrl_study::config::{StudyFile, load_cell, load_study, parse_toml};
+use std::path::{Path, PathBuf};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+#[test]
+fn every_published_cell_is_the_cell_its_study_file_resolves_to() {
+    let results = root().join("docs/results");
+    let mut studies = 0;
+    let mut compared = 0;
+    let mut with_methods = 0;
+    for e in std::fs::read_dir(&results).unwrap() {
+        let dir = e.unwrap().path();
+        let copy = dir.join("study.toml");
+        if !copy.is_file() {
+            continue;
+        }
+        let text = std::fs::read_to_string(&copy).unwrap();
+        let file: StudyFile = parse_toml(&copy, &text).unwrap();
+        let source = root()
+            .join("configs/studies")
+            .join(format!("{}.toml", file.name));
+        if !source.is_file() {
+            continue;
+        }
+        let study = load_study(&source).unwrap();
+        studies += 1;
+        for spec in &study.cells {
+            let config = dir.join("cells").join(spec.rel_dir()).join("config.toml");
+            if !config.is_file() {
+                continue;
+            }
+            let published = load_cell(&config).unwrap();
+            assert!(
+                published == *spec,
+                "{}: the committed cell differs from what {} resolves to",
+                config.display(),
+                source.display()
+            );
+            compared += 1;
+            with_methods += usize::from(spec.method.name.is_some());
+        }
+    }
+    assert!(studies >= 8, "only {studies} published studies found");
+    assert!(compared >= 900, "only {compared} cells compared");
+    assert!(
+        with_methods >= 90,
+        "only {with_methods} methods-axis cells compared"
+    );
+}
