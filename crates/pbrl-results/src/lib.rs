@@ -120,6 +120,19 @@ impl PhaseTimes {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct TaskKey {
     pub env_id: String,
+    /// The budget, for the records a complete cell must hold (absent: not checked).
+    #[serde(default)]
+    pub outer_iterations: Option<usize>,
+    #[serde(default)]
+    pub ppo_iterations: Option<usize>,
+}
+
+/// An appendix-E cell's `[sac]` table: the budget its records must show.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct SacKey {
+    pub steps_per_outer: usize,
+    pub eval_every: usize,
+    pub baseline_steps: usize,
 }
 
 /// The grid point of a cell, as its `config.toml` records it (the other keys are the
@@ -135,10 +148,13 @@ pub struct CellKey {
     pub method: Option<String>,
     #[serde(default)]
     pub reward: CellReward,
+    /// Whether the cell trains the task-reward baseline too.
+    #[serde(default)]
+    pub baseline: bool,
     pub task: TaskKey,
     /// Present in appendix-E (SAC) cells.
     #[serde(default, rename = "sac")]
-    sac_table: Option<serde::de::IgnoredAny>,
+    sac_table: Option<SacKey>,
 }
 
 /// A cell's `method`: its name as a string (cells written before the method tables), or the
@@ -163,6 +179,29 @@ fn method_name<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<String>,
 }
 
 impl CellKey {
+    /// The evaluations each agent of a complete cell has recorded at least, by its budget:
+    /// PPO evaluates after every iteration, SAC every `eval_every` steps (`None`: an older
+    /// config without the budget keys, not checked).
+    pub fn expected_evals(&self) -> Option<Vec<(&'static str, usize)>> {
+        let outer = self.task.outer_iterations?;
+        let (pbrl, baseline) = match &self.sac_table {
+            Some(s) if s.eval_every > 0 => (
+                outer * (s.steps_per_outer / s.eval_every),
+                s.baseline_steps / s.eval_every,
+            ),
+            Some(_) => return None,
+            None => {
+                let n = outer * self.task.ppo_iterations?;
+                (n, n)
+            }
+        };
+        let mut out = vec![("pbrl", pbrl)];
+        if self.baseline {
+            out.push(("baseline", baseline));
+        }
+        Some(out)
+    }
+
     /// `"SAC"` for appendix-E cells, `"PPO"` otherwise.
     pub fn learner(&self) -> &'static str {
         if self.sac_table.is_some() {
@@ -397,14 +436,57 @@ pub fn read_cell(dir: &Path) -> Result<CellRecord> {
     } else {
         "ppo.csv"
     };
-    let evals = read_csv(&dir.join(curves))?;
+    let evals: Vec<EvalPoint> = read_csv(&dir.join(curves))?;
+    let outer: Vec<OuterCsvRow> = read_csv(&dir.join("outer.csv"))?;
+    check_records(dir, curves, &spec, &evals, &outer)?;
     Ok(CellRecord {
         dir: dir.to_path_buf(),
         spec,
         evals,
-        outer: read_csv(&dir.join("outer.csv"))?,
+        outer,
         meta,
     })
+}
+
+/// A complete cell's records must be there: at least the evaluations its budget implies for
+/// each agent (an empty file, one holding only its header, or a gzip of something else has
+/// none), and a row per outer iteration of a learned cell. An error names the file: a reader
+/// never leaves such a cell out silently.
+fn check_records(
+    dir: &Path,
+    curves: &str,
+    spec: &CellKey,
+    evals: &[EvalPoint],
+    outer: &[OuterCsvRow],
+) -> Result<()> {
+    let file = dir.join(curves);
+    anyhow::ensure!(
+        !evals.is_empty(),
+        "{}: the cell is complete but its curves file holds no evaluation (empty, only a \
+         header, or not this CSV)",
+        file.display()
+    );
+    if let Some(expected) = spec.expected_evals() {
+        for (agent, n) in expected {
+            let have = evals.iter().filter(|e| e.agent == agent).count();
+            anyhow::ensure!(
+                have >= n,
+                "{}: agent {agent} has {have} evaluation(s); the cell's config.toml implies {n}",
+                file.display()
+            );
+        }
+    }
+    if spec.reward.is_learned()
+        && let Some(d) = spec.task.outer_iterations
+    {
+        anyhow::ensure!(
+            outer.len() >= d,
+            "{}: {} row(s) for the {d} outer iterations of the cell's config.toml",
+            dir.join("outer.csv").display(),
+            outer.len()
+        );
+    }
+    Ok(())
 }
 
 /// Every completed cell under `root/cells` (cells without their marker are skipped), in path

@@ -499,6 +499,16 @@ fn cells_on_disk(cells: &Path) -> Result<Vec<PathBuf>> {
 
 fn unit_state(cells: &[PathBuf], logs: &Path, index: usize) -> UnitState {
     if cells.iter().all(|c| is_done(c)) {
+        // Complete, and its records readable: a cell with its marker but empty or short
+        // records is reported, never counted as done.
+        for c in cells {
+            if let Err(e) = cell_dir::read_cell(c) {
+                return UnitState::Failed {
+                    cell: c.clone(),
+                    log_tail: vec![format!("complete, but its records are unreadable: {e:#}")],
+                };
+            }
+        }
         return UnitState::Done;
     }
     let first = cells

@@ -56,3 +56,38 @@ fn every_published_cell_is_the_cell_its_study_file_resolves_to() {
         "only {with_methods} methods-axis cells compared"
     );
 }
+
+/// `pbrl status` counts a complete cell as done only when its records read: one whose
+/// curves file holds only its header is reported as failed, with the reason.
+#[test]
+fn status_reports_a_complete_cell_whose_records_are_empty() {
+    use std::io::Write;
+    let src = root().join("docs/results/paper/cells/CartPole-v1/eps-0/seed-0");
+    let out = std::env::temp_dir().join(format!("pbrl-status-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let cell = out.join("cells/CartPole-v1/eps-0/seed-0");
+    std::fs::create_dir_all(&cell).unwrap();
+    for e in std::fs::read_dir(&src).unwrap() {
+        let p = e.unwrap().path();
+        std::fs::copy(&p, cell.join(p.file_name().unwrap())).unwrap();
+    }
+    let done = |out: &Path| {
+        pbrl_study::slurm::status(out)
+            .unwrap()
+            .into_iter()
+            .map(|(_, s)| s)
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(done(&out), [pbrl_study::slurm::UnitState::Done]);
+    let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+    enc.write_all(b"agent,outer,iteration,steps,eval_mean\n")
+        .unwrap();
+    std::fs::write(cell.join("ppo.csv.gz"), enc.finish().unwrap()).unwrap();
+    match &done(&out)[..] {
+        [pbrl_study::slurm::UnitState::Failed { log_tail, .. }] => {
+            assert!(log_tail[0].contains("unreadable") && log_tail[0].contains("ppo.csv"));
+        }
+        other => panic!("{other:?}"),
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
