@@ -91,3 +91,18 @@ fn status_reports_a_complete_cell_whose_records_are_empty() {
     }
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// The annotated study file of `configs/README.md` is a study file: its keys parse, so the
+/// reference cannot drift from the format.
+#[test]
+fn the_annotated_study_file_of_the_configs_readme_parses() {
+    let readme = std::fs::read_to_string(root().join("configs/README.md")).unwrap();
+    let block = readme
+        .split("```toml\n")
+        .nth(1)
+        .and_then(|rest| rest.split("```").next())
+        .expect("configs/README.md holds a ```toml block");
+    let file: StudyFile = parse_toml(Path::new("configs/README.md"), block).unwrap();
+    let method = file.method.expect("the example has a [method] table");
+    assert_eq!(method.loss.kind(), "flip_aware");
+}
