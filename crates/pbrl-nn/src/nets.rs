@@ -113,17 +113,15 @@ impl MlpNets {
     /// `set` (built on `device`'s autodiff device) with Adam at `adam_epsilon`: the host
     /// implementation on flex where every MLP is a tanh MLP with biases, else Burn's graph.
     pub fn new(set: NetSet, adam_epsilon: f32, device: &Device) -> Self {
-        if kernels(device) == Kernels::Flex
-            && let Some(host) = HostNets::of(&set, adam_epsilon)
-        {
-            return MlpNets {
-                imp: Imp::Host(Box::new(HostNets {
-                    modules: set,
-                    ..host
-                })),
-            };
+        if kernels(device) != Kernels::Flex {
+            return Self::on_graph(set, adam_epsilon, device);
         }
-        Self::on_graph(set, adam_epsilon, device)
+        match HostNets::of(set, adam_epsilon) {
+            Ok(host) => MlpNets {
+                imp: Imp::Host(Box::new(host)),
+            },
+            Err(set) => Self::on_graph(set, adam_epsilon, device),
+        }
     }
 
     /// Burn's graph implementation whatever the backend: the reference the host
@@ -177,14 +175,7 @@ impl MlpNets {
                     "forward: one input per network"
                 );
                 for (i, (mlp, x)) in set.mlps.iter().zip(inputs).enumerate() {
-                    let w = &mlp.layers[0].weight;
-                    let [d_in, _] = w.val().dims();
-                    let rows = x.len() / d_in;
-                    let x = Tensor::<2>::from_data(
-                        TensorData::new(x.to_vec(), [rows, d_in]),
-                        &w.val().device(),
-                    );
-                    let y = mlp.forward(x);
+                    let y = mlp.forward(rows_of(mlp, x, &mlp.layers[0].weight.val().device()));
                     g.outputs[i] = floats(y.clone());
                     g.tracked[i] = Some(y);
                 }
@@ -337,25 +328,25 @@ impl MlpNets {
 }
 
 impl HostNets {
-    /// Host copies of `set` (its modules still to be stored), or `None` where an MLP is not a
+    /// Host copies of `set`, which they keep for its ids; `set` back where an MLP is not a
     /// tanh MLP with biases.
-    fn of(set: &NetSet, adam_epsilon: f32) -> Option<Self> {
-        let mlps = set
+    fn of(set: NetSet, adam_epsilon: f32) -> Result<Self, NetSet> {
+        let Some(mlps) = set
             .mlps
             .iter()
             .map(HostMlp::from_mlp)
-            .collect::<Option<Vec<_>>>()?;
-        Some(HostNets {
+            .collect::<Option<Vec<_>>>()
+        else {
+            return Err(set);
+        };
+        Ok(HostNets {
             tapes: vec![Tape::default(); mlps.len()],
             mlps,
             score_tape: Tape::default(),
             extras: set.extras.iter().map(|p| (p.id, floats(p.val()))).collect(),
             d_extras: Vec::new(),
             adam: HostAdam::new(adam_epsilon),
-            modules: NetSet {
-                mlps: Vec::new(),
-                extras: Vec::new(),
-            },
+            modules: set,
         })
     }
 }
@@ -363,9 +354,7 @@ impl HostNets {
 impl GraphNets {
     fn predict(&self, i: usize, x: &[f32]) -> Vec<f32> {
         let set = self.set.as_ref().expect("the networks");
-        let w = &set.mlps[i].layers[0].weight;
-        let [d_in, _] = w.val().dims();
-        let rows = x.len() / d_in;
+        let rows = x.len() / input_width(&set.mlps[i]);
         // Off the autodiff graph: a tracked forward that is never backpropagated would leave
         // its nodes registered on the device's graph.
         let (mlp, device) = match &self.small {
@@ -376,11 +365,24 @@ impl GraphNets {
                     .clone(),
                 cpu.clone(),
             ),
-            _ => (set.mlps[i].valid(), w.val().device().inner()),
+            _ => (
+                set.mlps[i].valid(),
+                set.mlps[i].layers[0].weight.val().device().inner(),
+            ),
         };
-        let x = Tensor::<2>::from_data(TensorData::new(x.to_vec(), [rows, d_in]), &device);
-        floats(mlp.forward(x))
+        floats(mlp.forward(rows_of(&mlp, x, &device)))
     }
+}
+
+/// The width of `mlp`'s input rows.
+fn input_width(mlp: &Mlp) -> usize {
+    mlp.layers[0].weight.val().dims()[0]
+}
+
+/// The rows of `x` (row-major, `mlp`'s input width) as a tensor on `device`.
+fn rows_of(mlp: &Mlp, x: &[f32], device: &Device) -> Tensor<2> {
+    let d_in = input_width(mlp);
+    Tensor::<2>::from_data(TensorData::new(x.to_vec(), [x.len() / d_in, d_in]), device)
 }
 
 /// A module trained on Burn's graph with its own optimiser (SAC's actor, its twin critics),

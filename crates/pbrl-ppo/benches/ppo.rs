@@ -26,7 +26,7 @@ use pbrl_envs::wrappers::{
     RecordEpisodeStatistics,
 };
 use pbrl_envs::{Env, make};
-use pbrl_nn::nets::{MlpNets, NetSet};
+use pbrl_nn::nets::MlpNets;
 use pbrl_ppo::agent::{ActionSpec, Agent};
 use pbrl_ppo::loss::{Targets, host_loss_head};
 use pbrl_ppo::ppo::gradient_step;
@@ -114,14 +114,10 @@ fn fixture(device: &Device) -> (Agent, Vec<f32>, Vec<f32>, Targets, PpoConfig) {
 /// The fixture's networks as the learner builds them (`graph`: on Burn's graph whatever the
 /// backend).
 fn nets(agent: Agent, device: &Device, graph: bool) -> MlpNets {
-    let set = NetSet {
-        mlps: vec![agent.actor, agent.critic],
-        extras: agent.log_std.into_iter().collect(),
-    };
     if graph {
-        MlpNets::on_graph(set, 1e-5, device)
+        MlpNets::on_graph(agent.into_set(), 1e-5, device)
     } else {
-        MlpNets::new(set, 1e-5, device)
+        agent.nets(1e-5, device)
     }
 }
 

@@ -97,14 +97,19 @@ impl Agent {
     pub const ACTOR: usize = 0;
     pub const CRITIC: usize = 1;
 
-    /// The agent as the networks an update trains (actor, critic, log-std: the agent's own
-    /// visiting order), with CleanRL's Adam at `adam_epsilon`, for `device`.
-    pub fn nets(self, adam_epsilon: f32, device: &Device) -> MlpNets {
-        let set = NetSet {
+    /// The agent's modules as the set an update trains: actor, critic, log-std (the agent's
+    /// own visiting order, the order of the global gradient norm's sum).
+    pub fn into_set(self) -> NetSet {
+        NetSet {
             mlps: vec![self.actor, self.critic],
             extras: self.log_std.into_iter().collect(),
-        };
-        MlpNets::new(set, adam_epsilon, device)
+        }
+    }
+
+    /// The agent as the networks an update trains ([`Agent::into_set`]), with CleanRL's Adam
+    /// at `adam_epsilon`, for `device`.
+    pub fn nets(self, adam_epsilon: f32, device: &Device) -> MlpNets {
+        MlpNets::new(self.into_set(), adam_epsilon, device)
     }
 
     /// The agent `nets` hold, with their current values.

@@ -279,8 +279,9 @@ impl<'de> Deserialize<'de> for MethodEntry {
             .into_iter()
             .filter(|k| table.get(*k).is_some_and(|v| v.is_table()))
             .collect();
-        let value = toml::Value::Table(table.clone());
-        if table.contains_key("kind") {
+        let flat = table.contains_key("kind");
+        let value = toml::Value::Table(table);
+        if flat {
             if let Some(k) = new_keys.first() {
                 return Err(D::Error::custom(format!(
                     "`kind` (the flat spelling) and `{k}` (a method table) give the same \
