@@ -14,7 +14,8 @@
 //! - `fig9` (appendix-E results only, instead of the above): SAC on the two MuJoCo tasks, two
 //!   panels in Fig. 1's style;
 //! - `final-returns` (every study): the statistics of `results.md` drawn, a panel per task: the
-//!   interquartile mean of the final returns against ε with its 95 % bootstrap interval, the
+//!   median of the final returns against ε with its distribution-free 95 % interval (below 6
+//!   seeds, where none exists, the band is the seeds' range and the axis says so), the
 //!   controls and the baseline as flat lines with theirs, the slope against ε in the title;
 //! - and, from several directories (`pbrl compare`, [`plot_comparison`]): their final returns
 //!   side by side, a panel per task, a bar per directory in each series' group.
@@ -115,7 +116,7 @@ struct Line {
     x: Vec<f64>,
     /// (mean, std); std 0 draws no band.
     y: Vec<(f64, f64)>,
-    /// An interval per point instead of mean ± std (low, high), e.g. a bootstrap interval.
+    /// An interval per point instead of mean ± std (low, high), e.g. a median's interval.
     band: Option<Vec<(f64, f64)>>,
 }
 
@@ -586,8 +587,18 @@ fn plot_per_method(
     render(dir, name, (1600, 600 * rows), &fig)
 }
 
-/// Per task, the interquartile mean of the final returns against ε, a line per method with its
-/// 95 % bootstrap interval as a band.
+/// The fewest seeds of any series in `records`: whether the figures' bands are intervals.
+fn min_seeds(records: &[CellRecord]) -> usize {
+    tasks(records)
+        .iter()
+        .flat_map(|t| crate::report::final_returns(records, t))
+        .map(|(_, v)| v.len())
+        .min()
+        .unwrap_or(0)
+}
+
+/// Per task, the median of the final returns against ε, a line per method with its 95 %
+/// interval (or the seeds' range, below 6 seeds) as a band.
 fn plot_methods(
     dir: &Path,
     records: &[pbrl_results::CellRecord],
@@ -598,7 +609,7 @@ fn plot_methods(
         MethodFigure {
             name: "methods",
             title: "Final return against the label flip rate, per method",
-            y_desc: "final return (IQM, 95 % CI)",
+            y_desc: crate::stats::band_label(min_seeds(records)),
         },
         records,
         methods,
@@ -607,7 +618,7 @@ fn plot_methods(
                 .into_iter()
                 .filter_map(|(s, v)| match s {
                     Series::Pbrl { epsilon } => {
-                        crate::stats::iqm_interval(&v).map(|i| (epsilon, i.estimate, i.low, i.high))
+                        crate::stats::band(&v).map(|(m, lo, hi)| (epsilon, m, lo, hi))
                     }
                     _ => None,
                 })
@@ -620,26 +631,26 @@ fn plot_methods(
 }
 
 /// The series of `task` that do not vary with ε (the controls, the task-reward baseline), each
-/// as a flat line across the ε range `(lo, hi)` at the IQM of its final returns, with its 95 %
-/// bootstrap interval as a band.
+/// as a flat line across the ε range `(lo, hi)` at the median of its final returns, with its
+/// 95 % interval (or the seeds' range, below 6 seeds) as a band.
 fn reference_lines(records: &[CellRecord], task: &str, (lo, hi): (f64, f64)) -> Vec<Line> {
     let learner = crate::report::learner(records);
     crate::report::final_returns(records, task)
         .into_iter()
         .filter(|(s, _)| !matches!(s, Series::Pbrl { .. }))
-        .filter_map(|(s, v)| Some((s, crate::stats::iqm_interval(&v)?)))
-        .map(|(s, i)| Line {
+        .filter_map(|(s, v)| Some((s, crate::stats::band(&v)?)))
+        .map(|(s, (m, low, high))| Line {
             label: s.name(learner),
             colour: colour(s, 0),
             x: vec![lo, hi],
-            y: vec![(i.estimate, 0.0); 2],
-            band: Some(vec![(i.low, i.high); 2]),
+            y: vec![(m, 0.0); 2],
+            band: Some(vec![(low, high); 2]),
         })
         .collect()
 }
 
-/// The statistics of `results.md` as a figure: per task, the interquartile mean of the PbRL
-/// agents' final returns against ε with its 95 % bootstrap interval, the controls and the
+/// The statistics of `results.md` as a figure: per task, the median of the PbRL agents' final
+/// returns against ε with its 95 % interval (or the seeds' range), the controls and the
 /// task-reward baseline as flat lines with theirs, and the slope against ε in the title.
 fn final_returns_figure(records: &[CellRecord]) -> Figure {
     let tasks = tasks(records);
@@ -650,7 +661,7 @@ fn final_returns_figure(records: &[CellRecord]) -> Figure {
                 .into_iter()
                 .filter_map(|(s, v)| match s {
                     Series::Pbrl { epsilon } => {
-                        crate::stats::iqm_interval(&v).map(|i| (epsilon, i.estimate, i.low, i.high))
+                        crate::stats::band(&v).map(|(m, lo, hi)| (epsilon, m, lo, hi))
                     }
                     _ => None,
                 })
@@ -661,14 +672,14 @@ fn final_returns_figure(records: &[CellRecord]) -> Figure {
                 pts.last().map_or(0.5, |p| p.0),
             );
             let mut lines = vec![Line {
-                label: "PbRL (IQM, 95 % CI)".into(),
+                label: "PbRL (median)".into(),
                 colour: colour(Series::Pbrl { epsilon: 0.0 }, 0),
                 x: pts.iter().map(|p| p.0).collect(),
                 y: pts.iter().map(|p| (p.1, 0.0)).collect(),
                 band: Some(pts.iter().map(|p| (p.2, p.3)).collect()),
             }];
             lines.extend(reference_lines(records, task, span));
-            let (slope, _) = crate::report::slope_verdict(records, task);
+            let slope = crate::report::slope_test(records, task).and_then(|t| t.interval);
             let title = match slope {
                 Some(i) if !i.estimate.is_nan() => format!(
                     "{}: slope {:.0} [{:.0}, {:.0}]",
@@ -682,7 +693,7 @@ fn final_returns_figure(records: &[CellRecord]) -> Figure {
             CurvePanel {
                 title,
                 x_desc: "ε (label flip rate)",
-                y_desc: "final return (IQM, 95 % CI)".into(),
+                y_desc: crate::stats::band_label(min_seeds(records)).into(),
                 lines,
             }
         })

@@ -1,7 +1,8 @@
 //! Aggregation of completed cells into curves and the results table (`pbrl report`), from the
 //! results directories alone.
 
-use crate::stats::{self, Interval};
+use crate::family::{Family, Verdict, fmt_interval};
+use crate::stats::{self, Test};
 use anyhow::{Context, Result};
 use pbrl_results::CellReward;
 use pbrl_results::{CellRecord, read_study, write_atomic};
@@ -83,7 +84,7 @@ pub struct Curve {
 }
 
 impl Curve {
-    /// Mean and (population) standard deviation over seeds at each point.
+    /// Mean and sample standard deviation over seeds at each point.
     pub fn mean_std(&self) -> Vec<(f64, f64)> {
         (0..self.steps.len())
             .map(|i| mean_std(self.seeds.iter().map(|(_, v)| v[i])))
@@ -91,15 +92,9 @@ impl Curve {
     }
 }
 
+/// The mean and the sample standard deviation (n − 1) of `values` ([`stats::mean_sd`]).
 pub fn mean_std(values: impl Iterator<Item = f64>) -> (f64, f64) {
-    let v: Vec<f64> = values.collect();
-    if v.is_empty() {
-        return (f64::NAN, f64::NAN);
-    }
-    let n = v.len() as f64;
-    let mean = v.iter().sum::<f64>() / n;
-    let var = v.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / n;
-    (mean, var.sqrt())
+    stats::mean_sd(values)
 }
 
 /// Tasks present in `records`, in the paper's order.
@@ -265,9 +260,52 @@ pub fn tie_shares(records: &[CellRecord], task: &str) -> Vec<(f64, Vec<(f64, f64
 fn fmt_ms((m, s): (f64, f64)) -> String {
     if m.is_nan() {
         "—".into()
+    } else if s.is_nan() {
+        format!("{m:.1} (one seed)")
     } else {
         format!("{m:.1} ± {s:.1}")
     }
+}
+
+/// Where a series' seeds lie: the median with its distribution-free 95 % interval, or, with
+/// too few seeds for one (fewer than 6), the median and the seeds' values.
+fn fmt_located(values: &[f64]) -> String {
+    if values.is_empty() {
+        return "—".into();
+    }
+    match stats::median_interval(values, 1.0 - stats::ALPHA) {
+        Some(i) => fmt_interval(&i),
+        None => {
+            let mut v = values.to_vec();
+            v.sort_by(f64::total_cmp);
+            let seeds: Vec<String> = v.iter().map(|x| format!("{x:.1}")).collect();
+            format!("{:.1} (seeds {})", stats::median(values), seeds.join(", "))
+        }
+    }
+}
+
+/// The sentence that says what [`fmt_located`]'s intervals are, at the seed counts `ns`.
+fn located_note(ns: &[usize]) -> String {
+    let mut ns = ns.to_vec();
+    ns.sort_unstable();
+    ns.dedup();
+    let exact: Vec<String> = ns
+        .iter()
+        .filter_map(|&n| {
+            let v: Vec<f64> = (0..n).map(|i| i as f64).collect();
+            stats::median_interval(&v, 1.0 - stats::ALPHA)
+                .map(|i| format!("{:.1} % at n = {n}", 100.0 * i.coverage))
+        })
+        .collect();
+    let mut s = "the median over seeds with its distribution-free 95 % interval (order \
+                 statistics of the seeds: coverage at least 95 % whatever the returns' \
+                 distribution"
+        .to_string();
+    if !exact.is_empty() {
+        s.push_str(&format!(", {}", exact.join(", ")));
+    }
+    s.push_str("; below 6 seeds no such interval exists, and the seeds' values are given)");
+    s
 }
 
 /// A table's header and rule: a column per ε, per control and for the baseline, then `extra`.
@@ -314,15 +352,6 @@ pub fn final_returns(records: &[CellRecord], task: &str) -> Vec<(Series, Vec<f64
         .collect()
 }
 
-fn fmt_interval(i: Option<Interval>) -> String {
-    match i {
-        Some(i) if !i.estimate.is_nan() => {
-            format!("{:.1} [{:.1}, {:.1}]", i.estimate, i.low, i.high)
-        }
-        _ => "—".into(),
-    }
-}
-
 /// Per task and series, the first evaluation (after the first PPO iteration, or SAC's first
 /// evaluation interval: the agent near its starting point) against the last, and how many seeds
 /// ended below where they started: a protocol that leaves an agent worse than it began on clean
@@ -335,7 +364,7 @@ fn write_start_vs_final(md: &mut String, records: &[CellRecord], tasks: &[String
     };
     writeln!(
         md,
-        "\nFirst evaluation ({first_point}) against the last, mean ± std over seeds, and the \
+        "\nFirst evaluation ({first_point}) against the last, mean ± sample standard deviation over seeds, and the \
          seeds that ended below their first evaluation:\n\n\
          | task | series | first | last | change | seeds ending lower |\n|---|---|---|---|---|---|"
     )?;
@@ -362,44 +391,74 @@ fn write_start_vs_final(md: &mut String, records: &[CellRecord], tasks: &[String
     Ok(())
 }
 
-/// A difference of two series with its interval and whether it shows one above the other.
-fn difference_verdict(d: Option<Interval>) -> String {
-    sign_verdict(d, "above", "below", "indistinguishable")
+/// A long table of tests: a row each, with its interval, p-values and verdicts.
+const TESTS_HEAD: &str = "| task | question | estimate [95 % interval] | p | p after Holm | verdict | \
+                          verdict after Holm | equivalence |\n|---|---|---|---|---|---|---|---|";
+
+fn test_row(task: &str, question: &str, v: &Verdict, equivalence: &str) -> String {
+    format!(
+        "| {task} | {question} | {} | {} | {} | {} | {} | {equivalence} |",
+        v.interval, v.p, v.p_holm, v.raw, v.holm
+    )
 }
 
-/// "above" / "below" where an interval excludes 0, else `none`.
-fn sign_verdict(i: Option<Interval>, above: &str, below: &str, none: &str) -> String {
-    match i {
-        Some(i) if i.low > 0.0 => format!("{} {above}", fmt_interval(Some(i))),
-        Some(i) if i.high < 0.0 => format!("{} {below}", fmt_interval(Some(i))),
-        Some(i) if !i.estimate.is_nan() => format!("{} {none}", fmt_interval(Some(i))),
-        _ => "—".into(),
+/// Whether two sets of final returns are equivalent within the task's margin (two one-sided
+/// tests at 5 %: the 90 % Hodges–Lehmann interval inside ±margin), and whether either series
+/// sits at the task's cap, where a comparison has no room to show a difference.
+fn equivalence(task: &str, a: &[f64], b: &[f64]) -> String {
+    let Some(margin) = stats::equivalence_margin(task) else {
+        return "no margin fixed for this task".into();
+    };
+    let mut s = match stats::equivalent(a, b, margin) {
+        Some((true, i)) => format!(
+            "equivalent within ±{margin} (90 %: [{:.1}, {:.1}])",
+            i.low, i.high
+        ),
+        Some((false, i)) => format!(
+            "not shown within ±{margin} (90 %: [{:.1}, {:.1}])",
+            i.low, i.high
+        ),
+        None => format!("not assessable at this n (±{margin})"),
+    };
+    if let Some(cap) = stats::return_cap(task)
+        && [a, b].iter().any(|v| stats::median(v) >= cap - margin)
+    {
+        write!(
+            s,
+            "; a series within the margin of the {cap} cap: little room to differ"
+        )
+        .ok();
     }
+    s
 }
 
-/// Per task, the questions the study's claims rest on, each a number with its 95 % bootstrap
-/// interval and what it shows: whether the PbRL agent at ε = 0 ends better than it started
-/// (the mean over seeds of last − first evaluation), and how its final returns compare with
-/// the task-reward baseline's and each control's (the difference of interquartile means). A
+/// Per task, the questions the study's claims rest on: whether the PbRL agent at ε = 0 ends
+/// better than it started (the sign test of each seed's last − first evaluation), and how its
+/// final returns compare with each control's and the task-reward baseline's (the rank-sum test
+/// and the Hodges–Lehmann shift), with an equivalence test where no difference is shown. A
 /// PbRL agent no better than a control learnt nothing from the preferences that the control
 /// does not get without them.
-fn write_findings(md: &mut String, records: &[CellRecord], tasks: &[String]) -> Result<()> {
+fn write_findings(
+    md: &mut String,
+    records: &[CellRecord],
+    tasks: &[String],
+    family: &mut Family,
+) -> Result<()> {
     let controls = controls(records);
     let learner = learner(records);
-    let mut cols = vec!["task".to_string(), "ε = 0: last − first evaluation".into()];
-    cols.extend(
-        controls
-            .iter()
-            .map(|c| format!("ε = 0 − {}", Series::Control(*c).name(learner))),
-    );
-    cols.push("ε = 0 − task-reward baseline".into());
-    let head = table_head(&cols);
     writeln!(
         md,
-        "\nWhat the PbRL agent at ε = 0 learnt, with 95 % bootstrap intervals: the mean over \
-         seeds of its last evaluation minus its first, and the difference between the \
-         interquartile means of its final returns and those of each other series (\"above\", \
-         \"below\" where the interval excludes 0):\n\n{head}"
+        "\nWhat the PbRL agent at ε = 0 learnt. Its change from the first evaluation to the \
+         last: the median of the seeds' changes with the sign test (exact) and its interval. \
+         Its final returns against each other series: the Hodges–Lehmann shift (the median of \
+         the differences between their seeds) with its exact 95 % interval and the two-sided \
+         Wilcoxon–Mann–Whitney rank-sum test (exact, ties at mid-ranks; the seeds of the two \
+         series taken as independent sets). A verdict is \"above\", \"below\", \"improves\" or \
+         \"worsens\" where p ≤ 0.05, raw and after Holm–Bonferroni over this report's tests. \
+         Equivalence: two one-sided tests at 5 % against the task's margin (5 % of its return \
+         range, fixed before the studies: CartPole and Acrobot ±25, InvertedPendulum ±50, \
+         HalfCheetah ±79), i.e. the 90 % interval inside it; a series at the task's cap is \
+         flagged:\n\n{TESTS_HEAD}"
     )?;
     for task in tasks {
         let cs = curves(records, task);
@@ -411,15 +470,15 @@ fn write_findings(md: &mut String, records: &[CellRecord], tasks: &[String]) -> 
         };
         let last = clean.steps.len() - 1;
         let change: Vec<f64> = clean.seeds.iter().map(|(_, v)| v[last] - v[0]).collect();
-        let mut line = format!(
-            "| {task} | {} |",
-            sign_verdict(
-                stats::mean_interval(&change),
-                "improves",
-                "worsens",
-                "no change shown"
-            )
+        let v = family.verdict(
+            stats::sign_test(&change),
+            ("improves", "worsens", "no change shown"),
         );
+        writeln!(
+            md,
+            "{}",
+            test_row(task, "ε = 0: last − first evaluation", &v, "—")
+        )?;
         let finals = final_returns(records, task);
         let of = |s: Series| finals.iter().find(|(x, _)| *x == s).map(|(_, v)| v.clone());
         let f0 = of(Series::Pbrl { epsilon: 0.0 }).unwrap_or_default();
@@ -428,27 +487,50 @@ fn write_findings(md: &mut String, records: &[CellRecord], tasks: &[String]) -> 
             .map(|c| Series::Control(*c))
             .chain([Series::Baseline])
         {
-            let d = of(s).and_then(|v| stats::difference_interval(&f0, &v));
-            write!(line, " {} |", difference_verdict(d))?;
+            let Some(other) = of(s) else { continue };
+            let v = family.verdict(
+                stats::rank_sum(&f0, &other),
+                ("above", "below", "no difference shown"),
+            );
+            let name = match s {
+                Series::Baseline => "task-reward baseline".to_string(),
+                s => s.name(learner),
+            };
+            writeln!(
+                md,
+                "{}",
+                test_row(
+                    task,
+                    &format!("ε = 0 − {name}"),
+                    &v,
+                    &equivalence(task, &f0, &other)
+                )
+            )?;
         }
-        writeln!(md, "{line}")?;
     }
     Ok(())
 }
 
-/// The interquartile-mean table and the slope of final return against ε, per task.
+/// The seeds' counts of every series of `tasks` in `records`.
+fn seed_counts(records: &[CellRecord], tasks: &[String]) -> Vec<usize> {
+    tasks
+        .iter()
+        .flat_map(|t| final_returns(records, t).into_iter().map(|(_, v)| v.len()))
+        .collect()
+}
+
+/// The median table and the slope of final return against ε, per task.
 fn write_intervals(
     md: &mut String,
     records: &[CellRecord],
     tasks: &[String],
     epsilons: &[f64],
+    family: &mut Family,
 ) -> Result<()> {
     writeln!(
         md,
-        "\nInterquartile mean of the final returns over seeds, with its 95 % bootstrap \
-         confidence interval ({} resamples of the seeds, seeded: the same on every run), as \
-         Agarwal et al. (2021) recommend for few runs:\n",
-        stats::REPS
+        "\nWhere the final returns lie: {}:\n",
+        located_note(&seed_counts(records, tasks))
     )?;
     let controls = controls(records);
     writeln!(md, "{}", series_header(records, epsilons, &controls, &[]))?;
@@ -458,39 +540,38 @@ fn write_intervals(
             finals
                 .iter()
                 .find(|(x, _)| *x == s)
-                .and_then(|(_, v)| stats::iqm_interval(v))
+                .map_or("—".to_string(), |(_, v)| fmt_located(v))
         };
         let mut line = format!("| {task} |");
         for e in epsilons {
-            write!(
-                line,
-                " {} |",
-                fmt_interval(of(Series::Pbrl { epsilon: *e }))
-            )?;
+            write!(line, " {} |", of(Series::Pbrl { epsilon: *e }))?;
         }
         for c in &controls {
-            write!(line, " {} |", fmt_interval(of(Series::Control(*c))))?;
+            write!(line, " {} |", of(Series::Control(*c)))?;
         }
-        write!(line, " {} |", fmt_interval(of(Series::Baseline)))?;
+        write!(line, " {} |", of(Series::Baseline))?;
         writeln!(md, "{line}")?;
     }
     writeln!(
         md,
         "\nSlope of the PbRL agents' final return against ε (least squares over every seed and \
-         ε; return per unit of ε), with its 95 % bootstrap interval (seeds resampled within \
-         each ε). \"Falls\" or \"rises\" where the interval excludes 0:\n\n\
-         | task | slope [95 % CI] | verdict |\n|---|---|---|"
+         ε; return per unit of ε), with its 95 % interval and two-sided p-value (Welch-type: \
+         each ε's seeds with their own variance, Satterthwaite's degrees of freedom). \"Falls\" \
+         or \"rises\" where p ≤ 0.05, raw and after Holm:\n\n{TESTS_HEAD}"
     )?;
     for task in tasks {
-        let (ci, verdict) = slope_verdict(records, task);
-        writeln!(md, "| {task} | {} | {verdict} |", fmt_interval(ci))?;
+        let v = family.verdict(
+            slope_test(records, task),
+            ("rises with ε", "falls with ε", "no trend shown"),
+        );
+        writeln!(md, "{}", test_row(task, "slope against ε", &v, "—"))?;
     }
     Ok(())
 }
 
 /// The slope of the PbRL agents' final return against ε in `records`' `task`, with its
-/// bootstrap interval and verdict ("falls with ε", "rises with ε", "no trend shown", "—").
-pub fn slope_verdict(records: &[CellRecord], task: &str) -> (Option<Interval>, &'static str) {
+/// Welch-type interval and p-value; `None` without two ε of at least two seeds each.
+pub fn slope_test(records: &[CellRecord], task: &str) -> Option<Test> {
     let groups: Vec<(f64, Vec<f64>)> = final_returns(records, task)
         .into_iter()
         .filter_map(|(s, v)| match s {
@@ -498,47 +579,45 @@ pub fn slope_verdict(records: &[CellRecord], task: &str) -> (Option<Interval>, &
             Series::Control(_) | Series::Baseline => None,
         })
         .collect();
-    let ci = if groups.len() >= 2 {
-        stats::slope_interval(&groups)
-    } else {
-        None
-    };
-    let verdict = match ci {
-        Some(i) if i.high < 0.0 => "falls with ε",
-        Some(i) if i.low > 0.0 => "rises with ε",
-        Some(i) if !i.estimate.is_nan() => "no trend shown",
-        _ => "—",
-    };
-    (ci, verdict)
+    stats::slope_test(&groups)
 }
 
 /// Several results directories side by side (`pbrl compare`), as `out/name.md`: per task and
-/// series the interquartile mean of each directory's final returns with its bootstrap interval
-/// and each directory's difference from the first (IQM − IQM, "above"/"below" where the
-/// interval excludes 0), then each directory's slope against ε. Returns the file's path.
+/// series the median of each directory's final returns with its interval and each
+/// directory's shift from the first (the rank-sum test, raw and after Holm), then each
+/// directory's slope against ε. Returns the file's path.
 pub fn write_comparison(studies: &[(String, PathBuf)], out: &Path, name: &str) -> Result<PathBuf> {
     anyhow::ensure!(!studies.is_empty(), "compare: no results directory given");
     let records: Vec<Vec<CellRecord>> = studies
         .iter()
         .map(|(_, d)| pbrl_results::read_study(d))
         .collect::<Result<_>>()?;
+    let labels: Vec<&str> = studies.iter().map(|(l, _)| l.as_str()).collect();
+    let mut family = Family::collecting();
+    comparison(&records, &labels, &mut family)?;
+    let md = comparison(&records, &labels, &mut Family::adjusting(family))?;
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let path = out.join(format!("{name}.md"));
+    write_atomic(&path, md.as_bytes())?;
+    Ok(path)
+}
+
+fn comparison(records: &[Vec<CellRecord>], labels: &[&str], family: &mut Family) -> Result<String> {
     let all: Vec<CellRecord> = records.iter().flatten().cloned().collect();
     let learner = learner(&all);
-    let labels: Vec<&str> = studies.iter().map(|(l, _)| l.as_str()).collect();
     let (first, rest) = (labels[0], &labels[1..]);
     let mut md = format!("# Comparison: {}\n\n", labels.join(", "));
     let mut cols = vec!["task".to_string(), "series".into()];
     cols.extend(labels.iter().map(|l| l.to_string()));
-    cols.extend(rest.iter().map(|l| format!("{l} − {first}")));
     let head = table_head(&cols);
+    let tasks = tasks(&all);
     writeln!(
         md,
-        "Interquartile mean of the final returns over seeds with its 95 % bootstrap interval \
-         ({} resamples, seeded), per results directory, and the difference of each directory's \
-         from the first's (\"above\", \"below\" where the interval excludes 0):\n\n{head}",
-        stats::REPS
+        "Final returns per results directory: {}:\n\n{head}",
+        located_note(&seed_counts(&all, &tasks))
     )?;
-    for task in &tasks(&all) {
+    let mut tests = String::new();
+    for task in &tasks {
         let finals: Vec<Vec<(Series, Vec<f64>)>> =
             records.iter().map(|rs| final_returns(rs, task)).collect();
         let mut series: Vec<Series> = finals.iter().flatten().map(|(s, _)| *s).collect();
@@ -550,43 +629,61 @@ pub fn write_comparison(studies: &[(String, PathBuf)], out: &Path, name: &str) -
             };
             let mut line = format!("| {task} | {} |", s.name(learner));
             for f in &finals {
-                write!(
-                    line,
-                    " {} |",
-                    fmt_interval(of(f).and_then(|v| stats::iqm_interval(&v)))
-                )?;
-            }
-            let base = of(&finals[0]);
-            for f in &finals[1..] {
-                let d = match (of(f), &base) {
-                    (Some(v), Some(b)) => stats::difference_interval(&v, b),
-                    _ => None,
-                };
-                write!(line, " {} |", difference_verdict(d))?;
+                write!(line, " {} |", of(f).map_or("—".into(), |v| fmt_located(&v)))?;
             }
             writeln!(md, "{line}")?;
+            let base = of(&finals[0]);
+            for (f, l) in finals[1..].iter().zip(rest) {
+                let (Some(v), Some(b)) = (of(f), &base) else {
+                    continue;
+                };
+                let verdict = family.verdict(
+                    stats::rank_sum(&v, b),
+                    ("above", "below", "no difference shown"),
+                );
+                writeln!(
+                    tests,
+                    "{}",
+                    test_row(
+                        task,
+                        &format!("{}: {l} − {first}", s.name(learner)),
+                        &verdict,
+                        &equivalence(task, &v, b)
+                    )
+                )?;
+            }
         }
     }
-    let mut cols = vec!["task".to_string()];
-    cols.extend(labels.iter().map(|l| l.to_string()));
-    let head = table_head(&cols);
+    if !rest.is_empty() {
+        writeln!(
+            md,
+            "\nEach directory's final returns against the first's, per series: the \
+             Hodges–Lehmann shift with its exact 95 % interval, the two-sided rank-sum test \
+             (exact), verdicts where p ≤ 0.05 raw and after Holm, and the equivalence test \
+             against the task's margin (as in `results.md`):\n\n{TESTS_HEAD}\n{}",
+            tests.trim_end()
+        )?;
+    }
     writeln!(
         md,
-        "\nSlope of the PbRL agents' final return against ε in each directory, with its 95 % \
-         bootstrap interval and verdict:\n\n{head}"
+        "\nSlope of the PbRL agents' final return against ε in each directory (Welch-type \
+         interval, as in `results.md`):\n\n{TESTS_HEAD}"
     )?;
-    for task in &tasks(&all) {
-        let mut line = format!("| {task} |");
-        for rs in &records {
-            let (ci, verdict) = slope_verdict(rs, task);
-            write!(line, " {} {verdict} |", fmt_interval(ci))?;
+    for task in &tasks {
+        for (rs, l) in records.iter().zip(labels) {
+            let v = family.verdict(
+                slope_test(rs, task),
+                ("rises with ε", "falls with ε", "no trend shown"),
+            );
+            writeln!(
+                md,
+                "{}",
+                test_row(task, &format!("slope against ε: {l}"), &v, "—")
+            )?;
         }
-        writeln!(md, "{line}")?;
     }
-    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    let path = out.join(format!("{name}.md"));
-    write_atomic(&path, md.as_bytes())?;
-    Ok(path)
+    writeln!(md, "\n{}", family.summary())?;
+    Ok(md)
 }
 
 /// Writes `results.md` and `results.csv` into `root`; returns their paths. In a study with a
@@ -598,6 +695,23 @@ pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
         "{} holds no completed cell",
         root.display()
     );
+    // Twice: the first pass collects the report's tests, the second adjusts them (Holm).
+    let mut family = Family::collecting();
+    render_report(root, &records, &mut family)?;
+    let (md, csv) = render_report(root, &records, &mut Family::adjusting(family))?;
+    let md_path = root.join("results.md");
+    let csv_path = root.join("results.csv");
+    write_atomic(&md_path, md.as_bytes())?;
+    write_atomic(&csv_path, &csv)?;
+    Ok(vec![md_path, csv_path])
+}
+
+/// `results.md` and `results.csv` of `records`, their tests entered into `family`.
+fn render_report(
+    root: &Path,
+    records: &[CellRecord],
+    family: &mut Family,
+) -> Result<(String, Vec<u8>)> {
     let mut md = String::new();
     let mut csv = csv::Writer::from_writer(Vec::new());
     csv.write_record([
@@ -606,11 +720,12 @@ pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
         "epsilon",
         "seeds",
         "final_return_mean",
-        "final_return_std",
+        "final_return_sd",
         "final_steps",
-        "final_return_iqm",
-        "iqm_ci_low",
-        "iqm_ci_high",
+        "final_return_median",
+        "median_ci_low",
+        "median_ci_high",
+        "median_ci_coverage",
         "method",
     ])?;
     // The study's name, not the directory's path: a table regenerated from a copy of the
@@ -635,21 +750,18 @@ pub fn write_report(root: &Path) -> Result<Vec<PathBuf>> {
         }
         md.push_str(".\n\n");
     }
-    let methods = methods(&records);
+    let methods = methods(records);
     if methods.is_empty() {
-        md.push_str(&tables(&records, &mut csv, "")?);
+        md.push_str(&tables(records, &mut csv, "", family)?);
     } else {
-        write_methods(&mut md, &records, &methods)?;
+        write_methods(&mut md, records, &methods)?;
         for m in &methods {
             writeln!(md, "\n## Method `{m}`\n")?;
-            md.push_str(&tables(&of_method(&records, m), &mut csv, m)?);
+            md.push_str(&tables(&of_method(records, m), &mut csv, m, family)?);
         }
     }
-    let md_path = root.join("results.md");
-    let csv_path = root.join("results.csv");
-    write_atomic(&md_path, md.as_bytes())?;
-    write_atomic(&csv_path, &csv.into_inner().map_err(|e| e.into_error())?)?;
-    Ok(vec![md_path, csv_path])
+    writeln!(md, "\n{}", family.summary())?;
+    Ok((md, csv.into_inner().map_err(|e| e.into_error())?))
 }
 
 /// The methods of a study with a methods axis, in their order of appearance; empty otherwise.
@@ -681,9 +793,9 @@ fn write_methods(md: &mut String, records: &[CellRecord], methods: &[String]) ->
     epsilons.dedup();
     writeln!(
         md,
-        "Methods compared: interquartile mean of the final returns over seeds, with its 95 % \
-         bootstrap interval. Every method trains on the same pairs and labels from the same \
-         initial weights (the cells' random streams do not depend on the method).\n"
+        "Methods compared: {}. Every method trains on the same pairs and labels from the \
+         same initial weights (the cells' random streams do not depend on the method).\n",
+        located_note(&seed_counts(records, &tasks(records)))
     )?;
     for task in tasks(records) {
         writeln!(md, "### {task}\n")?;
@@ -698,8 +810,8 @@ fn write_methods(md: &mut String, records: &[CellRecord], methods: &[String]) ->
                 let i = finals
                     .iter()
                     .find(|(s, _)| *s == Series::Pbrl { epsilon: *e })
-                    .and_then(|(_, v)| stats::iqm_interval(v));
-                write!(line, " {} |", fmt_interval(i))?;
+                    .map_or("—".into(), |(_, v)| fmt_located(v));
+                write!(line, " {i} |")?;
             }
             writeln!(md, "{line}")?;
         }
@@ -711,10 +823,10 @@ fn write_methods(md: &mut String, records: &[CellRecord], methods: &[String]) ->
             let i = finals
                 .iter()
                 .find(|(s, _)| *s == Series::Control(c))
-                .and_then(|(_, v)| stats::iqm_interval(v));
+                .map_or("—".into(), |(_, v)| fmt_located(v));
             let mut line = format!("| {} (no preferences) |", Series::Control(c).name(learner));
             for _ in &epsilons {
-                write!(line, " {} |", fmt_interval(i))?;
+                write!(line, " {i} |")?;
             }
             writeln!(md, "{line}")?;
         }
@@ -767,7 +879,12 @@ fn write_methods(md: &mut String, records: &[CellRecord], methods: &[String]) ->
 
 /// The tables of one set of cells (a study, or one method of it) in Markdown, and its rows of
 /// `results.csv` (their `method` column `method`).
-fn tables(records: &[CellRecord], csv: &mut csv::Writer<Vec<u8>>, method: &str) -> Result<String> {
+fn tables(
+    records: &[CellRecord],
+    csv: &mut csv::Writer<Vec<u8>>,
+    method: &str,
+    family: &mut Family,
+) -> Result<String> {
     let mut md = String::new();
     let tasks = tasks(records);
     let mut epsilons: Vec<f64> = records
@@ -780,8 +897,8 @@ fn tables(records: &[CellRecord], csv: &mut csv::Writer<Vec<u8>>, method: &str) 
 
     writeln!(
         md,
-        "Final evaluation return (mean ± std over seeds of each agent's last evaluation), \
-         from the recorded results.\n"
+        "Final evaluation return (mean ± sample standard deviation, n − 1, over seeds of each \
+         agent's last evaluation), from the recorded results.\n"
     )?;
     let controls = controls(records);
     writeln!(
@@ -824,8 +941,9 @@ fn tables(records: &[CellRecord], csv: &mut csv::Writer<Vec<u8>>, method: &str) 
             let (m, s) = final_of(c);
             let last = c.steps.len() - 1;
             let finals: Vec<f64> = c.seeds.iter().map(|(_, v)| v[last]).collect();
-            let iqm = stats::iqm_interval(&finals);
-            let part = |f: fn(&Interval) -> f64| iqm.as_ref().map_or(f64::NAN, f).to_string();
+            let located = stats::median_interval(&finals, 1.0 - stats::ALPHA);
+            let part =
+                |f: fn(&stats::Interval) -> f64| located.as_ref().map_or(f64::NAN, f).to_string();
             let (series, eps) = match c.series {
                 Series::Pbrl { epsilon } => ("pbrl", epsilon.to_string()),
                 Series::Control(c) => (c.name(), String::new()),
@@ -839,19 +957,21 @@ fn tables(records: &[CellRecord], csv: &mut csv::Writer<Vec<u8>>, method: &str) 
                 &m.to_string(),
                 &s.to_string(),
                 &c.steps.last().copied().unwrap_or(f64::NAN).to_string(),
-                &part(|i| i.estimate),
+                &stats::median(&finals).to_string(),
                 &part(|i| i.low),
                 &part(|i| i.high),
+                &part(|i| i.coverage),
                 method,
             ])?;
         }
     }
-    write_intervals(&mut md, records, &tasks, &epsilons)?;
+    write_intervals(&mut md, records, &tasks, &epsilons, family)?;
     write_start_vs_final(&mut md, records, &tasks)?;
-    write_findings(&mut md, records, &tasks)?;
+    write_findings(&mut md, records, &tasks, family)?;
     writeln!(
         md,
-        "\nReward model after the last outer iteration that trained it (mean ± std over seeds; \
+        "\nReward model after the last outer iteration that trained it (mean ± sample standard \
+         deviation over seeds; \
          under the clean tie rule an outer iteration whose pairs are all ties trains nothing): \
          the pairs it trained on then; the paper's Fig. 8 \
          number as the authors computed it (best over the epochs of the mean of per-batch \

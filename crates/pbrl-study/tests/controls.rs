@@ -168,13 +168,11 @@ fn a_sweep_runs_the_controls_and_the_report_shows_them() {
             "{f}"
         );
     }
-    // Its table: a row per task and series with each directory's IQM and the difference from
-    // the first; two runs of one study differ by exactly nothing.
+    // Its tables: a row per task and series with each directory's median, and a row per task
+    // and series testing the difference from the first; two runs of one study differ by
+    // exactly nothing (a shift of 0, every arrangement of the ranks as extreme: p = 1).
     let md = std::fs::read_to_string(d.join("cmp/compare.md")).unwrap();
-    assert!(
-        md.contains("| task | series | first | again | again − first |"),
-        "{md}"
-    );
+    assert!(md.contains("| task | series | first | again |"), "{md}");
     for series in [
         "ε = 0",
         "PPO on an untrained reward model",
@@ -182,10 +180,10 @@ fn a_sweep_runs_the_controls_and_the_report_shows_them() {
     ] {
         let row = md
             .lines()
-            .find(|l| l.starts_with(&format!("| CartPole-v1 | {series} |")))
+            .find(|l| l.starts_with(&format!("| CartPole-v1 | {series}: again − first |")))
             .unwrap_or_else(|| panic!("compare.md lacks {series}:\n{md}"));
         assert!(
-            row.ends_with("| 0.0 [0.0, 0.0] indistinguishable |"),
+            row.contains("| 0.0 ") && row.contains("| 1.000 |") && !row.contains("above"),
             "{row}"
         );
     }
