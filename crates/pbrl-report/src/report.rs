@@ -456,7 +456,7 @@ fn write_findings(
          series taken as independent sets). A verdict is \"above\", \"below\", \"improves\" or \
          \"worsens\" where p ≤ 0.05, raw and after Holm–Bonferroni over this report's tests. \
          Equivalence: two one-sided tests at 5 % against the task's margin (5 % of its return \
-         range, fixed before the studies: CartPole and Acrobot ±25, InvertedPendulum ±50, \
+         range, a rule that reads no result: CartPole and Acrobot ±25, InvertedPendulum ±50, \
          HalfCheetah ±79), i.e. the 90 % interval inside it; a series at the task's cap is \
          flagged:\n\n{TESTS_HEAD}"
     )?;

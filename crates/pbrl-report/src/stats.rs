@@ -398,8 +398,8 @@ pub fn holm(p: &[f64]) -> Vec<f64> {
     out
 }
 
-/// The equivalence margin of a task's final return, fixed before any study was run: 5 % of the
-/// task's return range. CartPole-v1 [0, 500] and Acrobot-v1 [−500, 0] (their episode limits);
+/// The equivalence margin of a task's final return, fixed by a rule that reads no result (and
+/// chosen before any equivalence test was computed): 5 % of the task's return range. CartPole-v1 [0, 500] and Acrobot-v1 [−500, 0] (their episode limits);
 /// InvertedPendulum-v4 [0, 1000] (its limit); HalfCheetah-v4 has no bounded return, so its
 /// range is from the random policy's return (−280, D4RL's reference score) to the 1 M-step
 /// PPO threshold of `cargo xtask bench ppo` (1300, from CleanRL's published runs): 79.
