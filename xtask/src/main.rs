@@ -149,8 +149,37 @@ fn test() -> Result<()> {
             "warnings",
         ])
         .env("DOCS_RS", "1"))?;
-    run(cargo().args(["test", "--workspace", "--features", TEST_FEATURES]))?;
+    let tensorboard = tensorboard_python()?;
+    run(cargo()
+        .args(["test", "--workspace", "--features", TEST_FEATURES])
+        .env("PBRL_TENSORBOARD_PYTHON", &tensorboard)
+        .env("PBRL_REQUIRE_TENSORBOARD", "1"))?;
     Ok(())
+}
+
+/// A Python with TensorBoard's reader for the event-file test: `target/tensorboard-venv`, made
+/// (once) from `assets/tensorboard/requirements.txt`.
+fn tensorboard_python() -> Result<PathBuf> {
+    let venv = root().join("target/tensorboard-venv");
+    let python = venv.join("bin/python");
+    let stamp = venv.join("installed.txt");
+    let wanted = std::fs::read_to_string(root().join("assets/tensorboard/requirements.txt"))
+        .context("cannot read assets/tensorboard/requirements.txt")?;
+    if std::fs::read_to_string(&stamp).ok().as_deref() == Some(wanted.as_str()) {
+        return Ok(python);
+    }
+    if !python.exists() {
+        run(Command::new("python3").args(["-m", "venv"]).arg(&venv)).context(
+            "the TensorBoard test's reader needs python3 with the venv module (e.g. `apt-get \
+             install python3-venv`)",
+        )?;
+    }
+    run(Command::new(&python)
+        .args(["-m", "pip", "install", "--quiet", "-r"])
+        .arg(root().join("assets/tensorboard/requirements.txt")))
+    .context("installing TensorBoard from PyPI for the event-file test")?;
+    std::fs::write(&stamp, wanted).context("cannot write the venv's stamp")?;
+    Ok(python)
 }
 
 /// `--backends a,b` (or `--backend a`) among a benchmark's arguments: the cargo features that

@@ -15,6 +15,8 @@
 //!   timing.csv    a row per PPO iteration (evaluation, SAC) and agent: wall-clock times
 //!   meta.json     commit, machine, backend, device, threads, wall time per phase
 //!   carry.json    (quirk §6.6 only) what the next cell of the seed group starts from
+//!   tb/AGENT/events.out.tfevents.*   TensorBoard's view of the CSVs ([`tensorboard`]),
+//!                 written when the cell ends and by `pbrl tensorboard`; no reader reads it
 //!   DONE          written last, by an atomic rename: the cell is complete
 //! ```
 //!
@@ -26,6 +28,7 @@
 //! seconds is kept in `timing.csv` and `meta.json`.
 
 pub mod csv;
+pub mod tensorboard;
 
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};

@@ -98,6 +98,7 @@ pub fn run_cell_dir(
     ] {
         let _ = std::fs::remove_file(dir.join(f));
     }
+    let _ = std::fs::remove_dir_all(dir.join("tb"));
     let carry = read_carry(dir, &spec)?;
     let t = Instant::now();
     let result = run_cell(&spec, carry.as_ref(), device, progress)
@@ -148,6 +149,12 @@ fn write_cell(dir: &Path, result: &CellResult, meta: &Meta) -> Result<()> {
         &dir.join("meta.json"),
         serde_json::to_string_pretty(meta)?.as_bytes(),
     )?;
+    // TensorBoard's view of the CSVs just written (`tb/<agent>/`), stamped with the time the
+    // cell ended; not part of the record (no reader of results reads it).
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64());
+    pbrl_results::tensorboard::write_cell_events(dir, now)?;
     write_atomic(&dir.join(MARKER), b"complete\n")
 }
 

@@ -147,6 +147,26 @@ fn a_tiny_study_runs_resumes_after_ctrl_c_and_reproduces_byte_for_byte() {
         1 + 2 * 3,
         "2 tasks × (2 ε + baseline): {csv}"
     );
+    // Every complete cell holds TensorBoard's view of its CSVs, a run per agent (the ε = 0
+    // cells train a baseline); crates/pbrl-results/tests/tensorboard.rs reads such files back.
+    for c in CELLS {
+        let tb = cell(&a, c).join("tb");
+        let agents: &[&str] = if c.contains("/eps-0/") {
+            &["baseline", "pbrl"]
+        } else {
+            &["pbrl"]
+        };
+        for agent in agents {
+            let files: Vec<_> = std::fs::read_dir(tb.join(agent))
+                .unwrap_or_else(|e| panic!("{c}: no tb/{agent}: {e}"))
+                .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+                .collect();
+            assert!(
+                files.len() == 1 && files[0].starts_with("events.out.tfevents."),
+                "{c}/tb/{agent}: {files:?}"
+            );
+        }
+    }
 
     // Interrupted with SIGINT once a cell is complete, one worker at a time.
     let b = d.join("b");

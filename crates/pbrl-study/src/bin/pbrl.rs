@@ -45,6 +45,10 @@ enum Command {
     /// Gzip the per-iteration CSVs (ppo.csv, sac.csv, timing.csv) of every complete cell of a
     /// results directory, for publishing; plot and report read them as they are.
     Compress(OutArgs),
+    /// Write TensorBoard event files for every complete cell of a results directory, from its
+    /// CSVs (gzipped ones included): `CELL/tb/<agent>/events.out.tfevents.*`, CleanRL's tags,
+    /// so that `tensorboard --logdir DIR` shows the study's learning curves.
+    Tensorboard(OutArgs),
     /// Draw the final returns of several results directories side by side (e.g. the paper's
     /// and the clean protocol's), a panel per task and a bar per directory.
     Compare(CompareArgs),
@@ -283,6 +287,24 @@ fn run(cli: Cli) -> Result<()> {
                 cells += 1;
             }
             writeln!(out, "{files} files gzipped in {cells} complete cells")?;
+        }
+        Command::Tensorboard(a) => {
+            let (mut cells, mut files) = (0, 0);
+            for r in cell_dir::read_study(&a.dir)? {
+                // Stamped with the cell's completion time: the same files on every run.
+                let done = std::fs::metadata(r.dir.join(pbrl_results::MARKER))
+                    .and_then(|m| m.modified())
+                    .ok()
+                    .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+                    .map_or(0.0, |d| d.as_secs_f64());
+                files += pbrl_results::tensorboard::write_cell_events(&r.dir, done)?.len();
+                cells += 1;
+            }
+            writeln!(
+                out,
+                "{files} event files in {cells} complete cells; view with `tensorboard --logdir {}`",
+                a.dir.display()
+            )?;
         }
         Command::Report(a) => {
             for f in report::write_report(&a.dir)? {
