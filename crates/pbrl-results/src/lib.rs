@@ -15,8 +15,9 @@
 //!   timing.csv    a row per PPO iteration (evaluation, SAC) and agent: wall-clock times
 //!   meta.json     commit, machine, backend, device, threads, wall time per phase
 //!   carry.json    (quirk §6.6 only) what the next cell of the seed group starts from
+//!   episodes.csv  a row per training episode and agent: its step, true return and length
 //!   tb/AGENT/events.out.tfevents.*   TensorBoard's view of the CSVs ([`tensorboard`]),
-//!                 written when the cell ends and by `pbrl tensorboard`; no reader reads it
+//!                 written as the cell runs, and by `pbrl tensorboard`; no reader reads it
 //!   DONE          written last, by an atomic rename: the cell is complete
 //! ```
 //!
@@ -363,7 +364,7 @@ pub struct CellRecord {
 }
 
 /// The per-iteration CSVs of a cell, which [`compress_cell`] gzips in published results.
-pub const COMPRESSIBLE: [&str; 3] = ["ppo.csv", "sac.csv", "timing.csv"];
+pub const COMPRESSIBLE: [&str; 4] = ["ppo.csv", "sac.csv", "timing.csv", "episodes.csv"];
 
 /// The path of `path` gzipped: `ppo.csv` → `ppo.csv.gz`.
 fn gz_path(path: &Path) -> PathBuf {

@@ -174,8 +174,8 @@ impl EventWriter {
 /// CleanRL's where CleanRL logs the quantity, `eval/episodic_return` for the evaluation.
 pub const CURVE_TAGS: &[(&str, &str)] = &[
     ("eval_mean", "eval/episodic_return"),
-    // The mean true return of the training episodes that ended in the iteration (CleanRL logs
-    // each episode; the CSV keeps the iteration's mean, which is what is written here).
+    // The mean true return of the training episodes that ended since the previous row, for a
+    // cell recorded without `episodes.csv` (CleanRL logs each episode, as `episodes.csv` does).
     ("train_return_mean", "charts/episodic_return"),
     ("learning_rate", "charts/learning_rate"),
     ("value_loss", "losses/value_loss"),
@@ -205,7 +205,7 @@ pub const OUTER_TAGS: &[(&str, &str)] = &[
     ("ties", "preferences/ties"),
 ];
 
-/// A CSV file as header and records of strings (read from `path` or `path.gz`).
+/// A CSV file as header and records of strings (from `path` or `path.gz`, or from bytes).
 struct Table {
     header: Vec<String>,
     rows: Vec<Vec<String>>,
@@ -214,10 +214,14 @@ struct Table {
 impl Table {
     fn read(path: &Path) -> Result<Self> {
         let bytes = crate::read_maybe_gz(path)?;
-        let mut r = ::csv::Reader::from_reader(bytes.as_slice());
+        Self::parse(&bytes).with_context(|| format!("{}", path.display()))
+    }
+
+    fn parse(bytes: &[u8]) -> Result<Self> {
+        let mut r = ::csv::Reader::from_reader(bytes);
         let header = r
             .headers()
-            .with_context(|| format!("{}: no header", path.display()))?
+            .context("no header")?
             .iter()
             .map(String::from)
             .collect();
@@ -225,7 +229,7 @@ impl Table {
             .records()
             .map(|rec| rec.map(|rec| rec.iter().map(String::from).collect()))
             .collect::<std::result::Result<_, _>>()
-            .with_context(|| format!("{}: a row cannot be read", path.display()))?;
+            .context("a row cannot be read")?;
         Ok(Table { header, rows })
     }
 
@@ -238,11 +242,79 @@ impl Table {
             .and_then(|i| row.get(i))
             .and_then(|v| v.parse().ok())
     }
+
+    fn text<'r>(&self, row: &'r [String], name: &str) -> Option<&'r str> {
+        self.col(name).and_then(|i| row.get(i)).map(String::as_str)
+    }
 }
 
-/// The scalars of a cell's CSVs, per agent: `(agent, step, tag, value)` in the order of the
-/// curves file's rows (then the reward model's, per outer iteration). NaN values (a column
-/// with nothing to say at that row, e.g. no episode ended) are left out.
+/// A tag and its value.
+type Scalar = (&'static str, f64);
+
+/// A CSV row's agent, step and scalars.
+type Row<S> = (String, i64, S);
+
+/// A row of a curves file: its agent, its step, and its scalars `(tag, value)` (NaN values,
+/// a column with nothing to say at that row, left out). `episodes`: the cell records its
+/// episodes one by one, so the row's mean return is not written.
+fn curve_row(t: &Table, row: &[String], episodes: bool) -> Result<Row<Vec<Scalar>>> {
+    let agent = t
+        .text(row, "agent")
+        .context("a curves row without an agent")?;
+    let step = t
+        .text(row, "steps")
+        .and_then(|v| v.parse().ok())
+        .context("a curves row without a step count")?;
+    let mut out: Vec<(&'static str, f64)> = CURVE_TAGS
+        .iter()
+        .filter_map(|(col, tag)| t.num(row, col).map(|v| (*tag, v)))
+        .collect();
+    if let (Some(q1), Some(q2)) = (t.num(row, "qf1_loss"), t.num(row, "qf2_loss")) {
+        // CleanRL's SAC logs the mean of the two critics' losses as losses/qf_loss.
+        out.push(("losses/qf_loss", (q1 + q2) / 2.0));
+    }
+    out.retain(|(tag, v)| v.is_finite() && !(episodes && *tag == "charts/episodic_return"));
+    Ok((agent.to_string(), step, out))
+}
+
+/// An `episodes.csv` row: its agent, step, and CleanRL's two scalars of an episode.
+fn episode_row(t: &Table, row: &[String]) -> Option<Row<[Scalar; 2]>> {
+    Some((
+        t.text(row, "agent")?.to_string(),
+        t.text(row, "steps")?.parse().ok()?,
+        [
+            ("charts/episodic_return", t.num(row, "episodic_return")?),
+            ("charts/episodic_length", t.num(row, "episodic_length")?),
+        ],
+    ))
+}
+
+/// The SPS of a `timing.csv` row (PPO's; SAC's timing has none).
+fn timing_row(t: &Table, row: &[String]) -> Option<f64> {
+    t.num(row, "sps").filter(|v| v.is_finite())
+}
+
+/// The scalars of an `outer.csv` row (the PbRL agent's run).
+fn outer_row(t: &Table, row: &[String]) -> Vec<(&'static str, f64)> {
+    let mut out: Vec<(&'static str, f64)> = OUTER_TAGS
+        .iter()
+        .filter_map(|(col, tag)| t.num(row, col).map(|v| (*tag, v)))
+        .collect();
+    if let (Some(rate), Some(c), Some(ties)) = (
+        t.num(row, "effective_flip_rate"),
+        t.num(row, "collected"),
+        t.num(row, "ties"),
+    ) {
+        // The rate is over the pairs that are not ties: the count of flipped labels.
+        out.push(("preferences/flipped", (rate * (c - ties)).round()));
+    }
+    out.retain(|(_, v)| v.is_finite());
+    out
+}
+
+/// The scalars of a cell's CSVs: `(agent, step, tag, value)`, in the order a running cell
+/// makes them (each curves row with its SPS, each outer iteration's reward-model row before
+/// that iteration's training, at the PbRL agent's step count then).
 pub fn cell_scalars(dir: &Path) -> Result<Vec<(String, i64, String, f64)>> {
     let curves_file = ["ppo.csv", "sac.csv"]
         .into_iter()
@@ -250,79 +322,64 @@ pub fn cell_scalars(dir: &Path) -> Result<Vec<(String, i64, String, f64)>> {
         .with_context(|| format!("{}: no ppo.csv or sac.csv", dir.display()))?;
     let curves = Table::read(&dir.join(curves_file))?;
     let timing = Table::read(&dir.join("timing.csv")).ok();
-    let (agent, steps) = (
-        curves
-            .col("agent")
-            .context("curves file without an agent column")?,
-        curves
-            .col("steps")
-            .context("curves file without a steps column")?,
-    );
+    let outer = Table::read(&dir.join("outer.csv")).ok();
+    let episodes = Table::read(&dir.join("episodes.csv")).ok();
     let mut out = Vec::new();
-    let mut push = |agent: &str, step: i64, tag: &str, v: f64| {
-        if v.is_finite() {
-            out.push((agent.to_string(), step, tag.to_string(), v));
+    let mut next_outer = 0;
+    let mut pbrl_step = 0;
+    let mut emit_outer = |upto: f64, pbrl_step: i64, out: &mut Vec<_>| {
+        // Outer rows up to `upto` (their training came before the PbRL rows of that outer).
+        if let Some(o) = &outer {
+            while next_outer < o.rows.len()
+                && o.num(&o.rows[next_outer], "outer").unwrap_or(0.0) <= upto
+            {
+                for (tag, v) in outer_row(o, &o.rows[next_outer]) {
+                    out.push(("pbrl".to_string(), pbrl_step, tag.to_string(), v));
+                }
+                next_outer += 1;
+            }
         }
     };
-    // timing.csv's rows are the curves file's, row for row (PPO: per iteration, with SPS).
-    let sps = timing.as_ref().and_then(|t| t.col("sps").map(|c| (t, c)));
+    // Episodes in file order, each before the curves row of its agent that follows it (a
+    // running cell hands them over with that row).
+    let mut ended: Vec<Row<[Scalar; 2]>> = episodes
+        .as_ref()
+        .map(|e| e.rows.iter().filter_map(|r| episode_row(e, r)).collect())
+        .unwrap_or_default();
+    ended.reverse();
+    let mut pending: Vec<Row<[Scalar; 2]>> = Vec::new();
     for (i, row) in curves.rows.iter().enumerate() {
-        let step: i64 = row[steps]
-            .parse()
-            .with_context(|| format!("{}: steps {:?}", curves_file, row[steps]))?;
-        let a = row[agent].as_str();
-        for (col, tag) in CURVE_TAGS {
-            if let Some(v) = curves.num(row, col) {
-                push(a, step, tag, v);
+        let (agent, step, scalars) = curve_row(&curves, row, episodes.is_some())
+            .with_context(|| format!("{}: {curves_file}", dir.display()))?;
+        let d = curves.num(row, "outer").unwrap_or(0.0);
+        emit_outer(d, pbrl_step, &mut out);
+        // This agent's episodes up to this row's step.
+        while let Some(e) = ended.pop() {
+            pending.push(e);
+        }
+        let (mine, rest): (Vec<_>, Vec<_>) = pending
+            .drain(..)
+            .partition(|(a, s, _)| *a == agent && *s <= step);
+        pending = rest;
+        for (a, s, values) in mine {
+            for (tag, v) in values {
+                out.push((a.clone(), s, tag.to_string(), v));
             }
         }
-        if let (Some(q1), Some(q2)) = (curves.num(row, "qf1_loss"), curves.num(row, "qf2_loss")) {
-            // CleanRL's SAC logs the mean of the two critics' losses as losses/qf_loss.
-            push(a, step, "losses/qf_loss", (q1 + q2) / 2.0);
+        for (tag, v) in scalars {
+            out.push((agent.clone(), step, tag.to_string(), v));
         }
-        if let Some((t, c)) = sps
-            && let Some(v) = t
-                .rows
-                .get(i)
-                .and_then(|r| r.get(c))
-                .and_then(|v| v.parse().ok())
+        if let Some(sps) = timing
+            .as_ref()
+            .and_then(|t| t.rows.get(i).and_then(|r| timing_row(t, r)))
         {
-            push(a, step, "charts/SPS", v);
+            out.push((agent.clone(), step, "charts/SPS".to_string(), sps));
+        }
+        if agent == "pbrl" {
+            pbrl_step = step;
         }
     }
-    if let Ok(outer) = Table::read(&dir.join("outer.csv")) {
-        let outer_col = curves.col("outer");
-        for row in &outer.rows {
-            let d = outer.num(row, "outer");
-            // The PbRL agent's steps after the outer iteration's training.
-            let step = curves
-                .rows
-                .iter()
-                .filter(|r| r[agent] == "pbrl")
-                .filter(|r| outer_col.and_then(|c| r[c].parse::<f64>().ok()) == d)
-                .filter_map(|r| r[steps].parse::<i64>().ok())
-                .max()
-                .unwrap_or(0);
-            for (col, tag) in OUTER_TAGS {
-                if let Some(v) = outer.num(row, col) {
-                    push("pbrl", step, tag, v);
-                }
-            }
-            if let (Some(rate), Some(c), Some(t)) = (
-                outer.num(row, "effective_flip_rate"),
-                outer.num(row, "collected"),
-                outer.num(row, "ties"),
-            ) {
-                // The rate is over the pairs that are not ties: the count of flipped labels.
-                push(
-                    "pbrl",
-                    step,
-                    "preferences/flipped",
-                    (rate * (c - t)).round(),
-                );
-            }
-        }
-    }
+    emit_outer(f64::INFINITY, pbrl_step, &mut out);
     Ok(out)
 }
 
@@ -357,26 +414,133 @@ pub fn hyperparameters(dir: &Path) -> Result<String> {
 /// events are stamped with (seconds since the epoch).
 pub fn write_cell_events(dir: &Path, wall_time: f64) -> Result<Vec<PathBuf>> {
     let scalars = cell_scalars(dir)?;
-    let text = hyperparameters(dir)?;
-    let tb = dir.join("tb");
-    if tb.exists() {
-        std::fs::remove_dir_all(&tb).with_context(|| format!("cannot clear {}", tb.display()))?;
+    let mut live = LiveEvents::create(dir, Some(wall_time))?;
+    for (agent, step, tag, v) in &scalars {
+        live.scalar(agent, *step, tag, *v)?;
     }
-    let mut agents: Vec<&str> = scalars.iter().map(|s| s.0.as_str()).collect();
-    agents.dedup();
-    agents.sort_unstable();
-    agents.dedup();
-    let mut paths = Vec::new();
-    for agent in agents {
-        let mut w = EventWriter::create(&tb.join(agent), wall_time)?;
-        w.add(wall_time, 0, "hyperparameters", &Value::Text(text.clone()))?;
-        for (_, step, tag, v) in scalars.iter().filter(|s| s.0 == agent) {
-            w.add(wall_time, *step, tag, &Value::Scalar(*v as f32))?;
+    live.finish()
+}
+
+/// The event files of a running cell, written as its CSV rows are made (the same scalars as
+/// [`write_cell_events`] makes of the finished CSVs, stamped with the time each arrives).
+#[derive(Debug)]
+pub struct LiveEvents {
+    tb: PathBuf,
+    text: String,
+    /// `None`: the clock; `Some(t)`: every event stamped `t`.
+    wall_time: Option<f64>,
+    writers: Vec<(String, EventWriter)>,
+    /// The last curves row's agent and step (its `timing.csv` row follows it).
+    last: Option<(String, i64)>,
+    pbrl_step: i64,
+    /// The cell records its episodes one by one (`episodes.csv`).
+    episodes: bool,
+}
+
+fn now() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
+
+impl LiveEvents {
+    /// For the cell in `dir` (its `config.toml` written): clears `dir/tb`.
+    pub fn create(dir: &Path, wall_time: Option<f64>) -> Result<Self> {
+        let tb = dir.join("tb");
+        if tb.exists() {
+            std::fs::remove_dir_all(&tb)
+                .with_context(|| format!("cannot clear {}", tb.display()))?;
         }
-        w.flush()?;
-        paths.push(w.path().to_path_buf());
+        Ok(LiveEvents {
+            tb,
+            text: hyperparameters(dir)?,
+            wall_time,
+            writers: Vec::new(),
+            last: None,
+            pbrl_step: 0,
+            episodes: false,
+        })
     }
-    Ok(paths)
+
+    fn time(&self) -> f64 {
+        self.wall_time.unwrap_or_else(now)
+    }
+
+    fn writer(&mut self, agent: &str) -> Result<&mut EventWriter> {
+        if let Some(i) = self.writers.iter().position(|(a, _)| a == agent) {
+            return Ok(&mut self.writers[i].1);
+        }
+        let t = self.time();
+        let mut w = EventWriter::create(&self.tb.join(agent), t)?;
+        w.add(t, 0, "hyperparameters", &Value::Text(self.text.clone()))?;
+        self.writers.push((agent.to_string(), w));
+        Ok(&mut self.writers.last_mut().expect("just pushed").1)
+    }
+
+    /// One scalar of `agent`'s run.
+    pub fn scalar(&mut self, agent: &str, step: i64, tag: &str, v: f64) -> Result<()> {
+        let t = self.time();
+        self.writer(agent)?
+            .add(t, step, tag, &Value::Scalar(v as f32))
+    }
+
+    /// Rows of the cell's file `file` as they are made: `csv` is that file's header and the
+    /// new rows (`ppo.csv`/`sac.csv`, then the same rows' `timing.csv`; `outer.csv`).
+    pub fn rows(&mut self, file: &str, csv: &[u8]) -> Result<()> {
+        let t = Table::parse(csv).with_context(|| format!("a live row of {file}"))?;
+        if file == "episodes.csv" {
+            self.episodes = true;
+        }
+        for row in &t.rows {
+            match file {
+                "ppo.csv" | "sac.csv" => {
+                    let (agent, step, scalars) = curve_row(&t, row, self.episodes)?;
+                    for (tag, v) in scalars {
+                        self.scalar(&agent, step, tag, v)?;
+                    }
+                    if agent == "pbrl" {
+                        self.pbrl_step = step;
+                    }
+                    self.last = Some((agent, step));
+                }
+                "episodes.csv" => {
+                    if let Some((agent, step, values)) = episode_row(&t, row) {
+                        for (tag, v) in values {
+                            self.scalar(&agent, step, tag, v)?;
+                        }
+                    }
+                }
+                "timing.csv" => {
+                    if let (Some(sps), Some((agent, step))) =
+                        (timing_row(&t, row), self.last.clone())
+                    {
+                        self.scalar(&agent, step, "charts/SPS", sps)?;
+                    }
+                }
+                "outer.csv" => {
+                    for (tag, v) in outer_row(&t, row) {
+                        self.scalar("pbrl", self.pbrl_step, tag, v)?;
+                    }
+                }
+                _ => {}
+            }
+        }
+        for (_, w) in &mut self.writers {
+            w.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Flushes and closes the files; returns their paths, in agent order.
+    pub fn finish(mut self) -> Result<Vec<PathBuf>> {
+        self.writers.sort_by(|a, b| a.0.cmp(&b.0));
+        let mut paths = Vec::new();
+        for (_, mut w) in self.writers {
+            w.flush()?;
+            paths.push(w.path().to_path_buf());
+        }
+        Ok(paths)
+    }
 }
 
 #[cfg(test)]

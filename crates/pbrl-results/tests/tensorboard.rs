@@ -165,19 +165,19 @@ fn tensorboard_reads_the_csvs_tags_steps_and_values() {
             hyperparameters(&ppo).unwrap()
         );
     }
-    // The reward model's, once per outer iteration, at the PbRL agent's steps when its
-    // training ended; the baseline has none.
+    // The reward model's, once per outer iteration, at the PbRL agent's steps when it was
+    // trained (before that outer iteration's PPO: 0 for the first); the baseline has none.
     let outer = rows(&ppo.join("outer.csv"));
     let acc = &got.scalars[&("pbrl".to_string(), "reward_model/val_accuracy".into())];
     assert_eq!(acc.len(), outer.len());
     for (o, (step, v)) in outer.iter().zip(acc) {
-        let d = &o["outer"];
+        let d: usize = o["outer"].parse().unwrap();
         let last = curves
             .iter()
-            .filter(|c| c["agent"] == "pbrl" && &c["outer"] == d)
+            .filter(|c| c["agent"] == "pbrl" && c["outer"].parse::<usize>().unwrap() < d)
             .map(|c| c["steps"].parse::<i64>().unwrap())
             .max()
-            .unwrap();
+            .unwrap_or(0);
         assert_eq!(*step, last);
         let want: f64 = o["best_val_accuracy"].parse().unwrap();
         assert_eq!(*v, f64::from(want as f32));

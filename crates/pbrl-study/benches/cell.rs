@@ -26,7 +26,7 @@ fn main() {
         baseline,
         ..CellSpec::new(task, 0, epsilon, Protocol::Paper)
     };
-    let result = run_cell(&spec, None, &device, &mut |p| {
+    let result = run_cell(&spec, None, &device, &mut |p: &str| {
         if p.split(':').next() != last.split(':').next() {
             eprintln!("[{:>6.0} s] {p}", start.elapsed().as_secs_f64());
         }

@@ -13,14 +13,14 @@
 //! switch: every cell records the accuracy against both the delivered and the true labels, and
 //! the correlation of r̂ with the true reward.
 
-use crate::cell_learner::{Carry, CellLearner, Evaluation, LearnerOutput};
+use crate::cell_learner::{Carry, CellLearner, Evaluation, LearnerOutput, Progress};
 use crate::config::{CellReward, CellSpec};
 use crate::learners;
 use crate::streams::{Agent, CellStreams, Purpose};
 use anyhow::Result;
 use pbrl_envs::{Action, Space};
 use pbrl_learner::RewardSource;
-use pbrl_results::PhaseTimes;
+use pbrl_results::{OuterCsvRow, PhaseTimes};
 use pbrl_reward::model::ActionEncoding;
 use pbrl_reward::{
     OutputScale, RewardTrainer, Segment, TeacherConfig, TrainConfig, TrainReport, collect_pair,
@@ -141,11 +141,11 @@ fn preference_round(
     learner: &mut dyn CellLearner,
     space: &Space,
     times: &mut PhaseTimes,
-    progress: &mut dyn FnMut(&str),
+    progress: &mut dyn Progress,
 ) -> Result<OuterRow> {
     let task = &spec.task;
     let d_total = task.outer_iterations;
-    progress(&format!(
+    progress.phase(&format!(
         "outer {}/{d_total}: collecting {} pairs",
         d + 1,
         task.pairs
@@ -173,7 +173,7 @@ fn preference_round(
         }
     }
     let collect_secs = t.elapsed().as_secs_f64();
-    progress(&format!(
+    progress.phase(&format!(
         "outer {}/{d_total}: training the reward model",
         d + 1
     ));
@@ -181,7 +181,7 @@ fn preference_round(
     // A teacher may label none of the pairs (under the clean tie rule every Acrobot pair is a
     // tie, dropped): the reward model then stays as it was this outer iteration.
     let report = if pairs.is_empty() {
-        progress(&format!(
+        progress.phase(&format!(
             "outer {}/{d_total}: no labelled pair; the reward model is not trained",
             d + 1
         ));
@@ -274,9 +274,47 @@ pub fn probe_first_round(
         &mut *learner,
         &space,
         &mut times,
-        &mut |_| {},
+        &mut |_: &str| {},
     )?;
     Ok((before, trainer.reward(&obs, &actions), near_end))
+}
+
+pub(crate) fn csv_bytes<T: Serialize>(rows: &[T]) -> Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    for r in rows {
+        w.serialize(r)?;
+    }
+    Ok(w.into_inner().map_err(|e| e.into_error())?)
+}
+
+/// The rows of `outer.csv`.
+pub fn outer_rows(outer: &[OuterRow]) -> Vec<OuterCsvRow> {
+    outer
+        .iter()
+        .map(|o| {
+            let last = o.report.epochs.last();
+            OuterCsvRow {
+                outer: o.outer,
+                collected: o.collected,
+                pairs: o.pairs,
+                ties: o.ties,
+                train_pairs: o.report.train_pairs,
+                val_pairs: o.report.val_pairs,
+                final_loss: last.map_or(f64::NAN, |e| e.loss),
+                final_train_accuracy: last.map_or(f64::NAN, |e| e.train_accuracy),
+                best_val_accuracy: o.report.best_val_accuracy,
+                val_accuracy_true: o.report.val_accuracy_true,
+                paper_val_accuracy: o.report.best_val_accuracy_batch_mean,
+                paper_val_accuracy_true: o.report.val_accuracy_batch_mean_true,
+                effective_flip_rate: o.report.effective_flip_rate,
+                pearson: o.report.pearson,
+                spearman: o.report.spearman,
+                flagged: o.report.flagged,
+                flag_precision: o.report.flag_precision,
+                flag_recall: o.report.flag_recall,
+            }
+        })
+        .collect()
 }
 
 /// How many steps before an episode's end [`probe_first_round`] counts as near it.
@@ -298,7 +336,7 @@ pub fn run_cell(
     spec: &CellSpec,
     carry: Option<&Carry>,
     device: &burn::tensor::Device,
-    progress: &mut dyn FnMut(&str),
+    progress: &mut dyn Progress,
 ) -> Result<CellResult> {
     let task = &spec.task;
     let streams = spec.streams();
@@ -321,6 +359,12 @@ pub fn run_cell(
                 &mut round_times,
                 progress,
             )?;
+            if let Ok(csv) = csv_bytes(&outer_rows(std::slice::from_ref(&row))) {
+                progress.rows(&crate::cell_learner::Table {
+                    file: "outer.csv",
+                    csv,
+                });
+            }
             outer.push(row);
         }
         let mut reward = |obs: &[f32], actions: &[Action]| match spec.reward {

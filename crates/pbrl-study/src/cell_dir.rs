@@ -1,12 +1,12 @@
 //! Running one cell in its results directory: the directory's layout and files are
 //! `pbrl-results`' format (re-exported here); this module writes them, the marker last.
 
-use crate::cell::{CellResult, OuterRow, run_cell};
+use crate::cell::{CellResult, csv_bytes, outer_rows, run_cell};
 use crate::cell_learner::Carry;
+use crate::cell_learner::{Progress, Table};
 use crate::config::{CellSpec, load_cell, to_toml};
 use anyhow::{Context, Result};
 use pbrl_nn::BackendInfo;
-use serde::Serialize;
 use std::path::Path;
 use std::time::Instant;
 
@@ -42,43 +42,6 @@ pub fn prepare_cell_dir(dir: &Path, spec: &CellSpec) -> Result<()> {
     write_atomic(&dir.join(CONFIG), to_toml(spec)?.as_bytes())
 }
 
-fn csv_bytes<T: Serialize>(rows: &[T]) -> Result<Vec<u8>> {
-    let mut w = csv::Writer::from_writer(Vec::new());
-    for r in rows {
-        w.serialize(r)?;
-    }
-    Ok(w.into_inner().map_err(|e| e.into_error())?)
-}
-
-pub fn outer_rows(outer: &[OuterRow]) -> Vec<OuterCsvRow> {
-    outer
-        .iter()
-        .map(|o| {
-            let last = o.report.epochs.last();
-            OuterCsvRow {
-                outer: o.outer,
-                collected: o.collected,
-                pairs: o.pairs,
-                ties: o.ties,
-                train_pairs: o.report.train_pairs,
-                val_pairs: o.report.val_pairs,
-                final_loss: last.map_or(f64::NAN, |e| e.loss),
-                final_train_accuracy: last.map_or(f64::NAN, |e| e.train_accuracy),
-                best_val_accuracy: o.report.best_val_accuracy,
-                val_accuracy_true: o.report.val_accuracy_true,
-                paper_val_accuracy: o.report.best_val_accuracy_batch_mean,
-                paper_val_accuracy_true: o.report.val_accuracy_batch_mean_true,
-                effective_flip_rate: o.report.effective_flip_rate,
-                pearson: o.report.pearson,
-                spearman: o.report.spearman,
-                flagged: o.report.flagged,
-                flag_precision: o.report.flag_precision,
-                flag_recall: o.report.flag_recall,
-            }
-        })
-        .collect()
-}
-
 /// Runs the cell whose `config.toml` is in `dir` and writes its results, the marker last.
 pub fn run_cell_dir(
     dir: &Path,
@@ -93,6 +56,7 @@ pub fn run_cell_dir(
         "sac.csv",
         "outer.csv",
         "timing.csv",
+        "episodes.csv",
         "meta.json",
         CARRY,
     ] {
@@ -101,9 +65,44 @@ pub fn run_cell_dir(
     let _ = std::fs::remove_dir_all(dir.join("tb"));
     let carry = read_carry(dir, &spec)?;
     let t = Instant::now();
-    let result = run_cell(&spec, carry.as_ref(), device, progress)
+    let mut live = Live {
+        bar: progress,
+        events: pbrl_results::tensorboard::LiveEvents::create(dir, None)?,
+        error: None,
+    };
+    let result = run_cell(&spec, carry.as_ref(), device, &mut live)
         .with_context(|| format!("cell {}", dir.display()))?;
+    if let Some(e) = live.error {
+        return Err(e.context(format!(
+            "cell {}: its TensorBoard event files",
+            dir.display()
+        )));
+    }
+    live.events.finish()?;
     write_cell(dir, &result, &meta(backend, t, &result))
+}
+
+/// A running cell's listener: the progress bar hears the phases, TensorBoard's event files
+/// (`tb/<agent>/`) get the CSV rows as they are made. The first error writing them is kept and
+/// reported when the cell ends (the CSVs, the record, do not depend on it).
+struct Live<'a> {
+    bar: &'a mut dyn FnMut(&str),
+    events: pbrl_results::tensorboard::LiveEvents,
+    error: Option<anyhow::Error>,
+}
+
+impl Progress for Live<'_> {
+    fn phase(&mut self, text: &str) {
+        (self.bar)(text)
+    }
+
+    fn rows(&mut self, table: &Table) {
+        if self.error.is_none()
+            && let Err(e) = self.events.rows(table.file, &table.csv)
+        {
+            self.error = Some(e);
+        }
+    }
 }
 
 /// What the cell before this one in its seed group left (§6.6), read from that cell's
@@ -145,16 +144,11 @@ fn write_cell(dir: &Path, result: &CellResult, meta: &Meta) -> Result<()> {
         &csv_bytes(&outer_rows(&result.outer))?,
     )?;
     write_atomic(&dir.join(l.timing.file), &l.timing.csv)?;
+    write_atomic(&dir.join(l.episodes.file), &l.episodes.csv)?;
     write_atomic(
         &dir.join("meta.json"),
         serde_json::to_string_pretty(meta)?.as_bytes(),
     )?;
-    // TensorBoard's view of the CSVs just written (`tb/<agent>/`), stamped with the time the
-    // cell ended; not part of the record (no reader of results reads it).
-    let now = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0.0, |d| d.as_secs_f64());
-    pbrl_results::tensorboard::write_cell_events(dir, now)?;
     write_atomic(&dir.join(MARKER), b"complete\n")
 }
 
@@ -184,6 +178,7 @@ fn meta(backend: &BackendInfo, t: Instant, result: &CellResult) -> Meta {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::cell::OuterRow;
     use pbrl_reward::TrainReport;
 
     fn row(outer: usize, report: TrainReport) -> OuterRow {

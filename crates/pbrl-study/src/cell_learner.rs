@@ -10,6 +10,64 @@ use pbrl_results::PhaseTimes;
 use rand::rngs::StdRng;
 use serde::{Deserialize, Serialize};
 
+/// What a running cell tells whoever runs it: a short description of each phase (a progress
+/// bar's message), and each row of its CSV files as it is made (`table` holds the file's
+/// header and the new rows), for a live view of the run (TensorBoard's event files).
+pub trait Progress {
+    fn phase(&mut self, text: &str);
+    fn rows(&mut self, _table: &Table) {}
+}
+
+/// A closure hears the phases and nothing else.
+impl<F: FnMut(&str)> Progress for F {
+    fn phase(&mut self, text: &str) {
+        self(text)
+    }
+}
+
+/// Hands a learner's rows just made to `progress`: the training episodes that ended since its
+/// previous row, then the curves and timing rows (a live view; rows that cannot be serialised
+/// are left to the CSVs, which are written from all rows at the end).
+pub fn live_rows(
+    progress: &mut dyn Progress,
+    episodes: &[EpisodeRow],
+    tables: Result<(Table, Table)>,
+) {
+    if let Ok(t) = episodes_table(episodes) {
+        progress.rows(&t);
+    }
+    if let Ok((curves, timing)) = tables {
+        progress.rows(&curves);
+        progress.rows(&timing);
+    }
+}
+
+/// One training episode of one agent, a row of `episodes.csv`: the agent's step count it is
+/// logged at (SAC: the step it ended at; PPO: the end of the iteration in whose rollout it
+/// ended), its true return and its length.
+#[derive(Debug, Clone, Serialize)]
+pub struct EpisodeRow {
+    pub agent: &'static str,
+    pub steps: usize,
+    pub episodic_return: f64,
+    pub episodic_length: usize,
+}
+
+/// `episodes.csv` of `rows` (its header even without rows).
+pub fn episodes_table(rows: &[EpisodeRow]) -> Result<Table> {
+    let mut w = csv::WriterBuilder::new()
+        .has_headers(false)
+        .from_writer(Vec::new());
+    w.write_record(["agent", "steps", "episodic_return", "episodic_length"])?;
+    for r in rows {
+        w.serialize(r)?;
+    }
+    Ok(Table {
+        file: "episodes.csv",
+        csv: w.into_inner().map_err(|e| e.into_error())?,
+    })
+}
+
 /// What a learner does inside Algorithm 1. Implemented by each learner of [`crate::learners`];
 /// a new learner implements it and registers in [`crate::learners::of`].
 pub trait CellLearner {
@@ -25,11 +83,11 @@ pub trait CellLearner {
         &mut self,
         d: usize,
         reward: &mut RewardSource<'_>,
-        progress: &mut dyn FnMut(&str),
+        progress: &mut dyn Progress,
     ) -> Result<()>;
     /// After the last outer iteration (a baseline that trains apart runs here): what the
     /// learner recorded.
-    fn finish(self: Box<Self>, progress: &mut dyn FnMut(&str)) -> Result<LearnerOutput>;
+    fn finish(self: Box<Self>, progress: &mut dyn Progress) -> Result<LearnerOutput>;
 }
 
 /// One evaluation of one agent.
@@ -60,6 +118,8 @@ pub struct LearnerOutput {
     pub curves: Table,
     /// The wall times behind them (`timing.csv`).
     pub timing: Table,
+    /// Every training episode (`episodes.csv`).
+    pub episodes: Table,
     /// The PbRL agent's training and evaluation times.
     pub pbrl_times: PhaseTimes,
     pub baseline_times: Option<PhaseTimes>,

@@ -116,7 +116,7 @@ fn a_tiny_cell_runs_algorithm_1_and_the_baseline_deterministically() {
         baseline,
         ..CellSpec::new(task.clone(), seed, 0.2, Protocol::Paper)
     };
-    let r = run_cell(&spec(3, true), None, &device, &mut |p| {
+    let r = run_cell(&spec(3, true), None, &device, &mut |p: &str| {
         phases.push(p.to_string())
     })
     .unwrap();
@@ -144,7 +144,7 @@ fn a_tiny_cell_runs_algorithm_1_and_the_baseline_deterministically() {
             && phases.iter().any(|p| p.contains("baseline PPO iteration"))
     );
     // Same seed, same everything.
-    let again = run_cell(&spec(3, true), None, &device, &mut |_| {}).unwrap();
+    let again = run_cell(&spec(3, true), None, &device, &mut |_: &str| {}).unwrap();
     let key = |r: &pbrl_study::cell::CellResult| {
         let evals: Vec<_> = r
             .learner
@@ -161,7 +161,7 @@ fn a_tiny_cell_runs_algorithm_1_and_the_baseline_deterministically() {
         format!("{evals:?}{curves}{outer:?}")
     };
     assert_eq!(key(&r), key(&again));
-    let other = run_cell(&spec(4, false), None, &device, &mut |_| {}).unwrap();
+    let other = run_cell(&spec(4, false), None, &device, &mut |_: &str| {}).unwrap();
     assert_ne!(key(&r), key(&other));
 }
 
@@ -171,7 +171,7 @@ fn a_tiny_mujoco_cell_runs_with_the_clean_switches() {
     let mut task = tiny("InvertedPendulum-v4");
     task.ppo.num_steps = 32;
     let spec = CellSpec::new(task, 1, 0.5, Protocol::Clean);
-    let r = run_cell(&spec, None, &device, &mut |_| {}).unwrap();
+    let r = run_cell(&spec, None, &device, &mut |_: &str| {}).unwrap();
     assert_eq!(r.learner.evals.len(), 4);
     // Independent evaluation starts: the episodes are not all from one state.
     assert!(

@@ -167,6 +167,17 @@ fn a_tiny_study_runs_resumes_after_ctrl_c_and_reproduces_byte_for_byte() {
             );
         }
     }
+    live_events_are_what_pbrl_tensorboard_makes_of_the_csvs(
+        &cell(&a, CELLS[0]),
+        &[
+            "reward_model/val_accuracy",
+            "charts/SPS",
+            "charts/episodic_length",
+            "charts/episodic_return",
+            "losses/value_loss",
+            "eval/episodic_return",
+        ],
+    );
 
     // Interrupted with SIGINT once a cell is complete, one worker at a time.
     let b = d.join("b");
@@ -358,6 +369,16 @@ fn a_tiny_sac_study_writes_its_curves_and_fig9() {
     );
     assert!(sac.lines().nth(1).unwrap().starts_with("pbrl,0,40,"));
     assert!(!cell0.join("ppo.csv").exists());
+    live_events_are_what_pbrl_tensorboard_makes_of_the_csvs(
+        &cell0,
+        &[
+            "losses/qf_loss",
+            "losses/alpha",
+            "charts/episodic_length",
+            "eval/episodic_return",
+            "reward_model/val_accuracy",
+        ],
+    );
     let svg = String::from_utf8(read(&s.join("figures/fig9.svg"))).unwrap();
     assert!(svg.contains("InvertedPendulum") && svg.contains("SAC with task reward"));
     assert!(read(&s.join("figures/fig9.png")).len() > 1000);
@@ -370,4 +391,66 @@ fn a_tiny_sac_study_writes_its_curves_and_fig9() {
         "a SAC study's report speaks of SAC only:\n{md}"
     );
     std::fs::remove_dir_all(&d).unwrap();
+}
+
+/// The event files a cell wrote as it ran hold, record for record (wall times aside), what
+/// `pbrl tensorboard` makes of its finished CSVs, as TensorBoard's own reader sees them
+/// (`assets/tensorboard/read_events.py`; the Python of `PBRL_TENSORBOARD_PYTHON`, else
+/// `target/tensorboard-venv`, which `cargo xtask test` makes and then requires).
+fn live_events_are_what_pbrl_tensorboard_makes_of_the_csvs(cell: &Path, tags: &[&str]) {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let python = std::env::var_os("PBRL_TENSORBOARD_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root.join("target/tensorboard-venv/bin/python"));
+    if !python.is_file() {
+        assert!(
+            std::env::var("PBRL_REQUIRE_TENSORBOARD").as_deref() != Ok("1"),
+            "PBRL_REQUIRE_TENSORBOARD=1 but {} is missing",
+            python.display()
+        );
+        eprintln!("SKIPPED: no Python with tensorboard for the live event files' comparison");
+        return;
+    }
+    let read = |logdir: &Path| {
+        let o = Command::new(&python)
+            .arg(root.join("assets/tensorboard/read_events.py"))
+            .arg(logdir)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8(o.stdout).unwrap()
+    };
+    let live = read(&cell.join("tb"));
+    // Tests run in parallel threads of one process: a scratch directory per cell.
+    let tag: String = cell
+        .to_string_lossy()
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '-' })
+        .collect();
+    let copy = std::env::temp_dir().join(format!("pbrl-tb-live-{}-{tag}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&copy);
+    let dest = copy.join("cells/x/seed-0");
+    std::fs::create_dir_all(&dest).unwrap();
+    for e in std::fs::read_dir(cell).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_file() {
+            std::fs::copy(&p, dest.join(p.file_name().unwrap())).unwrap();
+        }
+    }
+    let o = Command::new(PBRL)
+        .arg("tensorboard")
+        .arg(&copy)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let exported = read(&dest.join("tb"));
+    assert!(live.lines().count() > 20, "{live}");
+    for tag in tags {
+        assert!(
+            live.contains(&format!("\"{tag}\"")),
+            "no {tag} in the live files"
+        );
+    }
+    assert_eq!(live, exported, "live and exported event files differ");
+    let _ = std::fs::remove_dir_all(&copy);
 }

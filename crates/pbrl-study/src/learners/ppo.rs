@@ -7,7 +7,10 @@
 //! at any cell), and in the ε = 0 cell the baseline trains on it first in every outer
 //! iteration, continuing where the previous agent left it.
 
-use crate::cell_learner::{Carry, CellLearner, Evaluation, LearnerOutput, Table};
+use crate::cell_learner::{
+    Carry, CellLearner, EpisodeRow, Evaluation, LearnerOutput, Progress, Table, episodes_table,
+    live_rows,
+};
 use crate::config::CellSpec;
 use crate::streams::{Agent, CellStreams, Purpose};
 use crate::task::{Quirks, TaskConfig};
@@ -118,6 +121,20 @@ fn tables(rows: &[PpoRow]) -> Result<(Table, Table)> {
             csv: timing,
         },
     ))
+}
+
+/// The training episodes of `rows`, each at its iteration's step count.
+fn episode_rows(rows: &[PpoRow]) -> Vec<EpisodeRow> {
+    rows.iter()
+        .flat_map(|r| {
+            r.log.episodes.iter().map(|&(ret, len)| EpisodeRow {
+                agent: r.point.agent,
+                steps: r.point.steps,
+                episodic_return: ret,
+                episodic_length: len,
+            })
+        })
+        .collect()
 }
 
 fn add_iteration(times: &mut PhaseTimes, row: &PpoRow) {
@@ -239,7 +256,7 @@ impl PpoAgent {
         first: usize,
         reward: &mut RewardSource<'_>,
         rows: &mut Vec<PpoRow>,
-        progress: &mut dyn FnMut(&str),
+        progress: &mut dyn Progress,
     ) {
         let task = &spec.task;
         let total = task.outer_iterations * task.ppo_iterations;
@@ -250,7 +267,7 @@ impl PpoAgent {
             eval_rng,
             times,
         } = self;
-        progress(&format!(
+        progress.phase(&format!(
             "outer {}/{}: {name} PPO iteration {first}/{total}",
             d + 1,
             task.outer_iterations,
@@ -275,8 +292,10 @@ impl PpoAgent {
                 };
                 add_iteration(times, &row);
                 rows.push(row);
+                let last = &rows[rows.len() - 1..];
+                live_rows(progress, &episode_rows(last), tables(last));
                 if k + 1 < first + task.ppo_iterations {
-                    progress(&format!(
+                    progress.phase(&format!(
                         "outer {}/{}: {name} PPO iteration {}/{total}",
                         d + 1,
                         task.outer_iterations,
@@ -368,7 +387,7 @@ impl CellLearner for PpoLearner<'_> {
         &mut self,
         d: usize,
         reward: &mut RewardSource<'_>,
-        progress: &mut dyn FnMut(&str),
+        progress: &mut dyn Progress,
     ) -> Result<()> {
         let spec = self.spec;
         let first = d * spec.task.ppo_iterations + 1;
@@ -399,12 +418,13 @@ impl CellLearner for PpoLearner<'_> {
         Ok(())
     }
 
-    fn finish(self: Box<Self>, _progress: &mut dyn FnMut(&str)) -> Result<LearnerOutput> {
+    fn finish(self: Box<Self>, _progress: &mut dyn Progress) -> Result<LearnerOutput> {
         let (curves, timing) = tables(&self.rows)?;
         Ok(LearnerOutput {
             evals: self.rows.iter().map(|r| r.point.clone()).collect(),
             curves,
             timing,
+            episodes: episodes_table(&episode_rows(&self.rows))?,
             pbrl_times: self.pbrl.times,
             baseline_times: self.baseline.map(|b| b.times),
             carry: self

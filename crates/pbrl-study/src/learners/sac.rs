@@ -10,7 +10,9 @@
 //! continuous run (one buffer, one warm-up). No observation normalisation and no clipping
 //! wrappers (§4).
 
-use crate::cell_learner::{CellLearner, Evaluation, LearnerOutput, Table};
+use crate::cell_learner::{
+    CellLearner, EpisodeRow, Evaluation, LearnerOutput, Progress, Table, episodes_table, live_rows,
+};
 use crate::config::CellSpec;
 use crate::streams::{Agent, CellStreams, Purpose};
 use crate::task::{SacCell, TaskConfig};
@@ -33,6 +35,8 @@ pub struct SacRow {
     pub losses: Option<Losses>,
     /// Training episodes that ended since the previous row, and their mean true return.
     pub episodes: Episodes,
+    /// Those episodes one by one, each at the step it ended at.
+    pub ended: Vec<EpisodeRow>,
     pub eval_secs: f64,
 }
 
@@ -119,15 +123,22 @@ impl SacAgent {
         task: &TaskConfig,
         reward: &mut RewardSource<'_>,
         rows: &mut Vec<SacRow>,
-        progress: &mut dyn FnMut(&str),
+        progress: &mut dyn Progress,
         label: &str,
     ) {
         let mut episodes: Vec<f64> = Vec::new();
+        let mut ended: Vec<EpisodeRow> = Vec::new();
         let mut t = Instant::now();
         for k in 0..steps {
             let log = self.sac.step(reward);
-            if let Some((g, _)) = log.episode {
+            if let Some((g, len)) = log.episode {
                 episodes.push(g);
+                ended.push(EpisodeRow {
+                    agent: self.name,
+                    steps: self.sac.global_step,
+                    episodic_return: g,
+                    episodic_length: len,
+                });
             }
             if self.sac.global_step.is_multiple_of(cell.eval_every) {
                 let train_secs = t.elapsed().as_secs_f64();
@@ -136,7 +147,7 @@ impl SacAgent {
                 } else {
                     self.times.rollout += train_secs;
                 }
-                progress(&format!("{label}: step {}/{steps}", k + 1));
+                progress.phase(&format!("{label}: step {}/{steps}", k + 1));
                 let te = Instant::now();
                 let envs = (0..cell.eval_episodes).map(|_| plain_env(task)).collect();
                 let seeds: Vec<Option<u64>> = (0..cell.eval_episodes)
@@ -162,8 +173,11 @@ impl SacAgent {
                             episodes.iter().sum::<f64>() / n as f64
                         },
                     },
+                    ended: std::mem::take(&mut ended),
                     eval_secs,
                 });
+                let last = &rows[rows.len() - 1..];
+                live_rows(progress, &last[0].ended, tables(last));
                 episodes.clear();
                 t = Instant::now();
             }
@@ -240,7 +254,7 @@ impl CellLearner for SacLearner<'_> {
         &mut self,
         d: usize,
         reward: &mut RewardSource<'_>,
-        progress: &mut dyn FnMut(&str),
+        progress: &mut dyn Progress,
     ) -> Result<()> {
         let task = &self.spec.task;
         self.pbrl.sac.reset_buffer();
@@ -259,7 +273,7 @@ impl CellLearner for SacLearner<'_> {
         Ok(())
     }
 
-    fn finish(mut self: Box<Self>, progress: &mut dyn FnMut(&str)) -> Result<LearnerOutput> {
+    fn finish(mut self: Box<Self>, progress: &mut dyn Progress) -> Result<LearnerOutput> {
         let baseline_times = if self.spec.baseline {
             let mut base = SacAgent {
                 name: "baseline",
@@ -288,10 +302,12 @@ impl CellLearner for SacLearner<'_> {
             None
         };
         let (curves, timing) = tables(&self.rows)?;
+        let ended: Vec<EpisodeRow> = self.rows.iter().flat_map(|r| r.ended.clone()).collect();
         Ok(LearnerOutput {
             evals: self.rows.iter().map(|r| r.point.clone()).collect(),
             curves,
             timing,
+            episodes: episodes_table(&ended)?,
             pbrl_times: self.pbrl.times,
             baseline_times,
             carry: None,
