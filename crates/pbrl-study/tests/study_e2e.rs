@@ -374,6 +374,7 @@ fn a_tiny_sac_study_writes_its_curves_and_fig9() {
         &[
             "losses/qf_loss",
             "losses/alpha",
+            "charts/SPS",
             "charts/episodic_length",
             "eval/episodic_return",
             "reward_model/val_accuracy",

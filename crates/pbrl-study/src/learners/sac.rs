@@ -38,6 +38,9 @@ pub struct SacRow {
     /// Those episodes one by one, each at the step it ended at.
     pub ended: Vec<EpisodeRow>,
     pub eval_secs: f64,
+    /// Agent steps per second of wall time since the previous row (training only, the
+    /// evaluation excluded).
+    pub sps: f64,
 }
 
 /// The leading columns of `sac.csv` and `timing.csv`.
@@ -53,6 +56,7 @@ struct TimingRow {
     agent: &'static str,
     steps: usize,
     eval_secs: f64,
+    sps: f64,
 }
 
 /// Training episodes that ended since the previous evaluation, and their mean true return
@@ -84,6 +88,7 @@ fn tables(rows: &[SacRow]) -> Result<(Table, Table)> {
             agent: r.point.agent,
             steps: r.point.steps,
             eval_secs: r.eval_secs,
+            sps: r.sps,
         },)
     }))?;
     Ok((
@@ -129,6 +134,7 @@ impl SacAgent {
         let mut episodes: Vec<f64> = Vec::new();
         let mut ended: Vec<EpisodeRow> = Vec::new();
         let mut t = Instant::now();
+        let mut since = self.sac.global_step;
         for k in 0..steps {
             let log = self.sac.step(reward);
             if let Some((g, len)) = log.episode {
@@ -175,10 +181,12 @@ impl SacAgent {
                     },
                     ended: std::mem::take(&mut ended),
                     eval_secs,
+                    sps: (self.sac.global_step - since) as f64 / train_secs,
                 });
                 let last = &rows[rows.len() - 1..];
                 live_rows(progress, &last[0].ended, tables(last));
                 episodes.clear();
+                since = self.sac.global_step;
                 t = Instant::now();
             }
         }
