@@ -7,6 +7,7 @@
 //! rasterised with the machine's system font, so only their presence is checked.)
 
 use pbrl_report::{figures, report};
+use pbrl_tests::copy_tree;
 use std::path::{Path, PathBuf};
 
 fn published() -> Vec<PathBuf> {
@@ -18,19 +19,6 @@ fn published() -> Vec<PathBuf> {
         .collect();
     dirs.sort();
     dirs
-}
-
-fn copy_tree(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let p = e.unwrap().path();
-        let dest = to.join(p.file_name().unwrap());
-        if p.is_dir() {
-            copy_tree(&p, &dest);
-        } else {
-            std::fs::copy(&p, &dest).unwrap();
-        }
-    }
 }
 
 /// A scratch copy of the cells `dir`'s tables were made of: those its `published.txt` lists

@@ -9,6 +9,7 @@
 //! (`cargo xtask test` sets both).
 
 use pbrl_results::tensorboard::{hyperparameters, write_cell_events};
+use pbrl_tests::copy_tree;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -22,19 +23,6 @@ fn python() -> Option<PathBuf> {
         .map(PathBuf::from)
         .unwrap_or_else(|| root().join("target/tensorboard-venv/bin/python"));
     p.is_file().then_some(p)
-}
-
-fn copy_tree(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let p = e.unwrap().path();
-        let dest = to.join(p.file_name().unwrap());
-        if p.is_dir() {
-            copy_tree(&p, &dest);
-        } else {
-            std::fs::copy(&p, &dest).unwrap();
-        }
-    }
 }
 
 /// What TensorBoard's reader finds under `logdir`: scalars by (run, tag) as (step, value),
