@@ -34,8 +34,9 @@ def check_versions():
     # library in the last bit; the fixtures are made with the C library's functions, as Rust uses.
     from numpy._core._multiarray_umath import __cpu_features__ as feats
 
-    if feats.get("AVX512_SKX"):
-        sys.exit("AVX-512 is enabled: rerun with NPY_DISABLE_CPU_FEATURES='AVX512_SKX AVX512F ...'")
+    if feats.get("AVX512_SKX") or feats.get("X86_V4"):
+        sys.exit("AVX-512 is enabled: rerun with NPY_DISABLE_CPU_FEATURES='X86_V4 AVX512_ICL "
+                 "AVX512_SPR' (NumPy 2.4's AVX-512 targets; `cargo xtask fixtures` sets it)")
     return found
 
 
@@ -79,6 +80,17 @@ def pendulum_heuristic(obs):
     # A PD balance controller on the pole angle and the cart position: long episodes.
     return np.array([np.clip(20 * obs[1] + 3 * obs[3] + 0.5 * obs[0] + 1.0 * obs[2], -3, 3)],
                     dtype=np.float32)
+
+
+def swing_up_heuristic(obs):
+    # Pendulum-v1 (obs: cos θ, sin θ, θ̇): pump energy with the full torque until the pole is
+    # near the top, then a PD balance on the angle; episodes reach the top and stay there.
+    cos, sin, thdot = float(obs[0]), float(obs[1]), float(obs[2])
+    if cos > 0.85:
+        u = -(10.0 * np.arctan2(sin, cos) + 2.0 * thdot)
+    else:
+        u = 2.0 if thdot * cos >= 0 else -2.0
+    return np.array([np.clip(u, -2.0, 2.0)], dtype=np.float32)
 
 
 def cheetah_heuristic(obs):
@@ -190,8 +202,13 @@ def record_episode(env, start, policy, rng, noise, max_steps, continue_after_end
     if "state" in start:
         env.reset(seed=0)  # resets the TimeLimit's counter; the state is then overwritten
         env.unwrapped.state = np.array(start["state"], dtype=np.float64)
-        obs = env.unwrapped._get_ob() if hasattr(env.unwrapped, "_get_ob") else np.array(
-            env.unwrapped.state, dtype=np.float32)
+        u = env.unwrapped
+        if hasattr(u, "_get_ob"):
+            obs = u._get_ob()
+        elif hasattr(u, "_get_obs"):
+            obs = u._get_obs()
+        else:
+            obs = np.array(u.state, dtype=np.float32)
     else:
         obs, _ = env.reset(seed=start["seed"])
     ep = {"start": start, "reset_obs": floats(obs), "reset_state": internal_state(env),
@@ -286,8 +303,16 @@ def write(name, data, versions):
 
 
 def main():
+    """`generate_fixtures.py [NAME ...]`: every fixture, or only those named (e.g. pendulum)."""
     versions = check_versions()
     OUT.mkdir(parents=True, exist_ok=True)
+    only = set(sys.argv[1:])
+    if only:
+        p = [2 * np.pi, 8.0]
+        if "pendulum" in only:
+            write("pendulum.json", classic_fixture("Pendulum-v1", swing_up_heuristic,
+                                                   [-v for v in p], p), versions)
+        return
     write("np_random.json", np_random_fixture(), versions)
     x = [2.0, 1.5, 0.18, 1.5]
     write("cartpole.json", classic_fixture("CartPole-v1", cartpole_heuristic,
@@ -310,6 +335,9 @@ def main():
     write("wrappers_half_cheetah.json", wrapper_fixture("HalfCheetah-v4", cleanrl, 2500, 0.1, 5), versions)
     write("wrappers_inverted_pendulum.json",
           wrapper_fixture("InvertedPendulum-v4", paper, 2500, 0.05, 6), versions)
+    p = [2 * np.pi, 8.0]
+    write("pendulum.json", classic_fixture("Pendulum-v1", swing_up_heuristic,
+                                           [-v for v in p], p), versions)
 
 
 if __name__ == "__main__":

@@ -97,6 +97,18 @@ fn acrobot_matches_gymnasium() {
     );
 }
 
+/// Pendulum-v1 never terminates: every episode ends at the 200-step limit, or runs on without
+/// one; its states start at angles up to ±2π (the cost's angle normalisation both ways).
+#[test]
+fn pendulum_matches_gymnasium() {
+    let steps = replay("pendulum.json");
+    let (n, term, trunc) = coverage("pendulum.json");
+    assert!(
+        steps > 10_000 && n >= 30 && term == 0 && trunc >= 30,
+        "{steps} {n} {term} {trunc}"
+    );
+}
+
 #[test]
 fn inverted_pendulum_matches_gymnasium() {
     let steps = replay("inverted_pendulum.json");

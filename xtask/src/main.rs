@@ -340,7 +340,11 @@ fn fixtures() -> Result<()> {
         "-r",
         "assets/gymnasium/requirements.txt",
     ]))?;
-    run(Command::new(&python).arg("assets/gymnasium/generate_fixtures.py"))
+    // NumPy's AVX-512 targets compute float64 sin/cos with SVML, which differs from the C
+    // library (and Rust) in the last bit: the fixtures are made without them (the script checks).
+    run(Command::new(&python)
+        .arg("assets/gymnasium/generate_fixtures.py")
+        .env("NPY_DISABLE_CPU_FEATURES", "X86_V4 AVX512_ICL AVX512_SPR"))
 }
 
 fn main() -> ExitCode {

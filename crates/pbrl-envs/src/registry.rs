@@ -1,6 +1,6 @@
 //! Environments by Gymnasium id, `gymnasium.make` style.
 
-use crate::classic::{Acrobot, CartPole};
+use crate::classic::{Acrobot, CartPole, Pendulum};
 use crate::env::Env;
 use crate::mujoco::{MujocoEnv, MujocoError, MujocoTask};
 use crate::time_limit::TimeLimit;
@@ -24,7 +24,10 @@ impl EnvSpec {
     /// Whether the task's actions are continuous (a `Box` action space), known without
     /// making the environment.
     pub fn continuous_actions(&self) -> bool {
-        matches!(self.entry_point, EntryPoint::Mujoco(_))
+        matches!(
+            self.entry_point,
+            EntryPoint::Mujoco(_) | EntryPoint::Pendulum
+        )
     }
 }
 
@@ -32,6 +35,7 @@ impl EnvSpec {
 enum EntryPoint {
     CartPole,
     Acrobot,
+    Pendulum,
     Mujoco(MujocoTask),
 }
 
@@ -62,6 +66,13 @@ const SPECS: &[EnvSpec] = &[
         reward_threshold: Some(-100.0),
         state_doc: "theta1, theta2, dtheta1, dtheta2",
         entry_point: EntryPoint::Acrobot,
+    },
+    EnvSpec {
+        id: "Pendulum-v1",
+        max_episode_steps: Some(200),
+        reward_threshold: None,
+        state_doc: "theta, theta_dot",
+        entry_point: EntryPoint::Pendulum,
     },
     EnvSpec {
         id: "InvertedPendulum-v4",
@@ -113,7 +124,8 @@ pub fn make_with(id: &str, options: MakeOptions) -> Result<Box<dyn Env>, MakeErr
     let env: Box<dyn Env> = match (spec.entry_point, &options.model_path) {
         (EntryPoint::CartPole, None) => Box::new(CartPole::new()),
         (EntryPoint::Acrobot, None) => Box::new(Acrobot::new()),
-        (EntryPoint::CartPole | EntryPoint::Acrobot, Some(_)) => {
+        (EntryPoint::Pendulum, None) => Box::new(Pendulum::new()),
+        (EntryPoint::CartPole | EntryPoint::Acrobot | EntryPoint::Pendulum, Some(_)) => {
             return Err(MakeError::NoModelFile { id: spec.id });
         }
         (EntryPoint::Mujoco(task), path) => {

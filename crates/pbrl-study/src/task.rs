@@ -108,7 +108,10 @@ impl TaskConfig {
                 OutputScale::Sigmoid { min: 0.0, max: 1.0 },
                 Some((0.0, 1.0)),
             ),
-            "HalfCheetah-v4" => (
+            // Pendulum-v1 is not in the paper: it gets the paper's settings for its dense-reward
+            // continuous task, HalfCheetah's, so that against a discrete task the action type is
+            // what differs, not the protocol (issue 31).
+            "HalfCheetah-v4" | "Pendulum-v1" => (
                 true,
                 250,
                 3e-5,

@@ -75,6 +75,7 @@ fn mutate(root: &mut toml::Value, path: &[String]) {
                 "Acrobot-v1" => "CartPole-v1",
                 "InvertedPendulum-v4" => "HalfCheetah-v4",
                 "HalfCheetah-v4" => "InvertedPendulum-v4",
+                "Pendulum-v1" => "HalfCheetah-v4",
                 other => panic!("no mutation for {other:?} at {path:?}"),
             }
             .into(),
@@ -104,6 +105,7 @@ fn every_key_of_every_shipped_task_file_changes_the_resolved_cell() {
         "acrobot.toml",
         "inverted_pendulum.toml",
         "half_cheetah.toml",
+        "pendulum.toml",
     ] {
         let text = std::fs::read_to_string(configs().join("tasks").join(file)).unwrap();
         let base_value: toml::Value = toml::from_str(&text).unwrap();

@@ -1,5 +1,6 @@
 //! `Acrobot-v1` (gymnasium/envs/classic_control/acrobot.py), with the book's dynamics.
 
+use super::py_sq;
 use crate::env::{Env, Info, Step};
 use crate::np_random::{self, NpRandom};
 use crate::spaces::{Action, BoxSpace, DType, DiscreteSpace, Space};
@@ -33,14 +34,6 @@ impl Default for Acrobot {
     fn default() -> Self {
         Self::new()
     }
-}
-
-/// `x**2` on a NumPy float64, which NumPy evaluates as the C library's `pow(x, 2.0)`: that
-/// differs from the correctly rounded `x * x` in the last bit for about 1 value in 1000, so
-/// Gymnasium's trajectories need the call itself. `black_box` keeps LLVM from folding it into a
-/// multiplication.
-fn py_sq(x: f64) -> f64 {
-    x.powf(std::hint::black_box(2.0))
 }
 
 /// `_dsdt`: time derivative of (θ1, θ2, θ̇1, θ̇2) under torque `a`, in Python's operation order.
