@@ -93,6 +93,11 @@ def swing_up_heuristic(obs):
     return np.array([np.clip(u, -2.0, 2.0)], dtype=np.float32)
 
 
+def swimmer_heuristic(obs):
+    # A travelling wave along the two joints, phase-locked to the body's rotation: it swims.
+    return np.clip(np.sin(np.array([0.0, 1.6]) + 3 * obs[0]), -1, 1).astype(np.float32)
+
+
 def cheetah_heuristic(obs):
     return np.clip(np.sin(np.arange(6) + 10 * obs[0]), -1, 1).astype(np.float32)
 
@@ -312,6 +317,9 @@ def main():
         if "pendulum" in only:
             write("pendulum.json", classic_fixture("Pendulum-v1", swing_up_heuristic,
                                                    [-v for v in p], p), versions)
+        if "swimmer" in only:
+            write("swimmer.json", mujoco_fixture("Swimmer-v4", swimmer_heuristic, [1.0, 0.05], 1,
+                                                 0.1, 1000), versions)
         return
     write("np_random.json", np_random_fixture(), versions)
     x = [2.0, 1.5, 0.18, 1.5]
@@ -338,6 +346,8 @@ def main():
     p = [2 * np.pi, 8.0]
     write("pendulum.json", classic_fixture("Pendulum-v1", swing_up_heuristic,
                                            [-v for v in p], p), versions)
+    write("swimmer.json", mujoco_fixture("Swimmer-v4", swimmer_heuristic, [1.0, 0.05], 1, 0.1, 1000),
+          versions)
 
 
 if __name__ == "__main__":

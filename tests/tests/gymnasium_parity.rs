@@ -109,6 +109,18 @@ fn pendulum_matches_gymnasium() {
     );
 }
 
+/// Swimmer-v4: seeded resets (the uniform qpos and qvel noise drawn as Gymnasium does), a
+/// reset continuing the generator, explicit starts; every episode runs to the 1000-step limit.
+#[test]
+fn swimmer_matches_gymnasium() {
+    let steps = replay("swimmer.json");
+    let (n, term, trunc) = coverage("swimmer.json");
+    assert!(
+        steps >= 7_000 && n >= 7 && term == 0 && trunc >= 7,
+        "{steps} {n} {term} {trunc}"
+    );
+}
+
 #[test]
 fn inverted_pendulum_matches_gymnasium() {
     let steps = replay("inverted_pendulum.json");

@@ -64,8 +64,8 @@ const GYMNASIUM: Wheel = Wheel {
     sha256: "1cb947c59e7c72d8eabb2c2274c00cd20948e69f8452a9ef4092223be24fdf0e",
 };
 
-/// The model files of the paper's two MuJoCo tasks, inside Gymnasium's wheel.
-const GYMNASIUM_ASSETS: &[&str] = &["inverted_pendulum.xml", "half_cheetah.xml"];
+/// The model files of the MuJoCo tasks (the paper's two, and Swimmer), inside Gymnasium's wheel.
+const GYMNASIUM_ASSETS: &[&str] = &["inverted_pendulum.xml", "half_cheetah.xml", "swimmer.xml"];
 
 pub fn deps_dir(root: &Path) -> PathBuf {
     root.join(".deps")
@@ -250,7 +250,10 @@ pub fn ensure_assets(root: &Path) -> Result<PathBuf> {
         }
         return Ok(dir);
     }
-    if ready(&default, GYMNASIUM.sha256) {
+    // A directory unpacked before a model file joined the list is unpacked again.
+    if ready(&default, GYMNASIUM.sha256)
+        && GYMNASIUM_ASSETS.iter().all(|f| default.join(f).is_file())
+    {
         return Ok(default);
     }
     let path = fetch(root, &GYMNASIUM)?;

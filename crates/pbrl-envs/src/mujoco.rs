@@ -52,6 +52,9 @@ pub enum MujocoTask {
     /// `HalfCheetah-v4`: frame skip 5, reward forward velocity − 0.1·Σa², never terminates;
     /// reset noise uniform ±0.1 on qpos, 0.1·N(0, 1) on qvel; observation drops the root x.
     HalfCheetah,
+    /// `Swimmer-v4` (not in the paper): frame skip 4, reward forward velocity − 1e-4·Σa², never
+    /// terminates; reset noise uniform ±0.1 on qpos and qvel; observation drops the root x, y.
+    Swimmer,
 }
 
 impl MujocoTask {
@@ -59,6 +62,7 @@ impl MujocoTask {
         match self {
             MujocoTask::InvertedPendulum => "InvertedPendulum-v4",
             MujocoTask::HalfCheetah => "HalfCheetah-v4",
+            MujocoTask::Swimmer => "Swimmer-v4",
         }
     }
 
@@ -67,6 +71,7 @@ impl MujocoTask {
         match self {
             MujocoTask::InvertedPendulum => "inverted_pendulum.xml",
             MujocoTask::HalfCheetah => "half_cheetah.xml",
+            MujocoTask::Swimmer => "swimmer.xml",
         }
     }
 
@@ -74,6 +79,7 @@ impl MujocoTask {
         match self {
             MujocoTask::InvertedPendulum => 2,
             MujocoTask::HalfCheetah => 5,
+            MujocoTask::Swimmer => 4,
         }
     }
 
@@ -81,6 +87,16 @@ impl MujocoTask {
         match self {
             MujocoTask::InvertedPendulum => (2, 2, 1),
             MujocoTask::HalfCheetah => (9, 9, 6),
+            MujocoTask::Swimmer => (5, 5, 2),
+        }
+    }
+
+    /// The leading qpos entries the observation leaves out (the root's position).
+    fn skipped_positions(self) -> usize {
+        match self {
+            MujocoTask::InvertedPendulum => 0,
+            MujocoTask::HalfCheetah => 1,
+            MujocoTask::Swimmer => 2,
         }
     }
 }
@@ -219,10 +235,7 @@ impl MujocoEnv {
         let init_qpos = data.qpos().to_vec();
         let init_qvel = data.qvel().to_vec();
         let frame_skip = task.frame_skip();
-        let obs_dim = match task {
-            MujocoTask::InvertedPendulum => nq + nv,
-            MujocoTask::HalfCheetah => nq - 1 + nv,
-        };
+        let obs_dim = nq - task.skipped_positions() + nv;
         let inf = f64::INFINITY;
         Ok(MujocoEnv {
             task,
@@ -271,10 +284,7 @@ impl MujocoEnv {
     }
 
     fn obs(&self) -> Vec<f64> {
-        let skip = match self.task {
-            MujocoTask::InvertedPendulum => 0,
-            MujocoTask::HalfCheetah => 1,
-        };
+        let skip = self.task.skipped_positions();
         let mut obs = Vec::with_capacity(self.nq - skip + self.nv);
         obs.extend_from_slice(&self.data.qpos()[skip..]);
         obs.extend_from_slice(self.data.qvel());
@@ -313,9 +323,14 @@ impl Env for MujocoEnv {
         let mut rng = np_random::for_reset(seed, self.rng.take());
         self.data.reset();
         let (qpos, qvel): (Vec<f64>, Vec<f64>) = match self.task {
-            MujocoTask::InvertedPendulum => {
-                let dq = rng.uniform_n(-0.01, 0.01, self.nq);
-                let dv = rng.uniform_n(-0.01, 0.01, self.nv);
+            MujocoTask::InvertedPendulum | MujocoTask::Swimmer => {
+                let scale = if self.task == MujocoTask::Swimmer {
+                    0.1
+                } else {
+                    0.01
+                };
+                let dq = rng.uniform_n(-scale, scale, self.nq);
+                let dv = rng.uniform_n(-scale, scale, self.nv);
                 (
                     self.init_qpos.iter().zip(&dq).map(|(a, b)| a + b).collect(),
                     self.init_qvel.iter().zip(&dv).map(|(a, b)| a + b).collect(),
@@ -362,18 +377,23 @@ impl Env for MujocoEnv {
                     info: Info::new(),
                 }
             }
-            MujocoTask::HalfCheetah => {
+            MujocoTask::HalfCheetah | MujocoTask::Swimmer => {
                 let x_before = self.data.qpos()[0];
                 self.do_simulation(a);
                 let x_after = self.data.qpos()[0];
                 let x_velocity = (x_after - x_before) / self.dt;
-                // `0.1 * np.sum(np.square(action))` on a float32 action is float32 arithmetic
+                // `w * np.sum(np.square(action))` on a float32 action is float32 arithmetic
                 // (NumPy 2's promotion rules), summed left to right (NumPy, for n < 8).
                 let squares = a.iter().map(|&x| {
                     let x = x as f32;
                     x * x
                 });
-                let ctrl_cost = f64::from(0.1f32 * squares.fold(0.0f32, |s, x| s + x));
+                let weight = if self.task == MujocoTask::Swimmer {
+                    1e-4f32
+                } else {
+                    0.1f32
+                };
+                let ctrl_cost = f64::from(weight * squares.fold(0.0f32, |s, x| s + x));
                 let forward_reward = 1.0 * x_velocity;
                 let mut info = Info::new();
                 info.insert("x_position", x_after);

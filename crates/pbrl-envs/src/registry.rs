@@ -88,6 +88,13 @@ const SPECS: &[EnvSpec] = &[
         state_doc: "qpos (9) ⊕ qvel (9)",
         entry_point: EntryPoint::Mujoco(MujocoTask::HalfCheetah),
     },
+    EnvSpec {
+        id: "Swimmer-v4",
+        max_episode_steps: Some(1000),
+        reward_threshold: Some(360.0),
+        state_doc: "qpos (5) ⊕ qvel (5)",
+        entry_point: EntryPoint::Mujoco(MujocoTask::Swimmer),
+    },
 ];
 
 /// Every registered id, in registration order.
