@@ -98,6 +98,12 @@ def swimmer_heuristic(obs):
     return np.clip(np.sin(np.array([0.0, 1.6]) + 3 * obs[0]), -1, 1).astype(np.float32)
 
 
+def reacher_heuristic(obs):
+    # Torques from the fingertip's offset to the target (obs[8:10]), rotated: it reaches.
+    return np.clip(np.array([-8 * obs[9] + 4 * obs[8], 8 * obs[8] - 0.5 * obs[7]]), -1, 1).astype(
+        np.float32)
+
+
 def cheetah_heuristic(obs):
     return np.clip(np.sin(np.arange(6) + 10 * obs[0]), -1, 1).astype(np.float32)
 
@@ -320,6 +326,9 @@ def main():
         if "swimmer" in only:
             write("swimmer.json", mujoco_fixture("Swimmer-v4", swimmer_heuristic, [1.0, 0.05], 1,
                                                  0.1, 1000), versions)
+        if "reacher" in only:
+            write("reacher.json", mujoco_fixture("Reacher-v4", reacher_heuristic, [1.0, 0.1], 6,
+                                                 0.05, 10_000), versions)
         return
     write("np_random.json", np_random_fixture(), versions)
     x = [2.0, 1.5, 0.18, 1.5]
@@ -347,6 +356,8 @@ def main():
     write("pendulum.json", classic_fixture("Pendulum-v1", swing_up_heuristic,
                                            [-v for v in p], p), versions)
     write("swimmer.json", mujoco_fixture("Swimmer-v4", swimmer_heuristic, [1.0, 0.05], 1, 0.1, 1000),
+          versions)
+    write("reacher.json", mujoco_fixture("Reacher-v4", reacher_heuristic, [1.0, 0.1], 6, 0.05, 10_000),
           versions)
 
 

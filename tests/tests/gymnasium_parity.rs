@@ -121,6 +121,18 @@ fn swimmer_matches_gymnasium() {
     );
 }
 
+/// Reacher-v4: seeded resets (the target drawn by rejection sampling in the disc, as
+/// Gymnasium does), resets continuing the generator, explicit starts; 50-step episodes.
+#[test]
+fn reacher_matches_gymnasium() {
+    let steps = replay("reacher.json");
+    let (n, term, trunc) = coverage("reacher.json");
+    assert!(
+        steps >= 1_300 && n >= 27 && term == 0 && trunc >= 27,
+        "{steps} {n} {term} {trunc}"
+    );
+}
+
 #[test]
 fn inverted_pendulum_matches_gymnasium() {
     let steps = replay("inverted_pendulum.json");

@@ -64,8 +64,13 @@ const GYMNASIUM: Wheel = Wheel {
     sha256: "1cb947c59e7c72d8eabb2c2274c00cd20948e69f8452a9ef4092223be24fdf0e",
 };
 
-/// The model files of the MuJoCo tasks (the paper's two, and Swimmer), inside Gymnasium's wheel.
-const GYMNASIUM_ASSETS: &[&str] = &["inverted_pendulum.xml", "half_cheetah.xml", "swimmer.xml"];
+/// The model files of the MuJoCo tasks (the paper's two, Swimmer and Reacher), in Gymnasium's wheel.
+const GYMNASIUM_ASSETS: &[&str] = &[
+    "inverted_pendulum.xml",
+    "half_cheetah.xml",
+    "swimmer.xml",
+    "reacher.xml",
+];
 
 pub fn deps_dir(root: &Path) -> PathBuf {
     root.join(".deps")

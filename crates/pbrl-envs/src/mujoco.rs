@@ -55,6 +55,12 @@ pub enum MujocoTask {
     /// `Swimmer-v4` (not in the paper): frame skip 4, reward forward velocity − 1e-4·Σa², never
     /// terminates; reset noise uniform ±0.1 on qpos and qvel; observation drops the root x, y.
     Swimmer,
+    /// `Reacher-v4` (not in the paper): frame skip 2, reward −‖fingertip − target‖ − Σa²
+    /// (measured before the step), never terminates; reset: the arm ±0.1 uniform, the target
+    /// uniform in the disc of radius 0.2 (rejection sampling), velocities ±0.005 and the
+    /// target's 0; observation cos, sin of the two joints, the target, the joints' velocities
+    /// and fingertip − target.
+    Reacher,
 }
 
 impl MujocoTask {
@@ -63,6 +69,7 @@ impl MujocoTask {
             MujocoTask::InvertedPendulum => "InvertedPendulum-v4",
             MujocoTask::HalfCheetah => "HalfCheetah-v4",
             MujocoTask::Swimmer => "Swimmer-v4",
+            MujocoTask::Reacher => "Reacher-v4",
         }
     }
 
@@ -72,6 +79,7 @@ impl MujocoTask {
             MujocoTask::InvertedPendulum => "inverted_pendulum.xml",
             MujocoTask::HalfCheetah => "half_cheetah.xml",
             MujocoTask::Swimmer => "swimmer.xml",
+            MujocoTask::Reacher => "reacher.xml",
         }
     }
 
@@ -80,6 +88,7 @@ impl MujocoTask {
             MujocoTask::InvertedPendulum => 2,
             MujocoTask::HalfCheetah => 5,
             MujocoTask::Swimmer => 4,
+            MujocoTask::Reacher => 2,
         }
     }
 
@@ -88,6 +97,7 @@ impl MujocoTask {
             MujocoTask::InvertedPendulum => (2, 2, 1),
             MujocoTask::HalfCheetah => (9, 9, 6),
             MujocoTask::Swimmer => (5, 5, 2),
+            MujocoTask::Reacher => (4, 4, 2),
         }
     }
 
@@ -96,7 +106,7 @@ impl MujocoTask {
         match self {
             MujocoTask::InvertedPendulum => 0,
             MujocoTask::HalfCheetah => 1,
-            MujocoTask::Swimmer => 2,
+            MujocoTask::Swimmer | MujocoTask::Reacher => 2,
         }
     }
 }
@@ -171,6 +181,15 @@ fn compiled(path: &Path) -> Result<Arc<MjModel>, MujocoError> {
     Ok(model)
 }
 
+/// `np.linalg.norm(x)` of a short float64 vector: `sqrt(x.dot(x))`. NumPy's `dot` is
+/// OpenBLAS's `ddot`, whose kernels on x86-64 with FMA (Haswell and later) accumulate a short
+/// vector as a chain of fused multiply-adds; so does this, on every machine. (Summed with
+/// separate roundings instead, Reacher's reward differs in the last bit in 19 of the fixture's
+/// 1,323 steps; the fixtures were recorded with OpenBLAS's SkylakeX kernels.)
+fn norm(x: &[f64]) -> f64 {
+    x.iter().fold(0.0, |s, v| v.mul_add(*v, s)).sqrt()
+}
+
 /// One MuJoCo task with Gymnasium's `MujocoEnv` semantics.
 pub struct MujocoEnv {
     task: MujocoTask,
@@ -184,6 +203,8 @@ pub struct MujocoEnv {
     nv: usize,
     nu: usize,
     rng: Option<NpRandom>,
+    /// Reacher's `fingertip` and `target` bodies (ids into `xpos`).
+    bodies: Option<(usize, usize)>,
     observation_space: Space,
     action_space: Space,
 }
@@ -235,7 +256,26 @@ impl MujocoEnv {
         let init_qpos = data.qpos().to_vec();
         let init_qvel = data.qvel().to_vec();
         let frame_skip = task.frame_skip();
-        let obs_dim = nq - task.skipped_positions() + nv;
+        let obs_dim = match task {
+            // cos, sin of the two joints, the target (2), the joints' velocities (2), a 3-vector.
+            MujocoTask::Reacher => 11,
+            _ => nq - task.skipped_positions() + nv,
+        };
+        let bodies = match task {
+            MujocoTask::Reacher => {
+                let id = |name: &str| {
+                    data.model()
+                        .name_to_id(mujoco_rs::prelude::MjtObjBase::mjOBJ_BODY, name)
+                        .ok_or_else(|| MujocoError::Shape {
+                            path: path.to_path_buf(),
+                            id: task.id(),
+                            problem: format!("no body named {name:?}"),
+                        })
+                };
+                Some((id("fingertip")?, id("target")?))
+            }
+            _ => None,
+        };
         let inf = f64::INFINITY;
         Ok(MujocoEnv {
             task,
@@ -248,6 +288,7 @@ impl MujocoEnv {
             nv,
             nu,
             rng: None,
+            bodies,
             observation_space: Space::Box(BoxSpace::uniform(-inf, inf, obs_dim, DType::Float64)),
             // `_set_action_space`: the actuators' ctrlrange, as float32.
             action_space: Space::Box(BoxSpace::new(
@@ -283,7 +324,35 @@ impl MujocoEnv {
         self.data.step();
     }
 
+    /// `get_body_com("fingertip") - get_body_com("target")` (the bodies' frames, `xpos`).
+    fn fingertip_to_target(&self) -> [f64; 3] {
+        let (f, t) = self.bodies.expect("Reacher's bodies");
+        let xpos = self.data.xpos();
+        [
+            xpos[f][0] - xpos[t][0],
+            xpos[f][1] - xpos[t][1],
+            xpos[f][2] - xpos[t][2],
+        ]
+    }
+
     fn obs(&self) -> Vec<f64> {
+        if self.task == MujocoTask::Reacher {
+            let (q, v) = (self.data.qpos(), self.data.qvel());
+            let d = self.fingertip_to_target();
+            return vec![
+                q[0].cos(),
+                q[1].cos(),
+                q[0].sin(),
+                q[1].sin(),
+                q[2],
+                q[3],
+                v[0],
+                v[1],
+                d[0],
+                d[1],
+                d[2],
+            ];
+        }
         let skip = self.task.skipped_positions();
         let mut obs = Vec::with_capacity(self.nq - skip + self.nv);
         obs.extend_from_slice(&self.data.qpos()[skip..]);
@@ -349,6 +418,24 @@ impl Env for MujocoEnv {
                         .collect(),
                 )
             }
+            MujocoTask::Reacher => {
+                let dq = rng.uniform_n(-0.1, 0.1, self.nq);
+                let mut qpos: Vec<f64> =
+                    dq.iter().zip(&self.init_qpos).map(|(a, b)| a + b).collect();
+                let goal = loop {
+                    let g = rng.uniform_n(-0.2, 0.2, 2);
+                    if norm(&g) < 0.2 {
+                        break g;
+                    }
+                };
+                qpos[2..].copy_from_slice(&goal);
+                let dv = rng.uniform_n(-0.005, 0.005, self.nv);
+                let mut qvel: Vec<f64> =
+                    self.init_qvel.iter().zip(&dv).map(|(a, b)| a + b).collect();
+                qvel[2] = 0.0;
+                qvel[3] = 0.0;
+                (qpos, qvel)
+            }
         };
         self.rng = Some(rng);
         self.set_state(&qpos, &qvel);
@@ -375,6 +462,26 @@ impl Env for MujocoEnv {
                     terminated,
                     truncated: false,
                     info: Info::new(),
+                }
+            }
+            MujocoTask::Reacher => {
+                // Measured before the step, as Gymnasium's reacher_v4 does.
+                let reward_dist = -norm(&self.fingertip_to_target());
+                // `-np.square(a).sum()`: float32.
+                let reward_ctrl = -a.iter().fold(0.0f32, |s, &x| {
+                    let x = x as f32;
+                    s + x * x
+                });
+                self.do_simulation(a);
+                let mut info = Info::new();
+                info.insert("reward_dist", reward_dist);
+                info.insert("reward_ctrl", f64::from(reward_ctrl));
+                Step {
+                    obs: self.obs(),
+                    reward: reward_dist + f64::from(reward_ctrl),
+                    terminated: false,
+                    truncated: false,
+                    info,
                 }
             }
             MujocoTask::HalfCheetah | MujocoTask::Swimmer => {

@@ -95,6 +95,13 @@ const SPECS: &[EnvSpec] = &[
         state_doc: "qpos (5) ⊕ qvel (5)",
         entry_point: EntryPoint::Mujoco(MujocoTask::Swimmer),
     },
+    EnvSpec {
+        id: "Reacher-v4",
+        max_episode_steps: Some(50),
+        reward_threshold: Some(-3.75),
+        state_doc: "qpos (4) ⊕ qvel (4)",
+        entry_point: EntryPoint::Mujoco(MujocoTask::Reacher),
+    },
 ];
 
 /// Every registered id, in registration order.

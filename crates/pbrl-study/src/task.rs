@@ -108,10 +108,10 @@ impl TaskConfig {
                 OutputScale::Sigmoid { min: 0.0, max: 1.0 },
                 Some((0.0, 1.0)),
             ),
-            // Pendulum-v1 and Swimmer-v4 are not in the paper: they get the paper's settings for
-            // its dense-reward continuous task, HalfCheetah's, so that against a discrete task
-            // the action type is what differs, not the protocol (issue 31).
-            "HalfCheetah-v4" | "Pendulum-v1" | "Swimmer-v4" => (
+            // Pendulum-v1, Swimmer-v4 and Reacher-v4 are not in the paper: they get the paper's
+            // settings for its dense-reward continuous task, HalfCheetah's, so that against a
+            // discrete task the action type is what differs, not the protocol (issue 31).
+            "HalfCheetah-v4" | "Pendulum-v1" | "Swimmer-v4" | "Reacher-v4" => (
                 true,
                 250,
                 3e-5,

@@ -42,6 +42,7 @@ fn paper_configs_have_the_papers_numbers() {
         ("HalfCheetah-v4", "half_cheetah.toml", 250, 3e-5, 1e-5),
         ("Pendulum-v1", "pendulum.toml", 250, 3e-5, 1e-5),
         ("Swimmer-v4", "swimmer.toml", 250, 3e-5, 1e-5),
+        ("Reacher-v4", "reacher.toml", 250, 3e-5, 1e-5),
     ] {
         let t = task_file(file);
         assert_eq!(

@@ -77,6 +77,7 @@ fn mutate(root: &mut toml::Value, path: &[String]) {
                 "HalfCheetah-v4" => "InvertedPendulum-v4",
                 "Pendulum-v1" => "HalfCheetah-v4",
                 "Swimmer-v4" => "HalfCheetah-v4",
+                "Reacher-v4" => "HalfCheetah-v4",
                 other => panic!("no mutation for {other:?} at {path:?}"),
             }
             .into(),
@@ -108,6 +109,7 @@ fn every_key_of_every_shipped_task_file_changes_the_resolved_cell() {
         "half_cheetah.toml",
         "pendulum.toml",
         "swimmer.toml",
+        "reacher.toml",
     ] {
         let text = std::fs::read_to_string(configs().join("tasks").join(file)).unwrap();
         let base_value: toml::Value = toml::from_str(&text).unwrap();
