@@ -19,6 +19,7 @@
 //! A reader stops at a torn last record, so a cell killed mid-write loses only that record.
 
 use anyhow::{Context, Result};
+use std::collections::VecDeque;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -312,77 +313,6 @@ fn outer_row(t: &Table, row: &[String]) -> Vec<(&'static str, f64)> {
     out
 }
 
-/// The scalars of a cell's CSVs: `(agent, step, tag, value)`, in the order a running cell
-/// makes them (each curves row with its SPS, each outer iteration's reward-model row before
-/// that iteration's training, at the PbRL agent's step count then).
-pub fn cell_scalars(dir: &Path) -> Result<Vec<(String, i64, String, f64)>> {
-    let curves_file = ["ppo.csv", "sac.csv"]
-        .into_iter()
-        .find(|f| dir.join(f).is_file() || dir.join(format!("{f}.gz")).is_file())
-        .with_context(|| format!("{}: no ppo.csv or sac.csv", dir.display()))?;
-    let curves = Table::read(&dir.join(curves_file))?;
-    let timing = Table::read(&dir.join("timing.csv")).ok();
-    let outer = Table::read(&dir.join("outer.csv")).ok();
-    let episodes = Table::read(&dir.join("episodes.csv")).ok();
-    let mut out = Vec::new();
-    let mut next_outer = 0;
-    let mut pbrl_step = 0;
-    let mut emit_outer = |upto: f64, pbrl_step: i64, out: &mut Vec<_>| {
-        // Outer rows up to `upto` (their training came before the PbRL rows of that outer).
-        if let Some(o) = &outer {
-            while next_outer < o.rows.len()
-                && o.num(&o.rows[next_outer], "outer").unwrap_or(0.0) <= upto
-            {
-                for (tag, v) in outer_row(o, &o.rows[next_outer]) {
-                    out.push(("pbrl".to_string(), pbrl_step, tag.to_string(), v));
-                }
-                next_outer += 1;
-            }
-        }
-    };
-    // Episodes in file order, each before the curves row of its agent that follows it (a
-    // running cell hands them over with that row).
-    let mut ended: Vec<Row<[Scalar; 2]>> = episodes
-        .as_ref()
-        .map(|e| e.rows.iter().filter_map(|r| episode_row(e, r)).collect())
-        .unwrap_or_default();
-    ended.reverse();
-    let mut pending: Vec<Row<[Scalar; 2]>> = Vec::new();
-    for (i, row) in curves.rows.iter().enumerate() {
-        let (agent, step, scalars) = curve_row(&curves, row, episodes.is_some())
-            .with_context(|| format!("{}: {curves_file}", dir.display()))?;
-        let d = curves.num(row, "outer").unwrap_or(0.0);
-        emit_outer(d, pbrl_step, &mut out);
-        // This agent's episodes up to this row's step.
-        while let Some(e) = ended.pop() {
-            pending.push(e);
-        }
-        let (mine, rest): (Vec<_>, Vec<_>) = pending
-            .drain(..)
-            .partition(|(a, s, _)| *a == agent && *s <= step);
-        pending = rest;
-        for (a, s, values) in mine {
-            for (tag, v) in values {
-                out.push((a.clone(), s, tag.to_string(), v));
-            }
-        }
-        for (tag, v) in scalars {
-            out.push((agent.clone(), step, tag.to_string(), v));
-        }
-        if let Some(sps) = timing
-            .as_ref()
-            .and_then(|t| t.rows.get(i).and_then(|r| timing_row(t, r)))
-        {
-            out.push((agent.clone(), step, "charts/SPS".to_string(), sps));
-        }
-        if agent == "pbrl" {
-            pbrl_step = step;
-        }
-    }
-    emit_outer(f64::INFINITY, pbrl_step, &mut out);
-    Ok(out)
-}
-
 /// CleanRL's `hyperparameters` text: a Markdown table of every key of the cell's
 /// `config.toml` (nested tables as dotted keys).
 pub fn hyperparameters(dir: &Path) -> Result<String> {
@@ -409,14 +339,70 @@ pub fn hyperparameters(dir: &Path) -> Result<String> {
     Ok(format!("|param|value|\n|-|-|\n{}", rows.join("\n")))
 }
 
+/// One agent's `episodes.csv` rows not yet handed over, with their steps.
+type EpisodeQueue<'t> = VecDeque<(i64, &'t [String])>;
+
 /// Writes the event files of the cell in `dir` from its CSVs into `dir/tb/<agent>/` (replacing
 /// earlier ones), the hyper-parameters first; returns their paths. `wall_time` is the time the
-/// events are stamped with (seconds since the epoch).
+/// events are stamped with (seconds since the epoch). The rows go through [`LiveEvents`] in
+/// the order a running cell hands them over, so the files are the ones the cell wrote as it ran
+/// (its wall times aside): outer iteration d's reward-model row before that iteration's curves
+/// rows; each curves row after its agent's episodes that ended up to its step, and before its
+/// `timing.csv` row.
 pub fn write_cell_events(dir: &Path, wall_time: f64) -> Result<Vec<PathBuf>> {
-    let scalars = cell_scalars(dir)?;
+    let curves_file = ["ppo.csv", "sac.csv"]
+        .into_iter()
+        .find(|f| dir.join(f).is_file() || dir.join(format!("{f}.gz")).is_file())
+        .with_context(|| format!("{}: no ppo.csv or sac.csv", dir.display()))?;
+    let curves = Table::read(&dir.join(curves_file))?;
+    let timing = Table::read(&dir.join("timing.csv")).ok();
+    let outer = Table::read(&dir.join("outer.csv")).ok();
+    let episodes = Table::read(&dir.join("episodes.csv")).ok();
     let mut live = LiveEvents::create(dir, Some(wall_time))?;
-    for (agent, step, tag, v) in &scalars {
-        live.scalar(agent, *step, tag, *v)?;
+    live.episodes = episodes.is_some();
+    // Each agent's episodes in file order (their steps never decrease).
+    let mut queues: Vec<(String, EpisodeQueue)> = Vec::new();
+    if let Some(e) = &episodes {
+        for r in &e.rows {
+            let Some((agent, step, _)) = episode_row(e, r) else {
+                continue;
+            };
+            match queues.iter_mut().find(|(a, _)| *a == agent) {
+                Some((_, q)) => q.push_back((step, r)),
+                None => queues.push((agent, VecDeque::from([(step, r.as_slice())]))),
+            }
+        }
+    }
+    let outer_rows = outer.as_ref().map_or(&[][..], |o| &o.rows[..]);
+    let mut next_outer = 0;
+    for (i, row) in curves.rows.iter().enumerate() {
+        let (agent, step, _) = curve_row(&curves, row, live.episodes)
+            .with_context(|| format!("{}: {curves_file}", dir.display()))?;
+        let d = curves.num(row, "outer").unwrap_or(0.0);
+        if let Some(o) = &outer {
+            while next_outer < outer_rows.len()
+                && o.num(&outer_rows[next_outer], "outer").unwrap_or(0.0) <= d
+            {
+                live.row("outer.csv", o, &outer_rows[next_outer])?;
+                next_outer += 1;
+            }
+        }
+        if let (Some(e), Some((_, q))) = (&episodes, queues.iter_mut().find(|(a, _)| *a == agent)) {
+            while let Some((_, r)) = q.pop_front_if(|(s, _)| *s <= step) {
+                live.row("episodes.csv", e, r)?;
+            }
+        }
+        live.row(curves_file, &curves, row)?;
+        if let Some(t) = &timing
+            && let Some(r) = t.rows.get(i)
+        {
+            live.row("timing.csv", t, r)?;
+        }
+    }
+    if let Some(o) = &outer {
+        for r in &outer_rows[next_outer..] {
+            live.row("outer.csv", o, r)?;
+        }
     }
     live.finish()
 }
@@ -492,41 +478,45 @@ impl LiveEvents {
             self.episodes = true;
         }
         for row in &t.rows {
-            match file {
-                "ppo.csv" | "sac.csv" => {
-                    let (agent, step, scalars) = curve_row(&t, row, self.episodes)?;
-                    for (tag, v) in scalars {
-                        self.scalar(&agent, step, tag, v)?;
-                    }
-                    if agent == "pbrl" {
-                        self.pbrl_step = step;
-                    }
-                    self.last = Some((agent, step));
-                }
-                "episodes.csv" => {
-                    if let Some((agent, step, values)) = episode_row(&t, row) {
-                        for (tag, v) in values {
-                            self.scalar(&agent, step, tag, v)?;
-                        }
-                    }
-                }
-                "timing.csv" => {
-                    if let (Some(sps), Some((agent, step))) =
-                        (timing_row(&t, row), self.last.clone())
-                    {
-                        self.scalar(&agent, step, "charts/SPS", sps)?;
-                    }
-                }
-                "outer.csv" => {
-                    for (tag, v) in outer_row(&t, row) {
-                        self.scalar("pbrl", self.pbrl_step, tag, v)?;
-                    }
-                }
-                _ => {}
-            }
+            self.row(file, &t, row)?;
         }
         for (_, w) in &mut self.writers {
             w.flush()?;
+        }
+        Ok(())
+    }
+
+    /// One row of the cell's file `file` (whose header `t` holds).
+    fn row(&mut self, file: &str, t: &Table, row: &[String]) -> Result<()> {
+        match file {
+            "ppo.csv" | "sac.csv" => {
+                let (agent, step, scalars) = curve_row(t, row, self.episodes)?;
+                for (tag, v) in scalars {
+                    self.scalar(&agent, step, tag, v)?;
+                }
+                if agent == "pbrl" {
+                    self.pbrl_step = step;
+                }
+                self.last = Some((agent, step));
+            }
+            "episodes.csv" => {
+                if let Some((agent, step, values)) = episode_row(t, row) {
+                    for (tag, v) in values {
+                        self.scalar(&agent, step, tag, v)?;
+                    }
+                }
+            }
+            "timing.csv" => {
+                if let (Some(sps), Some((agent, step))) = (timing_row(t, row), self.last.clone()) {
+                    self.scalar(&agent, step, "charts/SPS", sps)?;
+                }
+            }
+            "outer.csv" => {
+                for (tag, v) in outer_row(t, row) {
+                    self.scalar("pbrl", self.pbrl_step, tag, v)?;
+                }
+            }
+            _ => {}
         }
         Ok(())
     }
