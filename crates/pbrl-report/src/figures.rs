@@ -736,7 +736,7 @@ fn plot_methods_accuracy(
                         .filter(|r| r.spec.epsilon == e)
                         .filter_map(|r| crate::report::last_trained(r).map(|o| o.val_accuracy_true))
                         .filter(|x| x.is_finite());
-                    let (m, sd) = crate::report::mean_std(v);
+                    let (m, sd) = crate::stats::mean_sd(v);
                     (e, m, m - sd, m + sd)
                 })
                 .filter(|p| p.1.is_finite())
@@ -900,7 +900,7 @@ pub fn plot_comparison(
             .map(|rs| {
                 crate::report::final_returns(rs, task)
                     .into_iter()
-                    .map(|(s, v)| (s, crate::report::mean_std(v.into_iter())))
+                    .map(|(s, v)| (s, crate::stats::mean_sd(v.into_iter())))
                     .collect()
             })
             .collect();
@@ -1029,7 +1029,7 @@ pub fn plot_learning_curves(dir: &Path) -> Result<Vec<PathBuf>> {
                 .collect();
             let y = (0..BINS)
                 .map(|b| {
-                    crate::report::mean_std(binned.iter().map(|s| s[b]).filter(|v| v.is_finite()))
+                    crate::stats::mean_sd(binned.iter().map(|s| s[b]).filter(|v| v.is_finite()))
                 })
                 .collect();
             let mut lines = vec![Line {

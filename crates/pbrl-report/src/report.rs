@@ -87,14 +87,9 @@ impl Curve {
     /// Mean and sample standard deviation over seeds at each point.
     pub fn mean_std(&self) -> Vec<(f64, f64)> {
         (0..self.steps.len())
-            .map(|i| mean_std(self.seeds.iter().map(|(_, v)| v[i])))
+            .map(|i| stats::mean_sd(self.seeds.iter().map(|(_, v)| v[i])))
             .collect()
     }
-}
-
-/// The mean and the sample standard deviation (n − 1) of `values` ([`stats::mean_sd`]).
-pub fn mean_std(values: impl Iterator<Item = f64>) -> (f64, f64) {
-    stats::mean_sd(values)
 }
 
 /// Tasks present in `records`, in the paper's order.
@@ -212,13 +207,13 @@ pub fn accuracies(records: &[CellRecord], task: &str) -> Vec<Accuracy> {
             Accuracy {
                 epsilon: rs[0].spec.epsilon,
                 seeds: rs.len(),
-                paper: mean_std(model(|o| o.paper_val_accuracy)),
-                delivered: mean_std(model(|o| o.best_val_accuracy)),
-                tie_share: mean_std(last(|o| o.ties as f64 / o.collected.max(1) as f64)).0,
-                true_labels: mean_std(model(|o| o.val_accuracy_true)),
-                effective_flip_rate: mean_std(model(|o| o.effective_flip_rate)).0,
-                pearson: mean_std(model(|o| o.pearson)).0,
-                trained_on: mean_std(model(|o| o.train_pairs as f64)).0,
+                paper: stats::mean_sd(model(|o| o.paper_val_accuracy)),
+                delivered: stats::mean_sd(model(|o| o.best_val_accuracy)),
+                tie_share: stats::mean_sd(last(|o| o.ties as f64 / o.collected.max(1) as f64)).0,
+                true_labels: stats::mean_sd(model(|o| o.val_accuracy_true)),
+                effective_flip_rate: stats::mean_sd(model(|o| o.effective_flip_rate)).0,
+                pearson: stats::mean_sd(model(|o| o.pearson)).0,
+                trained_on: stats::mean_sd(model(|o| o.train_pairs as f64)).0,
             }
         })
         .collect();
@@ -249,7 +244,9 @@ pub fn tie_shares(records: &[CellRecord], task: &str) -> Vec<(f64, Vec<(f64, f64
         .map(|(eps, per)| {
             (
                 eps,
-                per.into_iter().map(|v| mean_std(v.into_iter())).collect(),
+                per.into_iter()
+                    .map(|v| stats::mean_sd(v.into_iter()))
+                    .collect(),
             )
         })
         .collect();
@@ -292,9 +289,8 @@ fn located_note(ns: &[usize]) -> String {
     let exact: Vec<String> = ns
         .iter()
         .filter_map(|&n| {
-            let v: Vec<f64> = (0..n).map(|i| i as f64).collect();
-            stats::median_interval(&v, 1.0 - stats::ALPHA)
-                .map(|i| format!("{:.1} % at n = {n}", 100.0 * i.coverage))
+            stats::median_coverage(n, 1.0 - stats::ALPHA)
+                .map(|c| format!("{:.1} % at n = {n}", 100.0 * c))
         })
         .collect();
     let mut s = "the median over seeds with its distribution-free 95 % interval (order \
@@ -374,8 +370,8 @@ fn write_start_vs_final(md: &mut String, records: &[CellRecord], tasks: &[String
                 continue;
             }
             let last = c.steps.len() - 1;
-            let first = mean_std(c.seeds.iter().map(|(_, v)| v[0]));
-            let end = mean_std(c.seeds.iter().map(|(_, v)| v[last]));
+            let first = stats::mean_sd(c.seeds.iter().map(|(_, v)| v[0]));
+            let end = stats::mean_sd(c.seeds.iter().map(|(_, v)| v[last]));
             let lower = c.seeds.iter().filter(|(_, v)| v[last] < v[0]).count();
             writeln!(
                 md,
@@ -912,7 +908,7 @@ fn tables(
         let mut seeds = 0;
         let mut final_of = |c: &Curve| -> (f64, f64) {
             let last = c.steps.len() - 1;
-            mean_std(c.seeds.iter().map(|(_, v)| v[last]))
+            stats::mean_sd(c.seeds.iter().map(|(_, v)| v[last]))
         };
         for e in &epsilons {
             let c = cs.iter().find(|c| c.series == Series::Pbrl { epsilon: *e });
@@ -1040,7 +1036,7 @@ fn tables(
             .iter()
             .filter(|r| &r.spec.task.env_id == task)
             .collect();
-        let wall = mean_std(rs.iter().map(|r| r.meta.wall_secs)).0;
+        let wall = stats::mean_sd(rs.iter().map(|r| r.meta.wall_secs)).0;
         let base: Vec<f64> = rs
             .iter()
             .filter_map(|r| r.meta.baseline.as_ref().map(|b| b.total()))

@@ -121,17 +121,29 @@ fn order_rank(cdf: &[f64], level: f64) -> Option<(usize, f64)> {
     (k >= 1).then(|| (k, 1.0 - 2.0 * cdf[k - 1]))
 }
 
+/// The order-statistic rank k of the median's interval at `level` for n values, with the
+/// interval's coverage (which depends on n alone); `None` for no values or too few.
+fn median_rank(n: usize, level: f64) -> Option<(usize, f64)> {
+    if n == 0 {
+        return None;
+    }
+    order_rank(&binomial_half_cdf(n), level)
+}
+
+/// The coverage of [`median_interval`]'s interval at `level` for `n` values, `None` where
+/// there is none.
+pub fn median_coverage(n: usize, level: f64) -> Option<f64> {
+    median_rank(n, level).map(|r| r.1)
+}
+
 /// The median of `values` with its distribution-free interval at `level` (0.95 for the
 /// report): the order statistics `x₍ₖ₎` and `x₍ₙ₊₁₋ₖ₎` for the largest k that keeps the
 /// coverage at or above `level`. `None` for an empty sample or one too small for any such
 /// interval (n < 6 at 95 %).
 pub fn median_interval(values: &[f64], level: f64) -> Option<Interval> {
     let n = values.len();
-    if n == 0 {
-        return None;
-    }
+    let (k, coverage) = median_rank(n, level)?;
     let v = sorted(values);
-    let (k, coverage) = order_rank(&binomial_half_cdf(n), level)?;
     Some(Interval {
         estimate: median(&v),
         low: v[k - 1],
@@ -274,6 +286,15 @@ fn mann_whitney_cdf(m: usize, n: usize) -> Vec<f64> {
     cdf
 }
 
+/// The m·n differences aᵢ − bⱼ, sorted: the Hodges–Lehmann shift is their median.
+fn differences(a: &[f64], b: &[f64]) -> Vec<f64> {
+    sorted(
+        &a.iter()
+            .flat_map(|x| b.iter().map(move |y| x - y))
+            .collect::<Vec<f64>>(),
+    )
+}
+
 /// The Hodges–Lehmann shift of `a` from `b` (the median of the m·n differences aᵢ − bⱼ) with
 /// its exact interval at `level`: the k-th smallest and k-th largest difference, k from the
 /// Mann–Whitney null distribution. `None` where the samples are too small for one.
@@ -281,11 +302,7 @@ pub fn shift_interval(a: &[f64], b: &[f64], level: f64) -> Option<Interval> {
     if a.is_empty() || b.is_empty() {
         return None;
     }
-    let d = sorted(
-        &a.iter()
-            .flat_map(|x| b.iter().map(move |y| x - y))
-            .collect::<Vec<f64>>(),
-    );
+    let d = differences(a, b);
     let (k, coverage) = order_rank(&mann_whitney_cdf(a.len(), b.len()), level)?;
     Some(Interval {
         estimate: median(&d),
@@ -302,12 +319,8 @@ pub fn rank_sum(a: &[f64], b: &[f64]) -> Option<Test> {
         return None;
     }
     let (p, smallest) = rank_sum_p(a, b);
-    let d: Vec<f64> = a
-        .iter()
-        .flat_map(|x| b.iter().map(move |y| x - y))
-        .collect();
     Some(Test {
-        estimate: median(&d),
+        estimate: median(&differences(a, b)),
         interval: shift_interval(a, b, 1.0 - ALPHA),
         p,
         attainable: smallest <= ALPHA + 1e-12,
