@@ -101,6 +101,27 @@ impl MujocoTask {
         }
     }
 
+    /// The half-width of the uniform reset noise on qpos (and, but for HalfCheetah's normal
+    /// velocity noise, qvel): Gymnasium's `reset_noise_scale`.
+    fn reset_noise(self) -> f64 {
+        match self {
+            MujocoTask::InvertedPendulum => 0.01,
+            MujocoTask::HalfCheetah | MujocoTask::Swimmer | MujocoTask::Reacher => 0.1,
+        }
+    }
+
+    /// The weight of the control cost Σa² (Gymnasium's `ctrl_cost_weight`, a Python float, so
+    /// the cost is float32 arithmetic): 1 for Reacher, whose cost is unweighted, 0 for
+    /// InvertedPendulum, which has none.
+    fn ctrl_cost_weight(self) -> f32 {
+        match self {
+            MujocoTask::HalfCheetah => 0.1,
+            MujocoTask::Swimmer => 1e-4,
+            MujocoTask::Reacher => 1.0,
+            MujocoTask::InvertedPendulum => 0.0,
+        }
+    }
+
     /// The leading qpos entries the observation leaves out (the root's position).
     fn skipped_positions(self) -> usize {
         match self {
@@ -188,6 +209,15 @@ fn compiled(path: &Path) -> Result<Arc<MjModel>, MujocoError> {
 /// 1,323 steps; the fixtures were recorded with OpenBLAS's SkylakeX kernels.)
 fn norm(x: &[f64]) -> f64 {
     x.iter().fold(0.0, |s, v| v.mul_add(*v, s)).sqrt()
+}
+
+/// `np.sum(np.square(action))` on a float32 action: float32 arithmetic (NumPy 2's promotion
+/// rules), summed left to right (NumPy, for fewer than 8 values); the control costs.
+fn sum_of_squares(action: &[f64]) -> f32 {
+    action.iter().fold(0.0f32, |s, &x| {
+        let x = x as f32;
+        s + x * x
+    })
 }
 
 /// One MuJoCo task with Gymnasium's `MujocoEnv` semantics.
@@ -393,11 +423,7 @@ impl Env for MujocoEnv {
         self.data.reset();
         let (qpos, qvel): (Vec<f64>, Vec<f64>) = match self.task {
             MujocoTask::InvertedPendulum | MujocoTask::Swimmer => {
-                let scale = if self.task == MujocoTask::Swimmer {
-                    0.1
-                } else {
-                    0.01
-                };
+                let scale = self.task.reset_noise();
                 let dq = rng.uniform_n(-scale, scale, self.nq);
                 let dv = rng.uniform_n(-scale, scale, self.nv);
                 (
@@ -406,7 +432,7 @@ impl Env for MujocoEnv {
                 )
             }
             MujocoTask::HalfCheetah => {
-                let scale = 0.1;
+                let scale = self.task.reset_noise();
                 let dq = rng.uniform_n(-scale, scale, self.nq);
                 let dv: Vec<f64> = (0..self.nv).map(|_| rng.standard_normal()).collect();
                 (
@@ -419,7 +445,8 @@ impl Env for MujocoEnv {
                 )
             }
             MujocoTask::Reacher => {
-                let dq = rng.uniform_n(-0.1, 0.1, self.nq);
+                let scale = self.task.reset_noise();
+                let dq = rng.uniform_n(-scale, scale, self.nq);
                 let mut qpos: Vec<f64> =
                     dq.iter().zip(&self.init_qpos).map(|(a, b)| a + b).collect();
                 let goal = loop {
@@ -467,11 +494,8 @@ impl Env for MujocoEnv {
             MujocoTask::Reacher => {
                 // Measured before the step, as Gymnasium's reacher_v4 does.
                 let reward_dist = -norm(&self.fingertip_to_target());
-                // `-np.square(a).sum()`: float32.
-                let reward_ctrl = -a.iter().fold(0.0f32, |s, &x| {
-                    let x = x as f32;
-                    s + x * x
-                });
+                // `-np.square(a).sum()` (a weight of 1: the product is exact).
+                let reward_ctrl = -(self.task.ctrl_cost_weight() * sum_of_squares(a));
                 self.do_simulation(a);
                 let mut info = Info::new();
                 info.insert("reward_dist", reward_dist);
@@ -489,18 +513,9 @@ impl Env for MujocoEnv {
                 self.do_simulation(a);
                 let x_after = self.data.qpos()[0];
                 let x_velocity = (x_after - x_before) / self.dt;
-                // `w * np.sum(np.square(action))` on a float32 action is float32 arithmetic
-                // (NumPy 2's promotion rules), summed left to right (NumPy, for n < 8).
-                let squares = a.iter().map(|&x| {
-                    let x = x as f32;
-                    x * x
-                });
-                let weight = if self.task == MujocoTask::Swimmer {
-                    1e-4f32
-                } else {
-                    0.1f32
-                };
-                let ctrl_cost = f64::from(weight * squares.fold(0.0f32, |s, x| s + x));
+                // `w * np.sum(np.square(action))`, w a Python float: float32 too.
+                let weight = self.task.ctrl_cost_weight();
+                let ctrl_cost = f64::from(weight * sum_of_squares(a));
                 let forward_reward = 1.0 * x_velocity;
                 let mut info = Info::new();
                 info.insert("x_position", x_after);
