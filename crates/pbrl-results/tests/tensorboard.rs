@@ -219,19 +219,18 @@ fn tensorboard_reads_the_csvs_tags_steps_and_values() {
     // Cut mid-record (a killed cell): the reader keeps every whole record before the cut.
     let file = &files[1];
     let bytes = std::fs::read(file).unwrap();
-    let whole: usize = read(&python, &ppo.join("tb"))
-        .scalars
-        .iter()
-        .filter(|((run, _), _)| file.parent().unwrap().ends_with(run))
-        .map(|(_, v)| v.len())
-        .sum();
+    // The scalars the reader finds in that file's run.
+    let count = || -> usize {
+        read(&python, &ppo.join("tb"))
+            .scalars
+            .iter()
+            .filter(|((run, _), _)| file.parent().unwrap().ends_with(run))
+            .map(|(_, v)| v.len())
+            .sum()
+    };
+    let whole = count();
     std::fs::write(file, &bytes[..bytes.len() - 7]).unwrap();
-    let cut: usize = read(&python, &ppo.join("tb"))
-        .scalars
-        .iter()
-        .filter(|((run, _), _)| file.parent().unwrap().ends_with(run))
-        .map(|(_, v)| v.len())
-        .sum();
+    let cut = count();
     assert_eq!(cut, whole - 1, "a torn last record loses that record only");
     let _ = std::fs::remove_dir_all(&ppo);
     let _ = std::fs::remove_dir_all(&sac);
