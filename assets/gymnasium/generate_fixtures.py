@@ -313,52 +313,48 @@ def write(name, data, versions):
           f"({path.stat().st_size // 1024} KiB)")
 
 
+PAPER_STACK = [["clip_action", None], ["normalize_observation", None],
+               ["clip_observation", [-10.0, 10.0]], ["clip_reward", [-10.0, 10.0]]]
+CLEANRL_STACK = [["clip_action", None], ["normalize_observation", None],
+                 ["clip_observation", [-10.0, 10.0]], ["normalize_reward", 0.99],
+                 ["clip_reward", [-10.0, 10.0]]]
+CARTPOLE_STATE = [2.0, 1.5, 0.18, 1.5]
+ACROBOT_STATE = [np.pi, np.pi, 4.0, 8.0]
+PENDULUM_STATE = [2 * np.pi, 8.0]
+
+# Every fixture, by the name of its file (NAME.json). Each builds from its own seeded
+# generator, so one written alone is the same file as written with all the others.
+FIXTURES = {
+    "np_random": np_random_fixture,
+    "cartpole": lambda: classic_fixture("CartPole-v1", cartpole_heuristic,
+                                        [-v for v in CARTPOLE_STATE], CARTPOLE_STATE),
+    "acrobot": lambda: classic_fixture("Acrobot-v1", acrobot_heuristic,
+                                       [-v for v in ACROBOT_STATE], ACROBOT_STATE),
+    "vector_cartpole": lambda: vector_fixture("CartPole-v1", 3, 400, 7),
+    "vector_acrobot": lambda: vector_fixture("Acrobot-v1", 2, 1100, 11),
+    "inverted_pendulum": lambda: mujoco_fixture("InvertedPendulum-v4", pendulum_heuristic,
+                                                [1.0, 0.05], 3, 0.05, 10_000),
+    "half_cheetah": lambda: mujoco_fixture("HalfCheetah-v4", cheetah_heuristic, [1.0], 1, 0.3, 1000),
+    "wrappers_half_cheetah": lambda: wrapper_fixture("HalfCheetah-v4", CLEANRL_STACK, 2500, 0.1, 5),
+    "wrappers_inverted_pendulum": lambda: wrapper_fixture("InvertedPendulum-v4", PAPER_STACK, 2500,
+                                                          0.05, 6),
+    "pendulum": lambda: classic_fixture("Pendulum-v1", swing_up_heuristic,
+                                        [-v for v in PENDULUM_STATE], PENDULUM_STATE),
+    "swimmer": lambda: mujoco_fixture("Swimmer-v4", swimmer_heuristic, [1.0, 0.05], 1, 0.1, 1000),
+    "reacher": lambda: mujoco_fixture("Reacher-v4", reacher_heuristic, [1.0, 0.1], 6, 0.05, 10_000),
+}
+
+
 def main():
     """`generate_fixtures.py [NAME ...]`: every fixture, or only those named (e.g. pendulum)."""
+    names = sys.argv[1:] or list(FIXTURES)
+    unknown = [n for n in names if n not in FIXTURES]
+    if unknown:
+        sys.exit(f"generate_fixtures.py: unknown fixture(s) {unknown}; known: {list(FIXTURES)}")
     versions = check_versions()
     OUT.mkdir(parents=True, exist_ok=True)
-    only = set(sys.argv[1:])
-    if only:
-        p = [2 * np.pi, 8.0]
-        if "pendulum" in only:
-            write("pendulum.json", classic_fixture("Pendulum-v1", swing_up_heuristic,
-                                                   [-v for v in p], p), versions)
-        if "swimmer" in only:
-            write("swimmer.json", mujoco_fixture("Swimmer-v4", swimmer_heuristic, [1.0, 0.05], 1,
-                                                 0.1, 1000), versions)
-        if "reacher" in only:
-            write("reacher.json", mujoco_fixture("Reacher-v4", reacher_heuristic, [1.0, 0.1], 6,
-                                                 0.05, 10_000), versions)
-        return
-    write("np_random.json", np_random_fixture(), versions)
-    x = [2.0, 1.5, 0.18, 1.5]
-    write("cartpole.json", classic_fixture("CartPole-v1", cartpole_heuristic,
-                                           [-v for v in x], x), versions)
-    a = [np.pi, np.pi, 4.0, 8.0]
-    write("acrobot.json", classic_fixture("Acrobot-v1", acrobot_heuristic,
-                                          [-v for v in a], a), versions)
-    write("vector_cartpole.json", vector_fixture("CartPole-v1", 3, 400, 7), versions)
-    write("vector_acrobot.json", vector_fixture("Acrobot-v1", 2, 1100, 11), versions)
-    write("inverted_pendulum.json",
-          mujoco_fixture("InvertedPendulum-v4", pendulum_heuristic, [1.0, 0.05], 3, 0.05, 10_000),
-          versions)
-    write("half_cheetah.json",
-          mujoco_fixture("HalfCheetah-v4", cheetah_heuristic, [1.0], 1, 0.3, 1000), versions)
-    paper = [["clip_action", None], ["normalize_observation", None],
-             ["clip_observation", [-10.0, 10.0]], ["clip_reward", [-10.0, 10.0]]]
-    cleanrl = [["clip_action", None], ["normalize_observation", None],
-               ["clip_observation", [-10.0, 10.0]], ["normalize_reward", 0.99],
-               ["clip_reward", [-10.0, 10.0]]]
-    write("wrappers_half_cheetah.json", wrapper_fixture("HalfCheetah-v4", cleanrl, 2500, 0.1, 5), versions)
-    write("wrappers_inverted_pendulum.json",
-          wrapper_fixture("InvertedPendulum-v4", paper, 2500, 0.05, 6), versions)
-    p = [2 * np.pi, 8.0]
-    write("pendulum.json", classic_fixture("Pendulum-v1", swing_up_heuristic,
-                                           [-v for v in p], p), versions)
-    write("swimmer.json", mujoco_fixture("Swimmer-v4", swimmer_heuristic, [1.0, 0.05], 1, 0.1, 1000),
-          versions)
-    write("reacher.json", mujoco_fixture("Reacher-v4", reacher_heuristic, [1.0, 0.1], 6, 0.05, 10_000),
-          versions)
+    for name in names:
+        write(f"{name}.json", FIXTURES[name](), versions)
 
 
 if __name__ == "__main__":
