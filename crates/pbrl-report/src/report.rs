@@ -387,6 +387,11 @@ fn write_start_vs_final(md: &mut String, records: &[CellRecord], tasks: &[String
     Ok(())
 }
 
+/// The verdicts of a slope against ε and of a shift between two series (positive, negative,
+/// neither shown).
+const SLOPE_WORDS: (&str, &str, &str) = ("rises with ε", "falls with ε", "no trend shown");
+const SHIFT_WORDS: (&str, &str, &str) = ("above", "below", "no difference shown");
+
 /// A long table of tests: a row each, with its interval, p-values and verdicts.
 const TESTS_HEAD: &str = "| task | question | estimate [95 % interval] | p | p after Holm | verdict | \
                           verdict after Holm | equivalence |\n|---|---|---|---|---|---|---|---|";
@@ -484,10 +489,7 @@ fn write_findings(
             .chain([Series::Baseline])
         {
             let Some(other) = of(s) else { continue };
-            let v = family.verdict(
-                stats::rank_sum(&f0, &other),
-                ("above", "below", "no difference shown"),
-            );
+            let v = family.verdict(stats::rank_sum(&f0, &other), SHIFT_WORDS);
             let name = match s {
                 Series::Baseline => "task-reward baseline".to_string(),
                 s => s.name(learner),
@@ -556,10 +558,7 @@ fn write_intervals(
          or \"rises\" where p ≤ 0.05, raw and after Holm:\n\n{TESTS_HEAD}"
     )?;
     for task in tasks {
-        let v = family.verdict(
-            slope_test(records, task),
-            ("rises with ε", "falls with ε", "no trend shown"),
-        );
+        let v = family.verdict(slope_test(records, task), SLOPE_WORDS);
         writeln!(md, "{}", test_row(task, "slope against ε", &v, "—"))?;
     }
     Ok(())
@@ -633,10 +632,7 @@ fn comparison(records: &[Vec<CellRecord>], labels: &[&str], family: &mut Family)
                 let (Some(v), Some(b)) = (of(f), &base) else {
                     continue;
                 };
-                let verdict = family.verdict(
-                    stats::rank_sum(&v, b),
-                    ("above", "below", "no difference shown"),
-                );
+                let verdict = family.verdict(stats::rank_sum(&v, b), SHIFT_WORDS);
                 writeln!(
                     tests,
                     "{}",
@@ -667,10 +663,7 @@ fn comparison(records: &[Vec<CellRecord>], labels: &[&str], family: &mut Family)
     )?;
     for task in &tasks {
         for (rs, l) in records.iter().zip(labels) {
-            let v = family.verdict(
-                slope_test(rs, task),
-                ("rises with ε", "falls with ε", "no trend shown"),
-            );
+            let v = family.verdict(slope_test(rs, task), SLOPE_WORDS);
             writeln!(
                 md,
                 "{}",

@@ -62,7 +62,6 @@ pub fn run_cell_dir(
     ] {
         let _ = std::fs::remove_file(dir.join(f));
     }
-    let _ = std::fs::remove_dir_all(dir.join("tb"));
     let carry = read_carry(dir, &spec)?;
     let t = Instant::now();
     let mut live = Live {
