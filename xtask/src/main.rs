@@ -157,27 +157,34 @@ fn test() -> Result<()> {
     Ok(())
 }
 
-/// A Python with TensorBoard's reader for the event-file test: `target/tensorboard-venv`, made
-/// (once) from `assets/tensorboard/requirements.txt`.
+/// A Python with TensorBoard's reader for the event-file test: `target/tensorboard-venv`.
 fn tensorboard_python() -> Result<PathBuf> {
-    let venv = root().join("target/tensorboard-venv");
+    venv("tensorboard-venv", "assets/tensorboard/requirements.txt")
+        .context("the TensorBoard test's reader (TensorBoard from PyPI)")
+}
+
+/// The Python of the virtual environment `target/NAME` holding the pinned packages of
+/// `requirements` (a file of the repository): made with `python3 -m venv` where missing, and
+/// installed into where the packages it last installed (its `installed.txt`) differ.
+fn venv(name: &str, requirements: &str) -> Result<PathBuf> {
+    let venv = root().join("target").join(name);
     let python = venv.join("bin/python");
     let stamp = venv.join("installed.txt");
-    let wanted = std::fs::read_to_string(root().join("assets/tensorboard/requirements.txt"))
-        .context("cannot read assets/tensorboard/requirements.txt")?;
-    if std::fs::read_to_string(&stamp).ok().as_deref() == Some(wanted.as_str()) {
+    let wanted = std::fs::read_to_string(root().join(requirements))
+        .with_context(|| format!("cannot read {requirements}"))?;
+    if python.exists() && std::fs::read_to_string(&stamp).ok().as_deref() == Some(wanted.as_str()) {
         return Ok(python);
     }
     if !python.exists() {
         run(Command::new("python3").args(["-m", "venv"]).arg(&venv)).context(
-            "the TensorBoard test's reader needs python3 with the venv module (e.g. `apt-get \
-             install python3-venv`)",
+            "a virtual environment needs python3 with the venv module (e.g. `apt-get install \
+             python3-venv`)",
         )?;
     }
     run(Command::new(&python)
         .args(["-m", "pip", "install", "--quiet", "-r"])
-        .arg(root().join("assets/tensorboard/requirements.txt")))
-    .context("installing TensorBoard from PyPI for the event-file test")?;
+        .arg(root().join(requirements)))
+    .with_context(|| format!("installing {requirements} from PyPI"))?;
     std::fs::write(&stamp, wanted).context("cannot write the venv's stamp")?;
     Ok(python)
 }
@@ -326,24 +333,11 @@ fn reproduce(a: &ReproduceArgs, appendix_e: bool, robust: bool) -> Result<()> {
 }
 
 fn fixtures() -> Result<()> {
-    let venv = root().join("target/fixtures-venv");
-    let python = venv.join("bin/python");
-    if !python.exists() {
-        run(Command::new("python3").args(["-m", "venv"]).arg(&venv))
-            .context("creating a virtual environment needs python3 with the venv module")?;
-    }
-    run(Command::new(&python).args([
-        "-m",
-        "pip",
-        "install",
-        "--quiet",
-        "-r",
-        "assets/gymnasium/requirements.txt",
-    ]))?;
+    let python = venv("fixtures-venv", "assets/gymnasium/requirements.txt")?;
     // NumPy's AVX-512 targets compute float64 sin/cos with SVML, which differs from the C
     // library (and Rust) in the last bit: the fixtures are made without them (the script checks).
     run(Command::new(&python)
-        .arg("assets/gymnasium/generate_fixtures.py")
+        .arg(root().join("assets/gymnasium/generate_fixtures.py"))
         .env("NPY_DISABLE_CPU_FEATURES", "X86_V4 AVX512_ICL AVX512_SPR"))
 }
 
