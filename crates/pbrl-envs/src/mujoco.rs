@@ -203,10 +203,10 @@ fn compiled(path: &Path) -> Result<Arc<MjModel>, MujocoError> {
 }
 
 /// `np.linalg.norm(x)` of a short float64 vector: `sqrt(x.dot(x))`. NumPy's `dot` is
-/// OpenBLAS's `ddot`, whose kernels on x86-64 with FMA (Haswell and later) accumulate a short
-/// vector as a chain of fused multiply-adds; so does this, on every machine. (Summed with
-/// separate roundings instead, Reacher's reward differs in the last bit in 19 of the fixture's
-/// 1,323 steps; the fixtures were recorded with OpenBLAS's SkylakeX kernels.)
+/// OpenBLAS's `ddot`, whose kernels accumulated a short vector as a chain of fused
+/// multiply-adds where the fixtures were recorded (SkylakeX); so does this, on every machine.
+/// Summed with separate roundings instead, some of Reacher's recorded rewards differ in the
+/// last bit (tests/tests/gymnasium_parity.rs fails).
 fn norm(x: &[f64]) -> f64 {
     x.iter().fold(0.0, |s, v| v.mul_add(*v, s)).sqrt()
 }
