@@ -7,6 +7,7 @@ use crate::loss::{Targets, host_loss_head, normalize_advantages};
 use crate::rollout::{RewardSource, Rollout};
 use burn::tensor::Device;
 use pbrl_envs::{Env, SyncVectorEnv};
+use pbrl_learner::RewardSums;
 use pbrl_nn::nets::MlpNets;
 use rand::RngExt;
 use rand::rngs::StdRng;
@@ -23,6 +24,10 @@ pub struct IterationLog {
     pub times: IterationTimes,
     /// (true return, length) of every episode that ended in this iteration's rollout.
     pub episodes: Vec<(f64, usize)>,
+    /// With a learned reward: what it paid on this rollout against the environment's reward
+    /// on the same steps (the wrapped reward the task's stack records as the truth).
+    #[serde(skip)]
+    pub learned: Option<RewardSums>,
 }
 
 /// CleanRL's logged scalars of one iteration, from its last minibatch where CleanRL's are.
@@ -265,8 +270,8 @@ impl Ppo {
         let (rollout, episodes, (env_secs, policy_secs)) = self.collect();
         let rollout_secs = start.elapsed().as_secs_f64();
         let t_reward = Instant::now();
-        let rewards: Vec<f32> = match reward {
-            RewardSource::Env => rollout.env_rewards.clone(),
+        let (rewards, learned): (Vec<f32>, _) = match reward {
+            RewardSource::Env => (rollout.env_rewards.clone(), None),
             RewardSource::Learned(f) => {
                 let r = f(&rollout.obs, &rollout.actions);
                 assert_eq!(
@@ -274,7 +279,8 @@ impl Ppo {
                     rollout.actions.len(),
                     "learned reward: one value per step"
                 );
-                r
+                let sums = RewardSums::of(&r, &rollout.env_rewards);
+                (r, Some(sums))
             }
         };
         let reward_secs = t_reward.elapsed().as_secs_f64();
@@ -319,6 +325,7 @@ impl Ppo {
                 update_secs,
             },
             episodes,
+            learned,
         }
     }
 

@@ -16,6 +16,9 @@
 //!   meta.json     commit, machine, backend, device, threads, wall time per phase
 //!   carry.json    (quirk §6.6 only) what the next cell of the seed group starts from
 //!   episodes.csv  a row per training episode and agent: its step, true return and length
+//!   reward.csv    (cells whose agent trains on r̂) a row per outer iteration and agent: r̂'s
+//!                 mean, std and share positive on the agent's own training transitions, and
+//!                 its Pearson correlation with the true reward there
 //!   tb/AGENT/events.out.tfevents.*   TensorBoard's view of the CSVs ([`tensorboard`]),
 //!                 written as the cell runs, and by `pbrl tensorboard`; no reader reads it
 //!   DONE          written last, by an atomic rename: the cell is complete
@@ -24,7 +27,7 @@
 //! Published results may hold `ppo.csv.gz`, `sac.csv.gz` and `timing.csv.gz` instead
 //! ([`compress_cell`]); every reader here takes either.
 //!
-//! `ppo.csv`, `sac.csv` and `outer.csv` are functions of the configuration, the seed and the
+//! `ppo.csv`, `sac.csv`, `outer.csv` and `reward.csv` are functions of the configuration, the seed and the
 //! backend only, so the same cell run twice gives byte-identical files; everything measured in
 //! seconds is kept in `timing.csv` and `meta.json`.
 

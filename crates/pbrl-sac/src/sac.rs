@@ -96,6 +96,8 @@ pub struct StepLog {
     pub episode: Option<(f64, usize)>,
     /// When this step trained the networks.
     pub losses: Option<Losses>,
+    /// With a learned reward: (r̂ handed to the learner, the environment's reward) of this step.
+    pub learned: Option<(f32, f32)>,
 }
 
 /// A SAC learner with its training environment.
@@ -291,9 +293,12 @@ impl Sac {
         };
         let action = Action::Continuous(action);
         let step = self.env.step(&action);
-        let r = match reward {
-            RewardSource::Env => step.reward as f32,
-            RewardSource::Learned(f) => f(&obs32, std::slice::from_ref(&action))[0],
+        let (r, learned) = match reward {
+            RewardSource::Env => (step.reward as f32, None),
+            RewardSource::Learned(f) => {
+                let r = f(&obs32, std::slice::from_ref(&action))[0];
+                (r, Some((r, step.reward as f32)))
+            }
         };
         let next32: Vec<f32> = step.obs.iter().map(|&x| x as f32).collect();
         let Action::Continuous(a) = &action else {
@@ -303,7 +308,10 @@ impl Sac {
         self.buffer.add(&obs32, &next32, &a32, r, step.terminated);
         self.ep.0 += step.reward;
         self.ep.1 += 1;
-        let mut log = StepLog::default();
+        let mut log = StepLog {
+            learned,
+            ..StepLog::default()
+        };
         if step.terminated || step.truncated {
             log.episode = Some(self.ep);
             self.ep = (0.0, 0);

@@ -57,6 +57,7 @@ pub fn run_cell_dir(
         "outer.csv",
         "timing.csv",
         "episodes.csv",
+        "reward.csv",
         "meta.json",
         CARRY,
     ] {
@@ -144,6 +145,9 @@ fn write_cell(dir: &Path, result: &CellResult, meta: &Meta) -> Result<()> {
     )?;
     write_atomic(&dir.join(l.timing.file), &l.timing.csv)?;
     write_atomic(&dir.join(l.episodes.file), &l.episodes.csv)?;
+    if let Some(r) = &l.reward {
+        write_atomic(&dir.join(r.file), &r.csv)?;
+    }
     write_atomic(
         &dir.join("meta.json"),
         serde_json::to_string_pretty(meta)?.as_bytes(),

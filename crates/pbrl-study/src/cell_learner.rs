@@ -5,7 +5,7 @@
 use anyhow::Result;
 use pbrl_envs::Action;
 use pbrl_envs::wrappers::RunningMeanStd;
-use pbrl_learner::{EvalStats, RewardSource};
+use pbrl_learner::{EvalStats, RewardSource, RewardSums};
 use pbrl_results::PhaseTimes;
 use rand::rngs::StdRng;
 use serde::{Deserialize, Serialize};
@@ -125,6 +125,58 @@ pub struct LearnerOutput {
     pub baseline_times: Option<PhaseTimes>,
     /// For the next cell of the seed group (§6.6 only).
     pub carry: Option<Carry>,
+    /// What the learned reward paid on the PbRL agent's own transitions, per outer iteration
+    /// (`reward.csv`; a cell whose agent trains on no learned reward has none).
+    pub reward: Option<Table>,
+}
+
+/// What r̂ paid on one agent's training transitions in one outer iteration, summed as they
+/// were made.
+#[derive(Debug, Clone)]
+pub struct RewardRow {
+    pub agent: &'static str,
+    pub outer: usize,
+    pub sums: RewardSums,
+}
+
+#[derive(Serialize)]
+struct RewardKey {
+    agent: &'static str,
+    outer: usize,
+}
+
+/// Adds `sums` to the row of (`agent`, `outer`), the last one of `rows` or a new one.
+pub fn add_reward(rows: &mut Vec<RewardRow>, agent: &'static str, outer: usize, sums: &RewardSums) {
+    match rows.last_mut() {
+        Some(r) if r.agent == agent && r.outer == outer => r.sums.merge(sums),
+        _ => rows.push(RewardRow {
+            agent,
+            outer,
+            sums: *sums,
+        }),
+    }
+}
+
+/// `reward.csv` of `rows`: per agent and outer iteration, r̂'s mean, standard deviation and
+/// share of positive steps on the agent's own training transitions, and its Pearson
+/// correlation with the true per-step reward there (docs/results-format.md); `None` without rows.
+pub fn reward_table(rows: &[RewardRow]) -> Result<Option<Table>> {
+    if rows.is_empty() {
+        return Ok(None);
+    }
+    let csv = pbrl_results::csv::table(rows.iter().map(|r| {
+        (
+            RewardKey {
+                agent: r.agent,
+                outer: r.outer,
+            },
+            r.sums.summary(),
+        )
+    }))?;
+    Ok(Some(Table {
+        file: "reward.csv",
+        csv,
+    }))
 }
 
 /// What a cell hands to the next cell of its seed group under §6.6: the observation

@@ -8,8 +8,8 @@
 //! iteration, continuing where the previous agent left it.
 
 use crate::cell_learner::{
-    Carry, CellLearner, EpisodeRow, Evaluation, LearnerOutput, Progress, Table, episodes_table,
-    live_rows,
+    Carry, CellLearner, EpisodeRow, Evaluation, LearnerOutput, Progress, RewardRow, Table,
+    add_reward, episodes_table, live_rows, reward_table,
 };
 use crate::config::CellSpec;
 use crate::streams::{Agent, CellStreams, Purpose};
@@ -256,6 +256,7 @@ impl PpoAgent {
         first: usize,
         reward: &mut RewardSource<'_>,
         rows: &mut Vec<PpoRow>,
+        rewards: &mut Vec<RewardRow>,
         progress: &mut dyn Progress,
     ) {
         let task = &spec.task;
@@ -277,6 +278,9 @@ impl PpoAgent {
             total,
             reward,
             |ppo, k, log| {
+                if let Some(sums) = &log.learned {
+                    add_reward(rewards, name, d, sums);
+                }
                 let (eval, eval_secs) =
                     eval_agent(task, ppo, rms.as_ref(), spec.seed, &spec.quirks, eval_rng);
                 let row = PpoRow {
@@ -314,6 +318,7 @@ pub(crate) struct PpoLearner<'a> {
     pbrl: PpoAgent,
     baseline: Option<PpoAgent>,
     rows: Vec<PpoRow>,
+    rewards: Vec<RewardRow>,
 }
 
 impl<'a> PpoLearner<'a> {
@@ -365,6 +370,7 @@ impl<'a> PpoLearner<'a> {
             pbrl,
             baseline,
             rows: Vec::new(),
+            rewards: Vec::new(),
         })
     }
 }
@@ -405,6 +411,7 @@ impl CellLearner for PpoLearner<'_> {
                 first,
                 &mut RewardSource::Env,
                 &mut self.rows,
+                &mut self.rewards,
                 progress,
             );
             if shared {
@@ -414,7 +421,7 @@ impl CellLearner for PpoLearner<'_> {
         // The PbRL agent's training env is reset with the run seed every outer iteration.
         self.pbrl.ppo.reset_envs(spec.seed);
         self.pbrl
-            .train(spec, d, first, reward, &mut self.rows, progress);
+            .train(spec, d, first, reward, &mut self.rows, &mut self.rewards, progress);
         Ok(())
     }
 
@@ -432,6 +439,7 @@ impl CellLearner for PpoLearner<'_> {
                 .quirks
                 .shared_training_env
                 .then(|| self.norms.carry()),
+            reward: reward_table(&self.rewards)?,
         })
     }
 }

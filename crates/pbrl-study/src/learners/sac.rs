@@ -11,14 +11,15 @@
 //! wrappers (§4).
 
 use crate::cell_learner::{
-    CellLearner, EpisodeRow, Evaluation, LearnerOutput, Progress, Table, episodes_table, live_rows,
+    CellLearner, EpisodeRow, Evaluation, LearnerOutput, Progress, RewardRow, Table, add_reward,
+    episodes_table, live_rows, reward_table,
 };
 use crate::config::CellSpec;
 use crate::streams::{Agent, CellStreams, Purpose};
 use crate::task::{SacCell, TaskConfig};
 use anyhow::Result;
 use pbrl_envs::{Action, Env, make};
-use pbrl_learner::RewardSource;
+use pbrl_learner::{RewardSource, RewardSums};
 use pbrl_results::PhaseTimes;
 use pbrl_results::csv::table;
 use pbrl_sac::{Losses, Sac};
@@ -128,6 +129,7 @@ impl SacAgent {
         task: &TaskConfig,
         reward: &mut RewardSource<'_>,
         rows: &mut Vec<SacRow>,
+        rewards: &mut Vec<RewardRow>,
         progress: &mut dyn Progress,
         label: &str,
     ) {
@@ -137,6 +139,9 @@ impl SacAgent {
         let mut since = self.sac.global_step;
         for k in 0..steps {
             let log = self.sac.step(reward);
+            if let Some((r, t)) = log.learned {
+                add_reward(rewards, self.name, outer, &RewardSums::of(&[r], &[t]));
+            }
             if let Some((g, len)) = log.episode {
                 episodes.push(g);
                 ended.push(EpisodeRow {
@@ -202,6 +207,7 @@ pub(crate) struct SacLearner<'a> {
     device: burn::tensor::Device,
     pbrl: SacAgent,
     rows: Vec<SacRow>,
+    rewards: Vec<RewardRow>,
 }
 
 impl<'a> SacLearner<'a> {
@@ -225,6 +231,7 @@ impl<'a> SacLearner<'a> {
             device: device.clone(),
             pbrl,
             rows: Vec::new(),
+            rewards: Vec::new(),
         })
     }
 
@@ -275,6 +282,7 @@ impl CellLearner for SacLearner<'_> {
             task,
             reward,
             &mut self.rows,
+            &mut self.rewards,
             progress,
             &label,
         );
@@ -302,6 +310,7 @@ impl CellLearner for SacLearner<'_> {
                 &self.spec.task,
                 &mut RewardSource::Env,
                 &mut self.rows,
+                &mut self.rewards,
                 progress,
                 "baseline SAC",
             );
@@ -319,6 +328,7 @@ impl CellLearner for SacLearner<'_> {
             pbrl_times: self.pbrl.times,
             baseline_times,
             carry: None,
+            reward: reward_table(&self.rewards)?,
         })
     }
 }
