@@ -246,34 +246,49 @@ impl Published {
     /// ClipAction, NormalizeObservation (on `rms`), clip ±10, NormalizeReward(γ), clip ±10;
     /// without it, continuous actions clipped to the space (as Stable-Baselines3 does).
     pub fn train_env(&self, gamma: f64, rms: Option<&SharedRms>) -> Box<dyn Env> {
-        let env = RecordEpisodeStatistics::new(make(self.id).expect("registered"));
-        match rms {
-            None if self.continuous => Box::new(ClipAction::new(env)),
-            None => Box::new(env),
-            Some(rms) => {
-                let norm = NormalizeObservation::shared(ClipAction::new(env), rms.clone());
-                let env = ClipObservation::new(norm, -10.0, 10.0);
-                Box::new(ClipReward::new(
-                    NormalizeReward::new(env, gamma),
-                    -10.0,
-                    10.0,
-                ))
-            }
-        }
+        self.wrap(rms.map(|r| (r, true)), rms.map(|_| gamma))
     }
 
     /// What the trained agent acts in outside training: its observation normalisation frozen,
     /// the environment's own reward.
     pub fn policy_env(&self, rms: Option<&SharedRms>) -> Box<dyn Env> {
-        let env = make(self.id).expect("registered");
-        match rms {
-            None if self.continuous => Box::new(ClipAction::new(env)),
-            None => env,
-            Some(rms) => {
-                let mut norm = NormalizeObservation::shared(ClipAction::new(env), rms.clone());
-                norm.set_update(false);
-                Box::new(ClipObservation::new(norm, -10.0, 10.0))
+        self.wrap(rms.map(|r| (r, false)), None)
+    }
+
+    /// The published stack around a fresh environment, `RecordEpisodeStatistics` innermost
+    /// (true returns). With `normalize`: ClipAction, NormalizeObservation (on `norm`'s
+    /// statistics, updated or frozen as it says; `None`: statistics of its own), clip ±10 and,
+    /// given `reward_gamma`, NormalizeReward(γ) and clip ±10. Without `normalize`, continuous
+    /// actions clipped to the space (as Stable-Baselines3 does) and nothing else.
+    pub fn wrap(
+        &self,
+        norm: Option<(&SharedRms, bool)>,
+        reward_gamma: Option<f64>,
+    ) -> Box<dyn Env> {
+        let env = RecordEpisodeStatistics::new(make(self.id).expect("registered"));
+        if !self.normalize {
+            return if self.continuous {
+                Box::new(ClipAction::new(env))
+            } else {
+                Box::new(env)
+            };
+        }
+        let norm = match norm {
+            None => NormalizeObservation::new(ClipAction::new(env)),
+            Some((rms, update)) => {
+                let mut n = NormalizeObservation::shared(ClipAction::new(env), rms.clone());
+                n.set_update(update);
+                n
             }
+        };
+        let env = ClipObservation::new(norm, -10.0, 10.0);
+        match reward_gamma {
+            None => Box::new(env),
+            Some(gamma) => Box::new(ClipReward::new(
+                NormalizeReward::new(env, gamma),
+                -10.0,
+                10.0,
+            )),
         }
     }
 

@@ -132,6 +132,17 @@ pub struct TaskKey {
     pub outer_iterations: Option<usize>,
     #[serde(default)]
     pub ppo_iterations: Option<usize>,
+    /// PPO iterations between evaluations within an outer iteration, whose last is always
+    /// evaluated (absent: 1, every iteration).
+    #[serde(default)]
+    pub eval_every: Option<usize>,
+}
+
+/// The evaluations of one outer iteration of `ppo_iterations` PPO iterations evaluated every
+/// `eval_every` and at its last.
+pub fn evals_per_outer(ppo_iterations: usize, eval_every: usize) -> usize {
+    let e = eval_every.max(1);
+    ppo_iterations / e + usize::from(!ppo_iterations.is_multiple_of(e))
 }
 
 /// An appendix-E cell's `[sac]` table: the budget its records must show.
@@ -187,7 +198,8 @@ fn method_name<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<String>,
 
 impl CellKey {
     /// The evaluations each agent of a complete cell has recorded at least, by its budget:
-    /// PPO evaluates after every iteration, SAC every `eval_every` steps (`None`: an older
+    /// PPO after every `eval_every`-th iteration and each outer iteration's last, SAC every
+    /// `eval_every` steps (`None`: an older
     /// config without the budget keys, not checked).
     pub fn expected_evals(&self) -> Option<Vec<(&'static str, usize)>> {
         let outer = self.task.outer_iterations?;
@@ -198,7 +210,11 @@ impl CellKey {
             ),
             Some(_) => return None,
             None => {
-                let n = outer * self.task.ppo_iterations?;
+                let n = outer
+                    * evals_per_outer(
+                        self.task.ppo_iterations?,
+                        self.task.eval_every.unwrap_or(1),
+                    );
                 (n, n)
             }
         };
@@ -443,7 +459,10 @@ pub fn read_cell(dir: &Path) -> Result<CellRecord> {
     } else {
         "ppo.csv"
     };
-    let evals: Vec<EvalPoint> = read_csv(&dir.join(curves))?;
+    let mut evals: Vec<EvalPoint> = read_csv(&dir.join(curves))?;
+    // A PPO iteration that was not evaluated (`eval_every` > 1) has its row, with NaN in the
+    // evaluation's columns; an evaluation's mean return is never NaN.
+    evals.retain(|p| !p.eval_mean.is_nan());
     let outer: Vec<OuterCsvRow> = read_csv(&dir.join("outer.csv"))?;
     check_records(dir, curves, &spec, &evals, &outer)?;
     Ok(CellRecord {

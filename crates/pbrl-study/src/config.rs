@@ -17,13 +17,15 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-/// `protocol = "paper"` (the authors' run, quirks included) or `"clean"` (every quirk of
-/// docs/protocol.md §6 switched off).
+/// `protocol = "paper"` (the authors' run, quirks included), `"clean"` (every quirk of
+/// docs/protocol.md §6 switched off) or `"learning"` (clean, plus labels that accumulate, r̂
+/// standardised and PPO at the task's published settings; docs/protocol.md §7).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Protocol {
     Paper,
     Clean,
+    Learning,
 }
 
 impl Protocol {
@@ -31,7 +33,132 @@ impl Protocol {
         match self {
             Protocol::Paper => Quirks::paper(),
             Protocol::Clean => Quirks::clean(),
+            Protocol::Learning => Quirks::learning(),
         }
+    }
+}
+
+/// A study's `[learning]` table, honoured by `protocol = "learning"` alone (docs/protocol.md
+/// §7): the label budget, how it is spread over preference rounds, and whose PPO trains.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LearningTable {
+    /// `"published"` (default): PPO's hyper-parameters, step budget and wrappers from the
+    /// task's published run (`pbrl_ppo::published`: CleanRL's defaults, or RL Zoo's tuned
+    /// settings where CleanRL publishes none); `"task"`: the task file's (the paper's).
+    #[serde(default)]
+    pub ppo: PpoSettings,
+    /// Pairs the teacher labels in each preference round (default 100).
+    #[serde(default = "default_pairs_per_round")]
+    pub pairs_per_round: i64,
+    /// Labels in all (default 1,000): `label_budget / pairs_per_round` preference rounds, the
+    /// PPO budget split evenly between them.
+    #[serde(default = "default_label_budget")]
+    pub label_budget: i64,
+    /// Evaluations of each agent per preference round (default 1): every ⌊iterations per round
+    /// / evals_per_round⌋-th PPO iteration of a round, and its last.
+    #[serde(default = "default_evals_per_round")]
+    pub evals_per_round: i64,
+}
+
+fn default_pairs_per_round() -> i64 {
+    100
+}
+
+fn default_label_budget() -> i64 {
+    1000
+}
+
+fn default_evals_per_round() -> i64 {
+    1
+}
+
+impl Default for LearningTable {
+    fn default() -> Self {
+        LearningTable {
+            ppo: PpoSettings::default(),
+            pairs_per_round: default_pairs_per_round(),
+            label_budget: default_label_budget(),
+            evals_per_round: default_evals_per_round(),
+        }
+    }
+}
+
+/// `[learning] ppo = …`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PpoSettings {
+    #[default]
+    Published,
+    Task,
+}
+
+impl LearningTable {
+    /// The number of preference rounds, checked: both counts positive, the budget a multiple
+    /// of the pairs per round. Errors name the key.
+    pub fn rounds(&self) -> Result<usize> {
+        for (key, v) in [
+            ("pairs_per_round", self.pairs_per_round),
+            ("label_budget", self.label_budget),
+            ("evals_per_round", self.evals_per_round),
+        ] {
+            if v <= 0 {
+                bail!("learning.{key} = {v}; it must be a positive whole number");
+            }
+        }
+        if self.label_budget % self.pairs_per_round != 0 {
+            bail!(
+                "learning.label_budget = {} is not a multiple of learning.pairs_per_round = {}; \
+                 the budget is spread over whole preference rounds",
+                self.label_budget,
+                self.pairs_per_round
+            );
+        }
+        Ok((self.label_budget / self.pairs_per_round) as usize)
+    }
+
+    /// `task` under the learning protocol: `rounds` preference rounds of `pairs_per_round`
+    /// pairs; with published PPO, its settings and wrappers, and its step budget split evenly
+    /// between the rounds (whole PPO iterations each: the published budget rounded down to a
+    /// multiple of rounds × batch); `evals_per_round` evaluations per round.
+    pub fn apply(&self, task: &mut TaskConfig) -> Result<()> {
+        let rounds = self.rounds()?;
+        task.outer_iterations = rounds;
+        task.pairs = self.pairs_per_round as usize;
+        if self.ppo == PpoSettings::Published {
+            let p = task.published().ok_or_else(|| {
+                anyhow::anyhow!(
+                    "learning.ppo = \"published\": {} has no published PPO run in pbrl \
+                     (pbrl_ppo::published); give learning.ppo = \"task\" to train with the task \
+                     file's settings",
+                    task.env_id
+                )
+            })?;
+            task.ppo = (p.config)();
+            task.stack = crate::task::EnvStack::Published;
+            task.reward_clip = None;
+            let iterations = p.steps / task.ppo.batch_size();
+            task.ppo_iterations = iterations / rounds;
+            if task.ppo_iterations == 0 {
+                bail!(
+                    "learning: {rounds} preference rounds (label_budget / pairs_per_round) \
+                     exceed the {iterations} PPO iterations of {}'s published budget; give \
+                     fewer rounds",
+                    task.env_id
+                );
+            }
+        }
+        let evals = self.evals_per_round as usize;
+        if evals > task.ppo_iterations {
+            bail!(
+                "learning.evals_per_round = {evals} exceeds the {} PPO iterations of a round of \
+                 {}",
+                task.ppo_iterations,
+                task.env_id
+            );
+        }
+        task.eval_every = task.ppo_iterations / evals;
+        Ok(())
     }
 }
 
@@ -376,6 +503,10 @@ pub struct StudyFile {
     /// `"ppo"` (the main study, default) or `"sac"` (appendix E; needs a `[sac]` table).
     #[serde(default)]
     pub learner: Learner,
+    /// The learning protocol's budget and PPO (`protocol = "learning"` only; its defaults
+    /// without the table).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub learning: Option<LearningTable>,
     pub sac: Option<SacStudy>,
 }
 
@@ -760,6 +891,24 @@ fn validate_task(task: &TaskConfig) -> Result<()> {
     {
         bail!("reward_clip = [{lo}, {hi}]; the lower bound must be below the upper");
     }
+    if task.eval_every == 0 {
+        bail!("eval_every = 0; it must be at least 1");
+    }
+    if task.stack == crate::task::EnvStack::Published {
+        if task.published().is_none() {
+            bail!(
+                "stack = \"published\": {} has no published PPO run in pbrl \
+                 (pbrl_ppo::published)",
+                task.env_id
+            );
+        }
+        if task.reward_clip.is_some() {
+            bail!(
+                "stack = \"published\" and reward_clip: the published stack clips no true \
+                 reward; remove reward_clip"
+            );
+        }
+    }
     task.ppo.validate().context("[ppo]")?;
     task.reward_train.validate().context("[reward_train]")?;
     Ok(())
@@ -885,6 +1034,56 @@ fn check_grid(file: &StudyFile, path: &Path) -> Result<()> {
             bail!("{}: {s} is listed twice", at("seeds"));
         }
     }
+    check_learning(file, path)
+}
+
+/// The learning protocol's keys where they can be honoured: the `[learning]` table only under
+/// `protocol = "learning"`, which sets the rounds, pairs and PPO budget itself (so the budget
+/// overrides that would contradict it are errors), and trains PPO.
+fn check_learning(file: &StudyFile, path: &Path) -> Result<()> {
+    let at = |key: &str| format!("{}: {key}", path.display());
+    if file.protocol != Protocol::Learning {
+        if file.learning.is_some() {
+            bail!(
+                "{}: [learning] is honoured by protocol = \"learning\" only; protocol = {:?} \
+                 trains each task file's PPO for its own rounds and pairs",
+                path.display(),
+                file.protocol
+            );
+        }
+        return Ok(());
+    }
+    let learning = file.learning.clone().unwrap_or_default();
+    learning.rounds().with_context(|| path.display().to_string())?;
+    if file.learner == Learner::Sac {
+        bail!(
+            "{}: protocol = \"learning\" trains PPO; appendix E's SAC studies use \"paper\" \
+             or \"clean\"",
+            at("learner")
+        );
+    }
+    let o = &file.overrides;
+    for (key, given) in [
+        ("outer_iterations", o.outer_iterations.is_some()),
+        ("pairs", o.pairs.is_some()),
+        (
+            "ppo_iterations",
+            o.ppo_iterations.is_some() && learning.ppo == PpoSettings::Published,
+        ),
+        (
+            "num_steps",
+            o.num_steps.is_some() && learning.ppo == PpoSettings::Published,
+        ),
+    ] {
+        if given {
+            bail!(
+                "{}: under protocol = \"learning\" the rounds and pairs come from \
+                 learning.label_budget and learning.pairs_per_round, and (learning.ppo = \
+                 \"published\") PPO's budget from the published run; remove the override",
+                at(&format!("overrides.{key}"))
+            );
+        }
+    }
     Ok(())
 }
 
@@ -990,6 +1189,14 @@ fn load_task_for(
     task.eval_episodes = o.eval_episodes.unwrap_or(task.eval_episodes);
     task.ppo.num_steps = o.num_steps.unwrap_or(task.ppo.num_steps);
     validate_task(&task).with_context(|| at("overrides"))?;
+    if file.protocol == Protocol::Learning {
+        file.learning
+            .clone()
+            .unwrap_or_default()
+            .apply(&mut task)
+            .with_context(|| at("learning"))?;
+        validate_task(&task).with_context(|| at("learning"))?;
+    }
     if let Some(s) = sac {
         s.cell(&task.env_id).validate().with_context(|| at("sac"))?;
         task.reward_model.scale = s.reward_scale;

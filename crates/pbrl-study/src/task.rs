@@ -60,6 +60,16 @@ impl Quirks {
         }
     }
 
+    /// The learning protocol's (docs/protocol.md §7): every quirk off, labels kept across
+    /// rounds, r̂ standardised.
+    pub fn learning() -> Self {
+        Quirks {
+            accumulate_labels: true,
+            normalize_reward: true,
+            ..Quirks::clean()
+        }
+    }
+
     pub fn clean() -> Self {
         Quirks {
             ties: TieRule::Drop,
@@ -92,6 +102,45 @@ pub struct TaskConfig {
     /// MuJoCo tasks: clip the reward to this range, clip actions, normalise observations
     /// and clip them to ±10 (docs/protocol.md §4); `None` for the discrete tasks.
     pub reward_clip: Option<(f64, f64)>,
+    /// The wrappers around the environment: the paper's (`reward_clip` decides; not written)
+    /// or those of the task's published PPO run (the learning protocol, docs/protocol.md §7).
+    #[serde(default, skip_serializing_if = "EnvStack::is_paper")]
+    pub stack: EnvStack,
+    /// PPO iterations between evaluations within an outer iteration, whose last is always
+    /// evaluated (the paper: 1, every iteration; not written then).
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub eval_every: usize,
+}
+
+fn one() -> usize {
+    1
+}
+
+fn is_one(n: &usize) -> bool {
+    *n == 1
+}
+
+/// Which wrappers a task's environments are built with.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EnvStack {
+    /// docs/protocol.md §4: with `reward_clip`, the reward clipped (and recorded clipped),
+    /// actions clipped, observations normalised and clipped to ±10; without it, none.
+    #[default]
+    Paper,
+    /// The stack of the task's published PPO run ([`pbrl_ppo::published`]): with its
+    /// `normalize`, CleanRL's continuous stack (actions clipped, observations normalised and
+    /// clipped to ±10, and for the task-reward baseline the reward normalised and clipped to
+    /// ±10 as CleanRL and RL Zoo train); without it the environment as it is, continuous
+    /// actions clipped to the space (as Stable-Baselines3 does). The recorded true reward is
+    /// the environment's own, unclipped.
+    Published,
+}
+
+impl EnvStack {
+    pub fn is_paper(&self) -> bool {
+        *self == EnvStack::Paper
+    }
 }
 
 impl TaskConfig {
@@ -100,7 +149,15 @@ impl TaskConfig {
     /// `reward_clip` switches on: then each training environment has an observation
     /// normaliser.
     pub fn normalises_observations(&self) -> bool {
-        self.reward_clip.is_some()
+        match self.stack {
+            EnvStack::Paper => self.reward_clip.is_some(),
+            EnvStack::Published => self.published().is_some_and(|p| p.normalize),
+        }
+    }
+
+    /// The task's published PPO run, if there is one.
+    pub fn published(&self) -> Option<&'static pbrl_ppo::published::Published> {
+        pbrl_ppo::published::published(&self.env_id)
     }
 
     /// Whether the task's actions are continuous (appendix E's SAC needs them).
@@ -158,6 +215,8 @@ impl TaskConfig {
             ppo: PpoConfig::paper(continuous),
             eval_episodes: 20,
             reward_clip: clip,
+            stack: EnvStack::Paper,
+            eval_every: 1,
         })
     }
 
@@ -171,6 +230,24 @@ impl TaskConfig {
     /// `norm`: the observation statistics to use and whether this environment updates them
     /// (`None`: a normaliser of its own, the paper's behaviour).
     pub fn make_env(&self, norm: Option<(&SharedRms, bool)>) -> Box<dyn Env> {
+        self.stacked(norm, false)
+    }
+
+    /// A training environment of the task-reward baseline: [`TaskConfig::make_env`]'s, with
+    /// the published stack's reward normalisation where it has one (the PbRL agent trains on
+    /// r̂, so its environments need none).
+    pub fn make_baseline_env(&self, norm: Option<(&SharedRms, bool)>) -> Box<dyn Env> {
+        self.stacked(norm, true)
+    }
+
+    fn stacked(&self, norm: Option<(&SharedRms, bool)>, baseline: bool) -> Box<dyn Env> {
+        if self.stack == EnvStack::Published {
+            let p = self
+                .published()
+                .expect("the published stack is checked when the config is loaded");
+            let reward_gamma = (baseline && p.normalize).then_some(self.ppo.gamma);
+            return p.wrap(norm, reward_gamma);
+        }
         let env = make(&self.env_id).expect("task ids are checked when the config is loaded");
         match self.reward_clip {
             None => Box::new(RecordEpisodeStatistics::new(env)),

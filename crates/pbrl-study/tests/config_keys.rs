@@ -238,3 +238,142 @@ fn every_study_key_changes_the_resolved_cells_and_bad_teachers_are_named() {
         }
     }
 }
+
+/// The cells of a study of `protocol` on `task` with `extra` lines.
+fn protocol_cells(
+    dir: &Path,
+    protocol: &str,
+    task: &str,
+    extra: &str,
+) -> anyhow::Result<Vec<pbrl_study::config::CellSpec>> {
+    let study = dir.join("study.toml");
+    std::fs::write(
+        &study,
+        format!(
+            "name = \"k\"\nprotocol = \"{protocol}\"\ntasks = [{:?}]\nepsilons = [0.0]\n\
+             seeds = [0]\n{extra}",
+            configs().join("tasks").join(task)
+        ),
+    )
+    .unwrap();
+    Ok(load_study(&study)?.cells)
+}
+
+#[test]
+fn the_learning_protocol_trains_published_ppo_over_its_label_budget() {
+    use pbrl_study::config::Quirks;
+    use pbrl_study::task::EnvStack;
+    let d = scratch("learning");
+    // Defaults: 1,000 labels in rounds of 100; LunarLanderContinuous's published PPO (RL Zoo,
+    // 1 M steps = 61 iterations of 16 × 1024) split into 10 rounds of 6 iterations.
+    let cells = protocol_cells(&d, "learning", "lunar_lander_continuous.toml", "").unwrap();
+    let t = &cells[0].task;
+    let published = pbrl_ppo::published::published("LunarLanderContinuous-v3").unwrap();
+    assert_eq!(cells[0].quirks, Quirks::learning());
+    assert!(cells[0].quirks.accumulate_labels && cells[0].quirks.normalize_reward);
+    assert_eq!(t.ppo, (published.config)());
+    assert_eq!((t.outer_iterations, t.pairs, t.ppo_iterations), (10, 100, 6));
+    assert_eq!((t.stack, t.reward_clip, t.eval_every), (EnvStack::Published, None, 6));
+    // The keys, each honoured.
+    let cells = protocol_cells(
+        &d,
+        "learning",
+        "half_cheetah.toml",
+        "[learning]\npairs_per_round = 30\nlabel_budget = 300\nevals_per_round = 4\n",
+    )
+    .unwrap();
+    let t = &cells[0].task;
+    // CleanRL's HalfCheetah: 1 M steps = 488 iterations of 2048, 48 per round.
+    assert_eq!((t.outer_iterations, t.pairs, t.ppo_iterations), (10, 30, 48));
+    assert_eq!(t.eval_every, 12);
+    assert!(t.ppo.anneal_lr && t.ppo.learning_rate == 3e-4 && t.ppo.ent_coef == 0.0);
+    // ppo = "task": the task file's PPO and wrappers, the rounds from the budget.
+    let cells = protocol_cells(
+        &d,
+        "learning",
+        "half_cheetah.toml",
+        "[learning]\nppo = \"task\"\npairs_per_round = 50\nlabel_budget = 200\n",
+    )
+    .unwrap();
+    let t = &cells[0].task;
+    assert_eq!((t.outer_iterations, t.pairs, t.ppo_iterations), (4, 50, 48));
+    assert_eq!((t.stack, t.ppo.learning_rate), (EnvStack::Paper, 1e-5));
+    // The switches can still be set one by one.
+    let cells = protocol_cells(
+        &d,
+        "learning",
+        "pendulum.toml",
+        "[quirks]\naccumulate_labels = false\n",
+    )
+    .unwrap();
+    assert!(!cells[0].quirks.accumulate_labels && cells[0].quirks.normalize_reward);
+    // Bad input, each error naming its key.
+    for (protocol, task, extra, names) in [
+        (
+            "paper",
+            "pendulum.toml",
+            "[learning]\nlabel_budget = 100\n",
+            &["[learning]", "protocol = \"learning\""][..],
+        ),
+        (
+            "clean",
+            "pendulum.toml",
+            "[learning]\n",
+            &["[learning]", "Clean"][..],
+        ),
+        (
+            "learning",
+            "pendulum.toml",
+            "[learning]\npairs_per_round = 30\nlabel_budget = 100\n",
+            &["learning.label_budget = 100", "learning.pairs_per_round = 30"][..],
+        ),
+        (
+            "learning",
+            "pendulum.toml",
+            "[learning]\nlabel_budget = 0\n",
+            &["learning.label_budget = 0", "positive"][..],
+        ),
+        (
+            "learning",
+            "pendulum.toml",
+            "[learning]\nlabel_budget = -300\n",
+            &["learning.label_budget = -300", "positive"][..],
+        ),
+        (
+            "learning",
+            "pendulum.toml",
+            "[learning]\npairs_per_round = -10\n",
+            &["learning.pairs_per_round = -10"][..],
+        ),
+        (
+            "learning",
+            "pendulum.toml",
+            "[overrides]\nouter_iterations = 2\n",
+            &["overrides.outer_iterations", "label_budget"][..],
+        ),
+        (
+            "learning",
+            "pendulum.toml",
+            "[learning]\nbudget = 100\n",
+            &["budget", "study.toml"][..],
+        ),
+        (
+            // Pendulum's published budget is 24 iterations: 100 rounds leave none.
+            "learning",
+            "pendulum.toml",
+            "[learning]\npairs_per_round = 10\nlabel_budget = 1000\n",
+            &["learning", "100 preference rounds", "24 PPO iterations"][..],
+        ),
+        (
+            "learning",
+            "pendulum.toml",
+            "[learning]\nevals_per_round = 5\n",
+            &["learning.evals_per_round = 5", "2 PPO iterations"][..],
+        ),
+    ] {
+        let msg = format!("{:#}", protocol_cells(&d, protocol, task, extra).unwrap_err());
+        for n in names {
+            assert!(msg.contains(n), "{protocol} {extra}: {msg}");
+        }
+    }
+}

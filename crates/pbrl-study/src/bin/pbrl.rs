@@ -101,6 +101,8 @@ struct RunArgs {
 enum ProtocolArg {
     Paper,
     Clean,
+    /// The learning protocol with its default `[learning]` table (docs/protocol.md §7).
+    Learning,
 }
 
 #[derive(Args, Debug)]
@@ -399,10 +401,16 @@ fn spinner(prefix: String) -> indicatif::ProgressBar {
 }
 
 fn run_one(a: RunArgs) -> Result<()> {
-    let task = config::load_task(&a.task)?;
+    let mut task = config::load_task(&a.task)?;
     let protocol = match a.protocol {
         ProtocolArg::Paper => Protocol::Paper,
         ProtocolArg::Clean => Protocol::Clean,
+        ProtocolArg::Learning => {
+            config::LearningTable::default()
+                .apply(&mut task)
+                .map_err(|e| e.context(a.task.display().to_string()))?;
+            Protocol::Learning
+        }
     };
     let spec = CellSpec {
         baseline: a.baseline,

@@ -183,12 +183,17 @@ impl Normalisers {
         Ok(Normalisers { handles, shared })
     }
 
-    /// The training environments, one per `num_envs`.
-    fn train_envs(&self, task: &TaskConfig) -> Vec<Box<dyn Env>> {
+    /// The training environments, one per `num_envs`; the baseline's with the task's reward
+    /// normalisation where its stack has one.
+    fn train_envs(&self, task: &TaskConfig, baseline: bool) -> Vec<Box<dyn Env>> {
         (0..task.ppo.num_envs)
             .map(|i| {
-                let h = self.handles.get(if self.shared { 0 } else { i });
-                task.make_env(h.map(|r| (r, true)))
+                let h = self.handles.get(if self.shared { 0 } else { i }).map(|r| (r, true));
+                if baseline {
+                    task.make_baseline_env(h)
+                } else {
+                    task.make_env(h)
+                }
             })
             .collect()
     }
@@ -236,6 +241,18 @@ fn eval_agent(
     (stats, t.elapsed().as_secs_f64())
 }
 
+/// The evaluation columns of an iteration that was not evaluated: NaN (readers skip them).
+fn not_evaluated() -> EvalStats {
+    EvalStats {
+        returns: Vec::new(),
+        lengths: Vec::new(),
+        mean: f64::NAN,
+        std: f64::NAN,
+        min: f64::NAN,
+        max: f64::NAN,
+    }
+}
+
 /// One agent of a cell while it trains: its learner, the statistics it evaluates with, and
 /// its evaluation stream.
 struct PpoAgent {
@@ -281,8 +298,15 @@ impl PpoAgent {
                 if let Some(sums) = &log.learned {
                     add_reward(rewards, name, d, sums);
                 }
-                let (eval, eval_secs) =
-                    eval_agent(task, ppo, rms.as_ref(), spec.seed, &spec.quirks, eval_rng);
+                // Every `eval_every`-th iteration of the outer iteration, and its last.
+                let nth = k + 1 - first;
+                let (eval, eval_secs) = if nth.is_multiple_of(task.eval_every)
+                    || nth == task.ppo_iterations
+                {
+                    eval_agent(task, ppo, rms.as_ref(), spec.seed, &spec.quirks, eval_rng)
+                } else {
+                    (not_evaluated(), 0.0)
+                };
                 let row = PpoRow {
                     point: Evaluation {
                         agent: name,
@@ -341,7 +365,7 @@ impl<'a> PpoLearner<'a> {
         };
         let pbrl = PpoAgent {
             name: "pbrl",
-            ppo: new_ppo(norms.train_envs(task), Agent::Pbrl)?,
+            ppo: new_ppo(norms.train_envs(task, false), Agent::Pbrl)?,
             rms: norms.agent_rms().cloned(),
             eval_rng: streams.rng(Agent::Pbrl, Purpose::Evaluation),
             times: PhaseTimes::default(),
@@ -352,7 +376,7 @@ impl<'a> PpoLearner<'a> {
         let baseline = if spec.baseline {
             Some(PpoAgent {
                 name: "baseline",
-                ppo: new_ppo(base_norms.train_envs(task), Agent::Baseline)?,
+                ppo: new_ppo(base_norms.train_envs(task, true), Agent::Baseline)?,
                 rms: if quirks.shared_training_env {
                     norms.agent_rms().cloned()
                 } else {
@@ -428,7 +452,12 @@ impl CellLearner for PpoLearner<'_> {
     fn finish(self: Box<Self>, _progress: &mut dyn Progress) -> Result<LearnerOutput> {
         let (curves, timing) = tables(&self.rows)?;
         Ok(LearnerOutput {
-            evals: self.rows.iter().map(|r| r.point.clone()).collect(),
+            evals: self
+                .rows
+                .iter()
+                .filter(|r| !r.point.eval.mean.is_nan())
+                .map(|r| r.point.clone())
+                .collect(),
             curves,
             timing,
             episodes: episodes_table(&episode_rows(&self.rows))?,
