@@ -25,7 +25,19 @@ use std::process::Command;
 
 const PBRL: &str = env!("CARGO_BIN_EXE_pbrl");
 const STUDIES: [&str; 4] = ["ppo-paper", "ppo-clean", "sac-paper", "sac-clean"];
-const FILES: [&str; 4] = ["ppo.csv", "sac.csv", "outer.csv", "carry.json"];
+const FILES: [&str; 5] = ["ppo.csv", "sac.csv", "outer.csv", "carry.json", "reward.csv"];
+
+/// Files a cell gained after some sets were recorded: a set that holds none of them (recorded
+/// before the file existed, on a kernel level no machine of ours has now) is compared on the
+/// other files, and the test says so.
+const NEWER: [&str; 1] = ["reward.csv"];
+
+/// Whether `set` recorded `file` in any cell.
+fn set_has(set: &Path, file: &str) -> bool {
+    STUDIES
+        .iter()
+        .any(|s| cells(&set.join(s)).iter().any(|c| set.join(s).join(c).join(file).exists()))
+}
 
 fn golden() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/golden")
@@ -80,6 +92,9 @@ fn first_difference(scratch: &Path, set: &Path) -> Option<String> {
         }
         for cell in &fresh {
             for f in FILES {
+                if NEWER.contains(&f) && !set_has(set, f) {
+                    continue;
+                }
                 let new = out.join(cell).join(f);
                 if new.exists()
                     && std::fs::read(&new).unwrap()
@@ -143,6 +158,12 @@ fn golden_cells_reproduce_their_committed_results_byte_for_byte() {
                 .filter(|f| out.join(cell).join(f).exists())
                 .count();
             assert!(files >= 2, "{name}/{}: no results", cell.display());
+            // Every cell's agent trains on r̂ (learned or control): each records what it paid.
+            assert!(
+                out.join(cell).join("reward.csv").is_file(),
+                "{name}/{}: no reward.csv",
+                cell.display()
+            );
             compared += files;
         }
     }
@@ -199,7 +220,12 @@ fn golden_cells_reproduce_their_committed_results_byte_for_byte() {
                 tried.join("\n")
             );
         };
-        eprintln!("golden: {compared} files equal to the set recorded on {label}");
+        eprintln!("golden: the fresh cells' {compared} files equal the set recorded on {label}");
+        if let Some((set, _)) = sets().into_iter().find(|(_, l)| *l == label) {
+            for f in NEWER.iter().filter(|f| !set_has(&set, f)) {
+                eprintln!("golden: that set predates {f}: {f} was not compared");
+            }
+        }
     }
     let _ = std::fs::remove_dir_all(&scratch);
 }
