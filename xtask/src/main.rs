@@ -55,6 +55,14 @@ enum Task {
     /// InvertedPendulum and HalfCheetah, clean protocol), like `reproduce`; `--profile quick`
     /// runs every method on all four tasks briefly.
     Robust(ReproduceArgs),
+    /// Issue 33's label-budget curve (configs/studies/label-budget/: clean labels at 100, 300,
+    /// 1,000 and 3,000 labels under the learning protocol, HalfCheetah and
+    /// LunarLanderContinuous), each point like `reproduce` into OUT/budget-N (default
+    /// results/label-budget), then the curve and its table (`label-budget.md`, `.png`) in OUT.
+    LabelBudget(ReproduceArgs),
+    /// The action-type study (configs/studies/action-type.toml: LunarLander in both action
+    /// types and four dense-reward tasks, ε grid, learning protocol), like `reproduce`.
+    ActionType(ReproduceArgs),
 }
 
 #[derive(clap::Args, Debug)]
@@ -255,8 +263,8 @@ fn bench(what: &str, args: &[String]) -> Result<()> {
     }
 }
 
-fn reproduce(a: &ReproduceArgs, appendix_e: bool, robust: bool) -> Result<()> {
-    let t = std::time::Instant::now();
+/// Fetches what the study needs and builds `pbrl` in release with `a`'s backend.
+fn build_pbrl(a: &ReproduceArgs) -> Result<()> {
     deps::setup(&root())?;
     let mut build = cargo();
     build.args(["build", "--release", "-p", "pbrl-study", "--bin", "pbrl"]);
@@ -264,7 +272,49 @@ fn reproduce(a: &ReproduceArgs, appendix_e: bool, robust: bool) -> Result<()> {
     if let Some(b) = a.backend.as_deref().filter(|b| *b != "flex") {
         build.args(["--features", &format!("pbrl-nn/{b}")]);
     }
-    run(&mut build)?;
+    run(&mut build)
+}
+
+/// The label-budget curve: each point's study swept into OUT/budget-N, then the curve drawn
+/// from them into OUT.
+fn label_budget(a: &ReproduceArgs) -> Result<()> {
+    let t = std::time::Instant::now();
+    build_pbrl(a)?;
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("results/label-budget"));
+    let dir = root().join("configs/studies/label-budget");
+    let mut studies: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .with_context(|| format!("cannot list {}", dir.display()))?
+        .map(|e| e.map(|e| e.path()))
+        .collect::<std::io::Result<_>>()?;
+    studies.retain(|p| p.extension().is_some_and(|x| x == "toml"));
+    studies.sort();
+    let mut dirs = Vec::new();
+    for study in &studies {
+        let name = study.file_stem().expect("a file name").to_string_lossy();
+        let point = out.join(name.as_ref());
+        sweep(a, &study.to_string_lossy(), &point, false)?;
+        dirs.push(point);
+    }
+    if a.slurm {
+        return Ok(());
+    }
+    let mut curve = Command::new(root().join("target/release/pbrl"));
+    curve.arg("label-budget").args(&dirs).arg("--out").arg(&out);
+    run(&mut curve)?;
+    eprintln!(
+        "xtask: label-budget finished in {:.1} min; label-budget.md and the figure are in {}",
+        t.elapsed().as_secs_f64() / 60.0,
+        out.display()
+    );
+    Ok(())
+}
+
+fn reproduce(a: &ReproduceArgs, appendix_e: bool, robust: bool) -> Result<()> {
+    let t = std::time::Instant::now();
+    build_pbrl(a)?;
     let study = match (appendix_e, a.profile.as_str(), a.protocol.as_str()) {
         (false, "paper", p) => format!("configs/studies/{p}.toml"),
         (false, _, p) => format!("configs/studies/quick-{p}.toml"),
@@ -286,8 +336,35 @@ fn reproduce(a: &ReproduceArgs, appendix_e: bool, robust: bool) -> Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("results").join(&name));
+    if !sweep(a, &study, &out, true)? {
+        return Ok(());
+    }
+    let out = if out.is_absolute() {
+        out
+    } else {
+        root().join(out)
+    };
+    eprintln!(
+        "xtask: reproduce ({name}) finished in {:.1} min; figures, results.md and results.csv are in {}",
+        t.elapsed().as_secs_f64() / 60.0,
+        out.display()
+    );
+    Ok(())
+}
+
+/// `pbrl sweep STUDY --out OUT` (with `--plot` when `plot`), or its submission to SLURM with
+/// `a`'s options; `false` when it was submitted.
+fn sweep(a: &ReproduceArgs, study: &str, out: &Path, plot: bool) -> Result<bool> {
+    let name = Path::new(study)
+        .file_stem()
+        .expect("a file name")
+        .to_string_lossy()
+        .to_string();
     let mut sweep = Command::new(root().join("target/release/pbrl"));
-    sweep.args(["sweep", &study, "--plot", "--out"]).arg(&out);
+    sweep.args(["sweep", study, "--out"]).arg(out);
+    if plot {
+        sweep.arg("--plot");
+    }
     if let Some(j) = a.jobs {
         sweep.args(["--jobs", &j.to_string()]);
     }
@@ -316,20 +393,10 @@ fn reproduce(a: &ReproduceArgs, appendix_e: bool, robust: bool) -> Result<()> {
             "xtask: {name} submitted to SLURM; `target/release/pbrl status {}` follows it",
             out.display()
         );
-        return Ok(());
+        return Ok(false);
     }
     run(&mut sweep)?;
-    let out = if out.is_absolute() {
-        out
-    } else {
-        root().join(out)
-    };
-    eprintln!(
-        "xtask: reproduce ({name}) finished in {:.1} min; figures, results.md and results.csv are in {}",
-        t.elapsed().as_secs_f64() / 60.0,
-        out.display()
-    );
-    Ok(())
+    Ok(true)
 }
 
 fn fixtures() -> Result<()> {
@@ -355,6 +422,23 @@ fn main() -> ExitCode {
              says so); drop --protocol"
         )),
         Task::Robust(a) => reproduce(&a, false, true),
+        Task::LabelBudget(a) | Task::ActionType(a) if a.protocol != "paper" || a.profile != "paper" => {
+            Err(anyhow::anyhow!(
+                "xtask label-budget / action-type: the studies' protocol (learning) and budgets \
+                 are their files'; drop --protocol and --profile"
+            ))
+        }
+        Task::LabelBudget(a) => label_budget(&a),
+        Task::ActionType(a) => {
+            let study = "configs/studies/action-type.toml";
+            build_pbrl(&a).and_then(|()| {
+                let out = a
+                    .out
+                    .clone()
+                    .unwrap_or_else(|| PathBuf::from("results/action-type"));
+                sweep(&a, study, &out, true).map(|_| ())
+            })
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1089,3 +1089,63 @@ pub fn plot_learning_curves(dir: &Path) -> Result<Vec<PathBuf>> {
     };
     render(dir, "learning_curves", (1600, 1200), &fig)
 }
+
+/// The label-budget curve (`label-budget.png`, `.svg` in `out`): per task, the median of the
+/// ε = 0 agents' final returns against the total number of labels with its 95 % interval (or
+/// the seeds' range, below 6 seeds), the controls and the task-reward baseline as flat lines
+/// with theirs.
+pub fn plot_label_budget(
+    points: &[crate::report::BudgetPoint],
+    out: &Path,
+) -> Result<Vec<PathBuf>> {
+    let _ = load_font();
+    let all: Vec<CellRecord> = points.iter().flat_map(|p| p.1.iter().cloned()).collect();
+    let learner = crate::report::learner(&all);
+    let tasks = tasks(&all);
+    let span = (
+        points.first().map_or(0.0, |p| p.0 as f64),
+        points.last().map_or(1.0, |p| p.0 as f64),
+    );
+    let panels = tasks
+        .iter()
+        .map(|task| {
+            let pts: Vec<(f64, f64, f64, f64)> = crate::report::budget_finals(points, task)
+                .into_iter()
+                .filter_map(|(b, v)| {
+                    crate::stats::band(&v).map(|(m, lo, hi)| (b as f64, m, lo, hi))
+                })
+                .collect();
+            let mut lines = vec![Line {
+                label: "PbRL, ε = 0 (median)".into(),
+                colour: colour(Series::Pbrl { epsilon: 0.0 }, 0),
+                x: pts.iter().map(|p| p.0).collect(),
+                y: pts.iter().map(|p| (p.1, 0.0)).collect(),
+                band: Some(pts.iter().map(|p| (p.2, p.3)).collect()),
+            }];
+            for (s, v) in crate::report::budget_references(points, task) {
+                if let Some((m, lo, hi)) = crate::stats::band(&v) {
+                    lines.push(Line {
+                        label: s.name(learner),
+                        colour: colour(s, 0),
+                        x: vec![span.0, span.1],
+                        y: vec![(m, 0.0); 2],
+                        band: Some(vec![(lo, hi); 2]),
+                    });
+                }
+            }
+            CurvePanel {
+                title: short(task),
+                x_desc: "labels in all",
+                y_desc: crate::stats::band_label(min_seeds(&all)).into(),
+                lines,
+            }
+        })
+        .collect();
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let fig = Figure::Curves {
+        title: Some("Final return against the label budget (clean labels)".into()),
+        cols: tasks.len().clamp(1, 2),
+        panels,
+    };
+    render(out, "label-budget", (1600, 700), &fig)
+}

@@ -1154,3 +1154,164 @@ mod tests {
         assert_eq!(last_trained_row(&[]), None);
     }
 }
+
+/// The label budget of the learned cells of `records` (outer iterations × pairs per round),
+/// which must all share one; controls and baselines carry none.
+pub fn label_budget(records: &[CellRecord]) -> Result<usize> {
+    let mut budgets: Vec<usize> = records
+        .iter()
+        .filter(|r| r.spec.reward.is_learned())
+        .map(|r| {
+            let t = &r.spec.task;
+            match (t.outer_iterations, t.pairs) {
+                (Some(d), Some(p)) => Ok(d * p),
+                _ => Err(anyhow::anyhow!(
+                    "{}: config.toml has no outer_iterations or pairs",
+                    r.dir.display()
+                )),
+            }
+        })
+        .collect::<Result<_>>()?;
+    budgets.sort_unstable();
+    budgets.dedup();
+    match budgets.as_slice() {
+        [b] => Ok(*b),
+        [] => anyhow::bail!("no learned cell, so no label budget"),
+        many => anyhow::bail!("the learned cells have several label budgets: {many:?}"),
+    }
+}
+
+/// One point of a label-budget curve: its budget and its directory's cells.
+pub type BudgetPoint = (usize, Vec<CellRecord>);
+
+/// Reads the results directories of a label-budget curve, each a study at one budget (the
+/// learned cells' outer iterations × pairs), sorted by budget.
+pub fn read_budget_points(dirs: &[PathBuf]) -> Result<Vec<BudgetPoint>> {
+    anyhow::ensure!(!dirs.is_empty(), "label-budget: no results directory given");
+    let mut points = Vec::new();
+    for d in dirs {
+        let records = read_study(d)?;
+        let b = label_budget(&records).with_context(|| d.display().to_string())?;
+        anyhow::ensure!(
+            !points.iter().any(|(x, _): &BudgetPoint| *x == b),
+            "{}: a second directory at {b} labels",
+            d.display()
+        );
+        points.push((b, records));
+    }
+    points.sort_by_key(|p| p.0);
+    Ok(points)
+}
+
+/// The label-budget curve's table (`label-budget.md`): per task and budget, where the ε = 0
+/// agents' final returns lie, with the controls and the baseline (which do not depend on the
+/// budget) from whichever directory ran them; then each budget's shift from every control
+/// and the baseline (rank-sum test, Hodges–Lehmann shift, Holm over the family).
+pub fn write_label_budget(points: &[BudgetPoint], out: &Path) -> Result<PathBuf> {
+    let mut family = Family::collecting();
+    label_budget_md(points, &mut family)?;
+    let md = label_budget_md(points, &mut Family::adjusting(family))?;
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let path = out.join("label-budget.md");
+    write_atomic(&path, md.as_bytes())?;
+    Ok(path)
+}
+
+/// The series of `points` that do not depend on the budget (controls, baseline), each from
+/// the first directory that has it.
+pub fn budget_references(points: &[BudgetPoint], task: &str) -> Vec<(Series, Vec<f64>)> {
+    let mut out: Vec<(Series, Vec<f64>)> = Vec::new();
+    for (_, rs) in points {
+        for (s, v) in final_returns(rs, task) {
+            if !matches!(s, Series::Pbrl { .. }) && !out.iter().any(|(x, _)| *x == s) {
+                out.push((s, v));
+            }
+        }
+    }
+    out
+}
+
+/// The ε = 0 agents' final returns of `task` at each budget of `points`.
+pub fn budget_finals(points: &[BudgetPoint], task: &str) -> Vec<(usize, Vec<f64>)> {
+    points
+        .iter()
+        .filter_map(|(b, rs)| {
+            final_returns(rs, task)
+                .into_iter()
+                .find(|(s, _)| *s == Series::Pbrl { epsilon: 0.0 })
+                .map(|(_, v)| (*b, v))
+        })
+        .collect()
+}
+
+fn label_budget_md(points: &[BudgetPoint], family: &mut Family) -> Result<String> {
+    let all: Vec<CellRecord> = points.iter().flat_map(|p| p.1.iter().cloned()).collect();
+    let learner = learner(&all);
+    let tasks = tasks(&all);
+    let mut md = String::from("# Final return against the label budget (clean labels)\n\n");
+    let mut cols = vec!["task".to_string()];
+    cols.extend(points.iter().map(|(b, _)| format!("{b} labels")));
+    let refs: Vec<Series> = {
+        let mut v: Vec<Series> = tasks
+            .iter()
+            .flat_map(|t| budget_references(points, t).into_iter().map(|(s, _)| s))
+            .collect();
+        v.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
+        v.dedup();
+        v
+    };
+    cols.extend(refs.iter().map(|s| s.name(learner)));
+    writeln!(
+        md,
+        "The PbRL agent's final evaluation return at ε = 0 for each total number of labels, \
+         beside the series that do not depend on it: {}:\n\n{}",
+        located_note(&seed_counts(&all, &tasks)),
+        table_head(&cols)
+    )?;
+    let mut tests = String::new();
+    for task in &tasks {
+        let finals = budget_finals(points, task);
+        let references = budget_references(points, task);
+        let mut line = format!("| {task} |");
+        for (b, _) in points {
+            let v = finals.iter().find(|(x, _)| x == b).map(|(_, v)| v.as_slice());
+            write!(line, " {} |", v.map_or("—".into(), fmt_located))?;
+        }
+        for s in &refs {
+            let v = references.iter().find(|(x, _)| x == s).map(|(_, v)| v.as_slice());
+            write!(line, " {} |", v.map_or("—".into(), fmt_located))?;
+        }
+        writeln!(md, "{line}")?;
+        for (b, v) in &finals {
+            for (s, other) in &references {
+                let verdict = family.verdict(stats::rank_sum(v, other), SHIFT_WORDS);
+                let name = match s {
+                    Series::Baseline => "task-reward baseline".to_string(),
+                    s => s.name(learner),
+                };
+                writeln!(
+                    tests,
+                    "{}",
+                    test_row(
+                        task,
+                        &format!("{b} labels − {name}"),
+                        &verdict,
+                        &equivalence(task, v, other)
+                    )
+                )?;
+            }
+        }
+    }
+    writeln!(
+        md,
+        "\nEach budget's final returns against each reference series: the Hodges–Lehmann \
+         shift with its exact 95 % interval, the two-sided rank-sum test (exact; the smallest p \
+         it can give with m seeds against n is 2 / C(m + n, m), 0.1 at 3 against 3, where a \
+         row shows a direction and no verdict), verdicts where p ≤ 0.05 raw and after Holm over this table:\n\n\
+         {TESTS_HEAD}\n{}",
+        tests.trim_end()
+    )?;
+    writeln!(md, "\n{}", family.summary())?;
+    writeln!(md, "\n![Final return against the label budget](label-budget.png)")?;
+    Ok(md)
+}

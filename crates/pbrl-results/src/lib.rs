@@ -136,6 +136,9 @@ pub struct TaskKey {
     /// evaluated (absent: 1, every iteration).
     #[serde(default)]
     pub eval_every: Option<usize>,
+    /// Pairs per outer iteration (with `outer_iterations`, the cell's label budget).
+    #[serde(default)]
+    pub pairs: Option<usize>,
 }
 
 /// The evaluations of one outer iteration of `ppo_iterations` PPO iterations evaluated every

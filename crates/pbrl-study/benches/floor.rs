@@ -1,5 +1,9 @@
-//! `cargo xtask bench floor [--tasks ID,ID] [--runs N] [--jobs J] [--rate-passes P] [--fresh]`: how far each
-//! task's paper cell is from what this machine allows (docs/benchmarks.md, "The floor").
+//! `cargo xtask bench floor [--tasks ID,ID] [--runs N] [--jobs J] [--rate-passes P] [--fresh]
+//! [--protocol learning]`: how far each task's paper cell is from what this machine allows
+//! (docs/benchmarks.md, "The floor"). With `--protocol learning`, the learning protocol's cell
+//! instead (docs/protocol.md §8, its default `[learning]` table: 1,000 labels in rounds of
+//! 100, PPO at published settings), on the action-type study's tasks by default, into
+//! `target/bench/floor-learning/`, with that study's grid for the projection.
 //!
 //! 1. Runs the paper cell of each task (seed 0, ε = 0, the PbRL agent alone) `--runs` times
 //!    (default 3) through `pbrl run`, `--jobs` at a time (default 2, one core each, as a sweep
@@ -50,6 +54,17 @@ const TASKS: [(&str, &str); 9] = [
 /// How many of [`TASKS`] the default run covers (the paper's).
 const PAPER_TASKS: usize = 4;
 
+/// The action-type study's tasks (configs/studies/action-type.toml), the default of
+/// `--protocol learning`, with their seeds there.
+const ACTION_TYPE: [(&str, f64); 6] = [
+    ("HalfCheetah-v4", 5.0),
+    ("Swimmer-v4", 5.0),
+    ("Reacher-v4", 5.0),
+    ("LunarLanderContinuous-v3", 10.0),
+    ("LunarLander-v3", 10.0),
+    ("Pendulum-v1", 5.0),
+];
+
 /// Agents per task in the paper study: 40 PbRL agents (4 ε × 10 seeds) and 10 baselines,
 /// each counted at the PbRL agent's cost (docs/benchmarks.md says what that leaves out).
 const AGENTS_PER_TASK: f64 = 50.0;
@@ -70,7 +85,16 @@ fn main() {
     let rate_passes: usize = args.parse_or("--rate-passes", 3);
     assert!(rate_passes >= 1, "--rate-passes must be ≥ 1");
     let fresh = args.flag("--fresh");
+    let learning = match args.value("--protocol").as_deref() {
+        None | Some("paper") => false,
+        Some("learning") => true,
+        Some(other) => panic!("--protocol {other}: paper (default) or learning"),
+    };
     let tasks: Vec<(&str, &str)> = match args.value("--tasks") {
+        None if learning => ACTION_TYPE
+            .iter()
+            .map(|(id, _)| *TASKS.iter().find(|(t, _)| t == id).expect("a task"))
+            .collect(),
         None => TASKS[..PAPER_TASKS].to_vec(),
         Some(list) => list
             .split(',')
@@ -84,7 +108,21 @@ fn main() {
             })
             .collect(),
     };
-    let out = repo().join("target/bench/floor");
+    let out = repo().join(if learning {
+        "target/bench/floor-learning"
+    } else {
+        "target/bench/floor"
+    });
+    // The cell's task as `pbrl run` resolves it.
+    let task_of = |id: &str| {
+        let mut task = TaskConfig::paper(id).expect("a paper task");
+        if learning {
+            pbrl_study::config::LearningTable::default()
+                .apply(&mut task)
+                .unwrap_or_else(|e| panic!("{id}: {e:#}"));
+        }
+        task
+    };
 
     // 1. The runs.
     let mut pending = Vec::new();
@@ -99,12 +137,12 @@ fn main() {
             }
         }
     }
-    run_all(pending, jobs);
+    run_all(pending, jobs, learning);
 
     // 2. The rates, measured after the runs so that nothing else runs beside them.
     let mut cells = Vec::new();
     for &(id, _) in &tasks {
-        let task = TaskConfig::paper(id).expect("a paper task");
+        let task = task_of(id);
         let env = make(id).expect("a registered task");
         let obs_dim = env.observation_space().flat_dim();
         let space = env.action_space().clone();
@@ -159,7 +197,10 @@ fn main() {
     }
 
     // 3. The report.
-    println!("## The floor of each paper cell's PbRL agent (seed 0, ε = 0)\n");
+    println!(
+        "## The floor of each {} cell's PbRL agent (seed 0, ε = 0)\n",
+        if learning { "learning-protocol" } else { "paper" }
+    );
     println!("Rates: the fastest of {rate_passes} passes, single-threaded, after the runs.\n");
     println!(
         "Simulator cost per step (µs): {}",
@@ -230,8 +271,33 @@ fn main() {
                 .join(", "),
             ratio(*measured, *floor)
         );
-        floor_h += floor * AGENTS_PER_TASK / 3600.0;
-        measured_h += measured * AGENTS_PER_TASK / 3600.0;
+        // The action-type study: per seed 4 ε and the constant control, and a baseline.
+        let agents = if learning {
+            ACTION_TYPE
+                .iter()
+                .find(|(t, _)| t == *id)
+                .map_or(5.0, |(_, seeds)| *seeds)
+                * 6.0
+        } else {
+            AGENTS_PER_TASK
+        };
+        floor_h += floor * agents / 3600.0;
+        measured_h += measured * agents / 3600.0;
+    }
+    if learning {
+        println!(
+            "\nThe action-type study (per seed 4 ε, the constant control and the baseline, each \
+             counted at the PbRL agent's cost; seeds: {}): {measured_h:.2} core-hours measured, \
+             {floor_h:.2} at the floor ({}); ≈ {:.2} h of wall time on 2 cores.",
+            ACTION_TYPE
+                .iter()
+                .map(|(t, n)| format!("{t} {n}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            ratio(measured_h, floor_h),
+            measured_h / 2.0
+        );
+        return;
     }
     let paper =
         summary.len() == PAPER_TASKS && summary.iter().zip(&TASKS).all(|(s, t)| *s.0 == t.0);
@@ -268,7 +334,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// Runs the pending cells through `pbrl run`, `jobs` at a time, each single-threaded.
-fn run_all(pending: Vec<(&str, &str, PathBuf)>, jobs: usize) {
+fn run_all(pending: Vec<(&str, &str, PathBuf)>, jobs: usize, learning: bool) {
     let pbrl = env!("CARGO_BIN_EXE_pbrl");
     let total = pending.len();
     let start = Instant::now();
@@ -287,6 +353,11 @@ fn run_all(pending: Vec<(&str, &str, PathBuf)>, jobs: usize) {
                 .arg(repo().join("configs/tasks").join(file))
                 .args(["--seed", "0", "--epsilon", "0", "--out"])
                 .arg(&run)
+                .args(if learning {
+                    &["--protocol", "learning"][..]
+                } else {
+                    &[]
+                })
                 .stdout(log.try_clone().expect("log"))
                 .stderr(log)
                 .stdin(Stdio::null())

@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 
 /// `protocol = "paper"` (the authors' run, quirks included), `"clean"` (every quirk of
 /// docs/protocol.md §6 switched off) or `"learning"` (clean, plus labels that accumulate, r̂
-/// standardised and PPO at the task's published settings; docs/protocol.md §7).
+/// standardised and PPO at the task's published settings; docs/protocol.md §8).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Protocol {
@@ -39,7 +39,7 @@ impl Protocol {
 }
 
 /// A study's `[learning]` table, honoured by `protocol = "learning"` alone (docs/protocol.md
-/// §7): the label budget, how it is spread over preference rounds, and whose PPO trains.
+/// §8): the label budget, how it is spread over preference rounds, and whose PPO trains.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LearningTable {

@@ -60,7 +60,7 @@ impl Quirks {
         }
     }
 
-    /// The learning protocol's (docs/protocol.md §7): every quirk off, labels kept across
+    /// The learning protocol's (docs/protocol.md §8): every quirk off, labels kept across
     /// rounds, r̂ standardised.
     pub fn learning() -> Self {
         Quirks {
@@ -103,7 +103,7 @@ pub struct TaskConfig {
     /// and clip them to ±10 (docs/protocol.md §4); `None` for the discrete tasks.
     pub reward_clip: Option<(f64, f64)>,
     /// The wrappers around the environment: the paper's (`reward_clip` decides; not written)
-    /// or those of the task's published PPO run (the learning protocol, docs/protocol.md §7).
+    /// or those of the task's published PPO run (the learning protocol, docs/protocol.md §8).
     #[serde(default, skip_serializing_if = "EnvStack::is_paper")]
     pub stack: EnvStack,
     /// PPO iterations between evaluations within an outer iteration, whose last is always

@@ -52,6 +52,10 @@ enum Command {
     /// Draw the final returns of several results directories side by side (e.g. the paper's
     /// and the clean protocol's), a panel per task and a bar per directory.
     Compare(CompareArgs),
+    /// A label-budget curve from several results directories, each a study at one total of
+    /// labels (`configs/studies/label-budget/`): the ε = 0 agents' final return against the
+    /// budget beside the controls and the baseline (`label-budget.md`, `.png`, `.svg`).
+    LabelBudget(LabelBudgetArgs),
     /// Measure what a study's reward model pays per step before the agent learns: at
     /// initialisation and after the first preference round, on that round's transitions, per
     /// seed of a task's cells at one ε (a Markdown table on stdout; nothing is written).
@@ -101,7 +105,7 @@ struct RunArgs {
 enum ProtocolArg {
     Paper,
     Clean,
-    /// The learning protocol with its default `[learning]` table (docs/protocol.md §7).
+    /// The learning protocol with its default `[learning]` table (docs/protocol.md §8).
     Learning,
 }
 
@@ -159,6 +163,16 @@ struct CompareArgs {
     /// The figure's file name, without extension.
     #[arg(long, default_value = "compare")]
     name: String,
+}
+
+#[derive(Args, Debug)]
+struct LabelBudgetArgs {
+    /// Results roots written by `pbrl sweep`, one per label budget.
+    #[arg(required = true)]
+    dirs: Vec<PathBuf>,
+    /// Where the table and the figure go.
+    #[arg(long)]
+    out: PathBuf,
 }
 
 fn label_dir(s: &str) -> std::result::Result<(String, PathBuf), String> {
@@ -338,6 +352,14 @@ fn run(cli: Cli) -> Result<()> {
                 writeln!(out, "{}", f.display())?;
             }
             let table = report::write_comparison(&a.studies, &a.out, &a.name)?;
+            writeln!(out, "{}", table.display())?;
+        }
+        Command::LabelBudget(a) => {
+            let points = report::read_budget_points(&a.dirs)?;
+            for f in figures::plot_label_budget(&points, &a.out)? {
+                writeln!(out, "{}", f.display())?;
+            }
+            let table = report::write_label_budget(&points, &a.out)?;
             writeln!(out, "{}", table.display())?;
         }
         Command::Status(a) => status(&a.dir, &mut out)?,
