@@ -422,7 +422,9 @@ fn main() -> ExitCode {
              says so); drop --protocol"
         )),
         Task::Robust(a) => reproduce(&a, false, true),
-        Task::LabelBudget(a) | Task::ActionType(a) if a.protocol != "paper" || a.profile != "paper" => {
+        Task::LabelBudget(a) | Task::ActionType(a)
+            if a.protocol != "paper" || a.profile != "paper" =>
+        {
             Err(anyhow::anyhow!(
                 "xtask label-budget / action-type: the studies' protocol (learning) and budgets \
                  are their files'; drop --protocol and --profile"

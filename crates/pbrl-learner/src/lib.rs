@@ -175,6 +175,11 @@ mod tests {
         a.merge(&RewardSums::of(&r[2..], &t[2..]));
         assert_eq!(a, RewardSums::of(&r, &t));
         // A constant reward has no correlation.
-        assert!(RewardSums::of(&[1.0; 3], &t[..3]).summary().pearson_true.is_nan());
+        assert!(
+            RewardSums::of(&[1.0; 3], &t[..3])
+                .summary()
+                .pearson_true
+                .is_nan()
+        );
     }
 }

@@ -488,6 +488,29 @@ fn write_findings(
         let finals = final_returns(records, task);
         let of = |s: Series| finals.iter().find(|(x, _)| *x == s).map(|(_, v)| v.clone());
         let f0 = of(Series::Pbrl { epsilon: 0.0 }).unwrap_or_default();
+        // ε = 0.5 with symmetric flips makes every label independent of the pair: a sanity
+        // row against the constant control, outside the family (it supports no claim).
+        if let (Some(half), Some(constant)) = (
+            of(Series::Pbrl { epsilon: 0.5 }),
+            of(Series::Control(CellReward::Constant)),
+        ) {
+            let v = Family::collecting().verdict(stats::rank_sum(&half, &constant), SHIFT_WORDS);
+            let v = Verdict {
+                p_holm: "— (outside the family)".into(),
+                holm: "—".into(),
+                ..v
+            };
+            writeln!(
+                md,
+                "{}",
+                test_row(
+                    task,
+                    "sanity: ε = 0.5 (labels carry no information) − constant control",
+                    &v,
+                    &equivalence(task, &half, &constant)
+                )
+            )?;
+        }
         for s in controls
             .iter()
             .map(|c| Series::Control(*c))
@@ -520,6 +543,114 @@ fn seed_counts(records: &[CellRecord], tasks: &[String]) -> Vec<usize> {
         .iter()
         .flat_map(|t| final_returns(records, t).into_iter().map(|(_, v)| v.len()))
         .collect()
+}
+
+/// Whether a task's corruption verdicts stand: its ε = 0 PbRL agents must end above the
+/// constant control, the Hodges–Lehmann shift's interval corrected for the tasks gated
+/// together (Bonferroni: level 1 − 0.05 / tasks) lying above 0.
+#[derive(Debug, Clone)]
+pub enum Gate {
+    /// The corrected interval lies above 0: clean labels teach more than a constant reward.
+    Passed(stats::Interval),
+    /// It does not: the task does not test preferences under this protocol.
+    Failed(Option<stats::Interval>),
+    /// The study has no constant control (or no ε = 0 agent) to gate with.
+    NoControl,
+}
+
+impl Gate {
+    pub fn passed(&self) -> bool {
+        matches!(self, Gate::Passed(_))
+    }
+
+    /// What a withheld or ungated verdict says instead.
+    fn note(&self) -> &'static str {
+        match self {
+            Gate::Passed(_) => "",
+            Gate::Failed(Some(_)) => "withheld: ε = 0 does not beat the constant control",
+            Gate::Failed(None) => "withheld: too few seeds to gate on the constant control",
+            Gate::NoControl => "ungated: no constant control",
+        }
+    }
+
+    /// A verdict as the gate lets it stand.
+    fn apply(&self, mut v: Verdict) -> Verdict {
+        match self {
+            Gate::Passed(_) => v,
+            Gate::Failed(_) => {
+                v.raw = self.note().into();
+                v.holm = self.note().into();
+                v
+            }
+            Gate::NoControl => {
+                v.raw = format!("{} ({})", v.raw, self.note());
+                v.holm = format!("{} ({})", v.holm, self.note());
+                v
+            }
+        }
+    }
+}
+
+/// The gate of each of `tasks` (see [`Gate`]), corrected over them.
+pub fn gates(records: &[CellRecord], tasks: &[String]) -> Vec<(String, Gate)> {
+    let level = 1.0 - stats::ALPHA / tasks.len().max(1) as f64;
+    tasks
+        .iter()
+        .map(|task| {
+            let finals = final_returns(records, task);
+            let of = |s: Series| finals.iter().find(|(x, _)| *x == s).map(|(_, v)| v);
+            let gate = match (
+                of(Series::Pbrl { epsilon: 0.0 }),
+                of(Series::Control(CellReward::Constant)),
+            ) {
+                (Some(clean), Some(constant)) => {
+                    match stats::shift_interval(clean, constant, level) {
+                        Some(i) if i.low > 0.0 => Gate::Passed(i),
+                        i => Gate::Failed(i),
+                    }
+                }
+                _ => Gate::NoControl,
+            };
+            (task.clone(), gate)
+        })
+        .collect()
+}
+
+/// The gate table: per task, the ε = 0 agents' shift from the constant control with its
+/// corrected interval, and whether the task's corruption verdicts stand.
+fn write_gates(md: &mut String, gates: &[(String, Gate)]) -> Result<()> {
+    let n = gates.len();
+    writeln!(
+        md,
+        "
+Which tasks test preferences here: a task's corruption verdicts (its slope against \
+         ε) stand only where its ε = 0 PbRL agents end above PPO on a constant reward, the \
+         Hodges–Lehmann shift's exact interval at {:.2} % (95 % corrected for the {n} task(s) \
+         of this table, Bonferroni) lying above 0. Elsewhere the slope's estimate is shown and \
+         its verdict withheld: the task does not test preferences under this protocol.\n\n\
+         | task | ε = 0 − constant control [corrected interval] | corruption verdicts |\n\
+         |---|---|---|",
+        100.0 * (1.0 - stats::ALPHA / n.max(1) as f64)
+    )?;
+    for (task, g) in gates {
+        let (shift, decision) = match g {
+            Gate::Passed(i) => (fmt_interval(i), "stand".to_string()),
+            Gate::Failed(Some(i)) => (
+                fmt_interval(i),
+                "withheld: the task does not test preferences under this protocol".into(),
+            ),
+            Gate::Failed(None) => (
+                "— (too few seeds for the corrected interval)".into(),
+                "withheld: too few seeds to show that the task tests preferences".into(),
+            ),
+            Gate::NoControl => (
+                "— (no constant control in this study)".into(),
+                "ungated: printed with that mark".into(),
+            ),
+        };
+        writeln!(md, "| {task} | {shift} | {decision} |")?;
+    }
+    Ok(())
 }
 
 /// The median table and the slope of final return against ε, per task.
@@ -562,9 +693,137 @@ fn write_intervals(
          each ε's seeds with their own variance, Satterthwaite's degrees of freedom). \"Falls\" \
          or \"rises\" where p ≤ 0.05, raw and after Holm:\n\n{TESTS_HEAD}"
     )?;
-    for task in tasks {
-        let v = family.verdict(slope_test(records, task), SLOPE_WORDS);
+    let gates = gates(records, tasks);
+    for (task, gate) in &gates {
+        // Every slope stays in the family whether or not its verdict stands, so that the
+        // gate, which reads no test of the family, changes no other test's adjusted p.
+        let v = gate.apply(family.verdict(slope_test(records, task), SLOPE_WORDS));
         writeln!(md, "{}", test_row(task, "slope against ε", &v, "—"))?;
+    }
+    write_gates(md, &gates)?;
+    Ok(())
+}
+
+/// The action-type pair: one dynamics and one reward with discrete and with continuous actions.
+pub const ACTION_PAIR: (&str, &str) = ("LunarLander-v3", "LunarLanderContinuous-v3");
+
+/// The tasks with discrete actions among those pbrl registers.
+const DISCRETE: [&str; 3] = ["CartPole-v1", "Acrobot-v1", "LunarLander-v3"];
+
+/// The PbRL agents' (ε, final returns) of `task`.
+fn epsilon_groups(records: &[CellRecord], task: &str) -> Vec<(f64, Vec<f64>)> {
+    final_returns(records, task)
+        .into_iter()
+        .filter_map(|(s, v)| match s {
+            Series::Pbrl { epsilon } => Some((epsilon, v)),
+            Series::Control(_) | Series::Baseline => None,
+        })
+        .collect()
+}
+
+/// "The paper's question" (hypothesis 2: PbRL less robust to corruption with continuous than
+/// with discrete actions), where the study has the action-type pair: the difference of the
+/// discrete and the continuous slope of final return against ε, with its Welch-type interval,
+/// its test in the family, and the verdict the gates allow; then every task's gated slope.
+fn write_question(
+    md: &mut String,
+    records: &[CellRecord],
+    tasks: &[String],
+    family: &mut Family,
+) -> Result<()> {
+    let (discrete, continuous) = ACTION_PAIR;
+    if !tasks.iter().any(|t| t == discrete) || !tasks.iter().any(|t| t == continuous) {
+        return Ok(());
+    }
+    let gates = gates(records, tasks);
+    let gate = |t: &str| &gates.iter().find(|(x, _)| x == t).expect("a task").1;
+    let test = stats::slope_difference(
+        &epsilon_groups(records, discrete),
+        &epsilon_groups(records, continuous),
+    );
+    let v = family.verdict(
+        test,
+        (
+            "continuous falls faster",
+            "discrete falls faster",
+            "no difference shown",
+        ),
+    );
+    writeln!(
+        md,
+        "\n## The paper's question\n\nHypothesis 2 of the paper: preference-based learning is \
+         less robust to corruption with continuous than with discrete actions. {discrete} and \
+         {continuous} are one dynamics and one reward with 4 discrete or 2 continuous actions, \
+         so the difference of their slopes of final return against ε (discrete − continuous, \
+         return per unit of ε; Welch-type interval and p over both slopes' groups, \
+         Satterthwaite's degrees of freedom) asks it with the action type alone changed. \
+         Positive: the continuous task loses more return per unit of ε.\n\n{TESTS_HEAD}"
+    )?;
+    let both = gate(discrete).passed() && gate(continuous).passed();
+    // The verdict stands where both tasks pass their gates; else as the first failing gate
+    // says.
+    let v = match [gate(discrete), gate(continuous)]
+        .into_iter()
+        .find(|g| !g.passed())
+    {
+        None => v,
+        Some(g) => g.apply(v),
+    };
+    writeln!(
+        md,
+        "{}",
+        test_row(
+            &format!("{discrete} vs {continuous}"),
+            "slope difference, discrete − continuous",
+            &v,
+            "—"
+        )
+    )?;
+    let answer = if !both {
+        "The pair cannot answer it under this protocol: the gate (above) withholds the verdict \
+         of a task whose clean labels do not beat a constant reward."
+            .to_string()
+    } else {
+        match v.holm.as_str() {
+            "continuous falls faster" => {
+                "After Holm, the continuous task loses more return per unit of ε than the discrete \
+                 one: on this pair the result supports hypothesis 2."
+                    .to_string()
+            }
+            "discrete falls faster" => {
+                "After Holm, the discrete task loses more return per unit of ε than the continuous \
+                 one: on this pair the result contradicts hypothesis 2."
+                    .to_string()
+            }
+            _ => "After Holm no difference between the two slopes is shown: this pair gives no \
+                  support to hypothesis 2 (which is not evidence that the slopes are equal; the \
+                  interval above bounds the difference)."
+                .to_string(),
+        }
+    };
+    writeln!(md, "\n{answer}\n")?;
+    writeln!(
+        md,
+        "Every task's verdict, as the gates allow (the slopes and their tests are the table \
+         above's):\n\n| task | actions | corruption verdicts | slope against ε [95 % \
+         interval] |\n|---|---|---|---|"
+    )?;
+    for task in tasks {
+        let actions = if DISCRETE.contains(&task.as_str()) {
+            "discrete"
+        } else {
+            "continuous"
+        };
+        let g = gate(task);
+        let slope = slope_test(records, task)
+            .and_then(|t| t.interval)
+            .map_or("—".into(), |i| fmt_interval(&i));
+        let stand = match g {
+            Gate::Passed(_) => "stand",
+            Gate::Failed(_) => "withheld (does not test preferences here)",
+            Gate::NoControl => "ungated (no constant control)",
+        };
+        writeln!(md, "| {task} | {actions} | {stand} | {slope} |")?;
     }
     Ok(())
 }
@@ -664,11 +923,14 @@ fn comparison(records: &[Vec<CellRecord>], labels: &[&str], family: &mut Family)
     writeln!(
         md,
         "\nSlope of the PbRL agents' final return against ε in each directory (Welch-type \
-         interval, as in `results.md`):\n\n{TESTS_HEAD}"
+         interval, as in `results.md`; a verdict stands only where that directory's ε = 0 \
+         agents beat its constant control, the gate of `results.md`):\n\n{TESTS_HEAD}"
     )?;
+    let gated: Vec<Vec<(String, Gate)>> = records.iter().map(|rs| gates(rs, &tasks)).collect();
     for task in &tasks {
-        for (rs, l) in records.iter().zip(labels) {
-            let v = family.verdict(slope_test(rs, task), SLOPE_WORDS);
+        for ((rs, l), g) in records.iter().zip(labels).zip(&gated) {
+            let gate = &g.iter().find(|(t, _)| t == task).expect("every task").1;
+            let v = gate.apply(family.verdict(slope_test(rs, task), SLOPE_WORDS));
             writeln!(
                 md,
                 "{}",
@@ -960,6 +1222,7 @@ fn tables(
         }
     }
     write_intervals(&mut md, records, &tasks, &epsilons, family)?;
+    write_question(&mut md, records, &tasks, family)?;
     write_start_vs_final(&mut md, records, &tasks)?;
     write_findings(&mut md, records, &tasks, family)?;
     writeln!(
@@ -1274,11 +1537,17 @@ fn label_budget_md(points: &[BudgetPoint], family: &mut Family) -> Result<String
         let references = budget_references(points, task);
         let mut line = format!("| {task} |");
         for (b, _) in points {
-            let v = finals.iter().find(|(x, _)| x == b).map(|(_, v)| v.as_slice());
+            let v = finals
+                .iter()
+                .find(|(x, _)| x == b)
+                .map(|(_, v)| v.as_slice());
             write!(line, " {} |", v.map_or("—".into(), fmt_located))?;
         }
         for s in &refs {
-            let v = references.iter().find(|(x, _)| x == s).map(|(_, v)| v.as_slice());
+            let v = references
+                .iter()
+                .find(|(x, _)| x == s)
+                .map(|(_, v)| v.as_slice());
             write!(line, " {} |", v.map_or("—".into(), fmt_located))?;
         }
         writeln!(md, "{line}")?;
@@ -1312,6 +1581,9 @@ fn label_budget_md(points: &[BudgetPoint], family: &mut Family) -> Result<String
         tests.trim_end()
     )?;
     writeln!(md, "\n{}", family.summary())?;
-    writeln!(md, "\n![Final return against the label budget](label-budget.png)")?;
+    writeln!(
+        md,
+        "\n![Final return against the label budget](label-budget.png)"
+    )?;
     Ok(md)
 }

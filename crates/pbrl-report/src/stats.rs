@@ -333,6 +333,34 @@ pub fn rank_sum(a: &[f64], b: &[f64]) -> Option<Test> {
 /// with each ε's own sample variance, and Student's t with Satterthwaite's degrees of freedom.
 /// `None` with fewer than two ε or a ε with fewer than two seeds.
 pub fn slope_test(groups: &[(f64, Vec<f64>)]) -> Option<Test> {
+    let c = slope_weights(groups)?;
+    contrast_test(
+        &groups
+            .iter()
+            .zip(c)
+            .map(|(g, c)| (c, &g.1[..]))
+            .collect::<Vec<_>>(),
+    )
+}
+
+/// The difference of two slopes against ε, `a`'s minus `b`'s (two independent sets of
+/// cells), with its Welch-type 95 % interval and p-value: the contrast of both slopes'
+/// weights (`b`'s negated), its variance the sum over every group of both, Satterthwaite's
+/// degrees of freedom. `None` where either slope is.
+pub fn slope_difference(a: &[(f64, Vec<f64>)], b: &[(f64, Vec<f64>)]) -> Option<Test> {
+    let (ca, cb) = (slope_weights(a)?, slope_weights(b)?);
+    let terms: Vec<(f64, &[f64])> = a
+        .iter()
+        .zip(ca)
+        .map(|(g, c)| (c, &g.1[..]))
+        .chain(b.iter().zip(cb).map(|(g, c)| (-c, &g.1[..])))
+        .collect();
+    contrast_test(&terms)
+}
+
+/// The least-squares slope's weight of each group's mean, `c_g = n_g(ε_g − ε̄)/Σ n_h(ε_h −
+/// ε̄)²`; `None` with fewer than two ε, a ε with fewer than two seeds or a NaN return.
+fn slope_weights(groups: &[(f64, Vec<f64>)]) -> Option<Vec<f64>> {
     if groups.len() < 2
         || groups
             .iter()
@@ -349,12 +377,22 @@ pub fn slope_test(groups: &[(f64, Vec<f64>)]) -> Option<Test> {
     if sxx == 0.0 {
         return None;
     }
-    let (mut slope, mut var, mut df_den) = (0.0, 0.0, 0.0);
-    for (eps, ys) in groups {
+    Some(
+        groups
+            .iter()
+            .map(|g| g.1.len() as f64 * (g.0 - xbar) / sxx)
+            .collect(),
+    )
+}
+
+/// The contrast `Σ c_g·ȳ_g` of independent groups, its variance `Σ c_g² s_g²/n_g` with each
+/// group's own sample variance, and Student's t with Satterthwaite's degrees of freedom.
+fn contrast_test(terms: &[(f64, &[f64])]) -> Option<Test> {
+    let (mut est, mut var, mut df_den) = (0.0, 0.0, 0.0);
+    for &(c, ys) in terms {
         let n = ys.len() as f64;
         let (mean, sd) = mean_sd(ys.iter().copied());
-        let c = n * (eps - xbar) / sxx;
-        slope += c * mean;
+        est += c * mean;
         let v = c * c * sd * sd / n;
         var += v;
         df_den += v * v / (n - 1.0);
@@ -364,31 +402,31 @@ pub fn slope_test(groups: &[(f64, Vec<f64>)]) -> Option<Test> {
         let df = var * var / df_den;
         let t = StudentsT::new(0.0, 1.0, df).ok()?;
         let q = t.inverse_cdf(1.0 - ALPHA / 2.0);
-        let p = (2.0 * (1.0 - t.cdf((slope / se).abs()))).min(1.0);
+        let p = (2.0 * (1.0 - t.cdf((est / se).abs()))).min(1.0);
         (
             p,
             Interval {
-                estimate: slope,
-                low: slope - q * se,
-                high: slope + q * se,
+                estimate: est,
+                low: est - q * se,
+                high: est + q * se,
                 coverage: 1.0 - ALPHA,
             },
         )
     } else {
-        // Every ε's seeds identical: the slope is known exactly.
-        let p = if slope == 0.0 { 1.0 } else { 0.0 };
+        // Every group's seeds identical: the contrast is known exactly.
+        let p = if est == 0.0 { 1.0 } else { 0.0 };
         (
             p,
             Interval {
-                estimate: slope,
-                low: slope,
-                high: slope,
+                estimate: est,
+                low: est,
+                high: est,
                 coverage: 1.0,
             },
         )
     };
     Some(Test {
-        estimate: slope,
+        estimate: est,
         interval: Some(interval),
         p,
         attainable: true,
@@ -582,6 +620,33 @@ mod tests {
         let t2 = StudentsT::new(0.0, 1.0, 2.0).unwrap().inverse_cdf(0.975);
         assert!((i.high - i.low - 2.0 * t2 * 0.5_f64.sqrt()).abs() < 1e-9);
         assert!(slope_test(&[(0.0, vec![1.0]), (1.0, vec![2.0, 3.0])]).is_none());
+    }
+
+    /// The difference of two slopes: the difference of the estimates, its variance the sum of
+    /// theirs, Satterthwaite's degrees of freedom over both sets of groups.
+    #[test]
+    fn a_slope_difference_adds_the_variances_of_independent_slopes() {
+        let a = vec![
+            (0.0, vec![1.0, 3.0]),
+            (1.0, vec![-2.0, 0.0]),
+            (2.0, vec![-5.0, -3.0]),
+        ];
+        // b: flat (slope 0) with the same spread, var ½ as a's.
+        let b = vec![
+            (0.0, vec![1.0, 3.0]),
+            (1.0, vec![1.0, 3.0]),
+            (2.0, vec![1.0, 3.0]),
+        ];
+        let d = slope_difference(&a, &b).expect("data");
+        assert!((d.estimate + 3.0).abs() < 1e-12);
+        // Var = ½ + ½ = 1; df = 1² / (2 · (¼)² / 1 · 2) = 4 (each slope's two ¼ terms, n − 1 = 1).
+        let i = d.interval.expect("interval");
+        let t4 = StudentsT::new(0.0, 1.0, 4.0).unwrap().inverse_cdf(0.975);
+        assert!((i.high - i.low - 2.0 * t4).abs() < 1e-9, "{i:?}");
+        // A slope against itself: no difference.
+        let same = slope_difference(&a, &a).expect("data");
+        assert!(same.estimate.abs() < 1e-12 && same.p > 0.999);
+        assert!(slope_difference(&a, &[(0.0, vec![1.0, 2.0])]).is_none());
     }
 
     /// Holm on (0.01, 0.04, 0.03, 0.5): sorted 0.01·4, 0.03·3, 0.04·2, 0.5·1, made monotone.

@@ -214,10 +214,7 @@ impl CellKey {
             Some(_) => return None,
             None => {
                 let n = outer
-                    * evals_per_outer(
-                        self.task.ppo_iterations?,
-                        self.task.eval_every.unwrap_or(1),
-                    );
+                    * evals_per_outer(self.task.ppo_iterations?, self.task.eval_every.unwrap_or(1));
                 (n, n)
             }
         };

@@ -199,7 +199,11 @@ fn main() {
     // 3. The report.
     println!(
         "## The floor of each {} cell's PbRL agent (seed 0, ε = 0)\n",
-        if learning { "learning-protocol" } else { "paper" }
+        if learning {
+            "learning-protocol"
+        } else {
+            "paper"
+        }
     );
     println!("Rates: the fastest of {rate_passes} passes, single-threaded, after the runs.\n");
     println!(

@@ -469,6 +469,10 @@ pub struct StudyFile {
     pub tasks: Vec<PathBuf>,
     pub epsilons: Vec<f64>,
     pub seeds: Vec<u64>,
+    /// Per-task replacements of `seeds`, by Gymnasium id (e.g. more seeds where a comparison
+    /// needs them).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub seeds_by_task: BTreeMap<String, Vec<u64>>,
     /// Train the task-reward baseline in every ε = 0 cell (the paper: yes).
     #[serde(default = "yes")]
     pub baseline: bool,
@@ -932,6 +936,18 @@ pub fn load_study(path: &Path) -> Result<Study> {
     let base = path.parent().unwrap_or(Path::new("."));
     let mut cells = Vec::new();
     let mut seen = std::collections::BTreeSet::new();
+    let ids: Vec<String> = file
+        .tasks
+        .iter()
+        .map(|rel| load_task(&base.join(rel)).map(|t| t.env_id))
+        .collect::<Result<_>>()?;
+    if let Some(t) = file.seeds_by_task.keys().find(|t| !ids.contains(t)) {
+        bail!(
+            "{}: seeds_by_task names {t:?}, which is none of the study's tasks ({})",
+            path.display(),
+            ids.join(", ")
+        );
+    }
     for rel in &file.tasks {
         let task = load_task_for(&file, sac, &base.join(rel), path)?;
         if !seen.insert(task.env_id.clone()) {
@@ -1029,9 +1045,18 @@ fn check_grid(file: &StudyFile, path: &Path) -> Result<()> {
             bail!("{}: {e} is listed twice", at("epsilons"));
         }
     }
-    for (i, s) in file.seeds.iter().enumerate() {
-        if file.seeds[..i].contains(s) {
-            bail!("{}: {s} is listed twice", at("seeds"));
+    for (key, seeds) in std::iter::once(("seeds".to_string(), &file.seeds)).chain(
+        file.seeds_by_task
+            .iter()
+            .map(|(t, v)| (format!("seeds_by_task.{t:?}"), v)),
+    ) {
+        if seeds.is_empty() {
+            bail!("{}: lists no seed", at(&key));
+        }
+        for (i, s) in seeds.iter().enumerate() {
+            if seeds[..i].contains(s) {
+                bail!("{}: {s} is listed twice", at(&key));
+            }
         }
     }
     check_learning(file, path)
@@ -1054,7 +1079,9 @@ fn check_learning(file: &StudyFile, path: &Path) -> Result<()> {
         return Ok(());
     }
     let learning = file.learning.clone().unwrap_or_default();
-    learning.rounds().with_context(|| path.display().to_string())?;
+    learning
+        .rounds()
+        .with_context(|| path.display().to_string())?;
     if file.learner == Learner::Sac {
         bail!(
             "{}: protocol = \"learning\" trains PPO; appendix E's SAC studies use \"paper\" \
@@ -1254,6 +1281,7 @@ fn expand_cells(r: &Resolved, task: &TaskConfig) -> Result<Vec<CellSpec>> {
             (None, None) => Ok(Method::default()),
         }
     };
+    let seeds = file.seeds_by_task.get(&task.env_id).unwrap_or(&file.seeds);
     let mut cells = Vec::new();
     let passes: Vec<Option<&MethodEntry>> = if file.methods.is_empty() {
         vec![None]
@@ -1269,7 +1297,7 @@ fn expand_cells(r: &Resolved, task: &TaskConfig) -> Result<Vec<CellSpec>> {
                     ..m.resolve(epsilon).with_context(|| at("methods"))?
                 },
             };
-            for &seed in &file.seeds {
+            for &seed in seeds {
                 cells.push(CellSpec {
                     baseline: file.baseline && epsilon == 0.0,
                     continues: (quirks.shared_training_env && j > 0).then(|| file.epsilons[j - 1]),
@@ -1282,7 +1310,7 @@ fn expand_cells(r: &Resolved, task: &TaskConfig) -> Result<Vec<CellSpec>> {
         if r.sac.is_some() {
             bail!("{}: controls apply to PPO studies only", at("controls"));
         }
-        for &seed in &file.seeds {
+        for &seed in seeds {
             let mut c = cell(0.0, seed, Method::default());
             c.quirks.shared_training_env = false;
             c.reward = control;

@@ -196,6 +196,7 @@ fn every_study_key_changes_the_resolved_cells_and_bad_teachers_are_named() {
     for extra in [
         "common_random_numbers = true\n",
         "baseline = false\n",
+        "seeds_by_task = { \"CartPole-v1\" = [3, 4] }\n",
         "[quirks]\nties = \"half\"\n",
         "[quirks]\nmask_padding = true\n",
         "[quirks]\nshared_normalizer = true\n",
@@ -231,6 +232,18 @@ fn every_study_key_changes_the_resolved_cells_and_bad_teachers_are_named() {
             ["[teacher] ties", "[quirks] ties"],
         ),
         ("epsilons = [0.2]\n", ["study.toml", "epsilons"]),
+        (
+            "seeds_by_task = { \"Acrobot-v1\" = [1] }\n",
+            ["seeds_by_task names \"Acrobot-v1\"", "CartPole-v1"],
+        ),
+        (
+            "seeds_by_task = { \"CartPole-v1\" = [] }\n",
+            ["seeds_by_task.\"CartPole-v1\"", "no seed"],
+        ),
+        (
+            "seeds_by_task = { \"CartPole-v1\" = [2, 2] }\n",
+            ["seeds_by_task.\"CartPole-v1\"", "twice"],
+        ),
     ] {
         let msg = format!("{:#}", study_cells(&d, extra).unwrap_err());
         for n in names {
@@ -272,8 +285,14 @@ fn the_learning_protocol_trains_published_ppo_over_its_label_budget() {
     assert_eq!(cells[0].quirks, Quirks::learning());
     assert!(cells[0].quirks.accumulate_labels && cells[0].quirks.normalize_reward);
     assert_eq!(t.ppo, (published.config)());
-    assert_eq!((t.outer_iterations, t.pairs, t.ppo_iterations), (10, 100, 6));
-    assert_eq!((t.stack, t.reward_clip, t.eval_every), (EnvStack::Published, None, 6));
+    assert_eq!(
+        (t.outer_iterations, t.pairs, t.ppo_iterations),
+        (10, 100, 6)
+    );
+    assert_eq!(
+        (t.stack, t.reward_clip, t.eval_every),
+        (EnvStack::Published, None, 6)
+    );
     // The keys, each honoured.
     let cells = protocol_cells(
         &d,
@@ -284,7 +303,10 @@ fn the_learning_protocol_trains_published_ppo_over_its_label_budget() {
     .unwrap();
     let t = &cells[0].task;
     // CleanRL's HalfCheetah: 1 M steps = 488 iterations of 2048, 48 per round.
-    assert_eq!((t.outer_iterations, t.pairs, t.ppo_iterations), (10, 30, 48));
+    assert_eq!(
+        (t.outer_iterations, t.pairs, t.ppo_iterations),
+        (10, 30, 48)
+    );
     assert_eq!(t.eval_every, 12);
     assert!(t.ppo.anneal_lr && t.ppo.learning_rate == 3e-4 && t.ppo.ent_coef == 0.0);
     // ppo = "task": the task file's PPO and wrappers, the rounds from the budget.
@@ -325,7 +347,10 @@ fn the_learning_protocol_trains_published_ppo_over_its_label_budget() {
             "learning",
             "pendulum.toml",
             "[learning]\npairs_per_round = 30\nlabel_budget = 100\n",
-            &["learning.label_budget = 100", "learning.pairs_per_round = 30"][..],
+            &[
+                "learning.label_budget = 100",
+                "learning.pairs_per_round = 30",
+            ][..],
         ),
         (
             "learning",
@@ -371,7 +396,10 @@ fn the_learning_protocol_trains_published_ppo_over_its_label_budget() {
             &["learning.evals_per_round = 5", "2 PPO iterations"][..],
         ),
     ] {
-        let msg = format!("{:#}", protocol_cells(&d, protocol, task, extra).unwrap_err());
+        let msg = format!(
+            "{:#}",
+            protocol_cells(&d, protocol, task, extra).unwrap_err()
+        );
         for n in names {
             assert!(msg.contains(n), "{protocol} {extra}: {msg}");
         }

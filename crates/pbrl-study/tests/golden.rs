@@ -25,7 +25,13 @@ use std::process::Command;
 
 const PBRL: &str = env!("CARGO_BIN_EXE_pbrl");
 const STUDIES: [&str; 4] = ["ppo-paper", "ppo-clean", "sac-paper", "sac-clean"];
-const FILES: [&str; 5] = ["ppo.csv", "sac.csv", "outer.csv", "carry.json", "reward.csv"];
+const FILES: [&str; 5] = [
+    "ppo.csv",
+    "sac.csv",
+    "outer.csv",
+    "carry.json",
+    "reward.csv",
+];
 
 /// Files a cell gained after some sets were recorded: a set that holds none of them (recorded
 /// before the file existed, on a kernel level no machine of ours has now) is compared on the
@@ -34,9 +40,11 @@ const NEWER: [&str; 1] = ["reward.csv"];
 
 /// Whether `set` recorded `file` in any cell.
 fn set_has(set: &Path, file: &str) -> bool {
-    STUDIES
-        .iter()
-        .any(|s| cells(&set.join(s)).iter().any(|c| set.join(s).join(c).join(file).exists()))
+    STUDIES.iter().any(|s| {
+        cells(&set.join(s))
+            .iter()
+            .any(|c| set.join(s).join(c).join(file).exists())
+    })
 }
 
 fn golden() -> PathBuf {

@@ -188,7 +188,10 @@ impl Normalisers {
     fn train_envs(&self, task: &TaskConfig, baseline: bool) -> Vec<Box<dyn Env>> {
         (0..task.ppo.num_envs)
             .map(|i| {
-                let h = self.handles.get(if self.shared { 0 } else { i }).map(|r| (r, true));
+                let h = self
+                    .handles
+                    .get(if self.shared { 0 } else { i })
+                    .map(|r| (r, true));
                 if baseline {
                     task.make_baseline_env(h)
                 } else {
@@ -300,13 +303,12 @@ impl PpoAgent {
                 }
                 // Every `eval_every`-th iteration of the outer iteration, and its last.
                 let nth = k + 1 - first;
-                let (eval, eval_secs) = if nth.is_multiple_of(task.eval_every)
-                    || nth == task.ppo_iterations
-                {
-                    eval_agent(task, ppo, rms.as_ref(), spec.seed, &spec.quirks, eval_rng)
-                } else {
-                    (not_evaluated(), 0.0)
-                };
+                let (eval, eval_secs) =
+                    if nth.is_multiple_of(task.eval_every) || nth == task.ppo_iterations {
+                        eval_agent(task, ppo, rms.as_ref(), spec.seed, &spec.quirks, eval_rng)
+                    } else {
+                        (not_evaluated(), 0.0)
+                    };
                 let row = PpoRow {
                     point: Evaluation {
                         agent: name,
@@ -444,8 +446,15 @@ impl CellLearner for PpoLearner<'_> {
         }
         // The PbRL agent's training env is reset with the run seed every outer iteration.
         self.pbrl.ppo.reset_envs(spec.seed);
-        self.pbrl
-            .train(spec, d, first, reward, &mut self.rows, &mut self.rewards, progress);
+        self.pbrl.train(
+            spec,
+            d,
+            first,
+            reward,
+            &mut self.rows,
+            &mut self.rewards,
+            progress,
+        );
         Ok(())
     }
 
