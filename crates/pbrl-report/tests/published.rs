@@ -151,3 +151,38 @@ fn published_comparisons_regenerate_byte_for_byte() {
         }
     }
 }
+
+/// The label-budget curve (`docs/results/label-budget/`: a results directory per budget,
+/// `budget-N/`, and the curve drawn from them): `label-budget.md` and its SVG are what `pbrl
+/// label-budget` makes of the committed cells.
+#[test]
+fn the_published_label_budget_curve_regenerates_byte_for_byte() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/results/label-budget");
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(&root)
+        .unwrap_or_else(|e| panic!("{}: {e}", root.display()))
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.join("cells").is_dir())
+        .collect();
+    dirs.sort();
+    assert!(dirs.len() >= 2, "{}: fewer than two budgets", root.display());
+    let copies: Vec<PathBuf> = dirs.iter().map(|d| published_copy(d, "budget")).collect();
+    let out = std::env::temp_dir().join(format!("pbrl-published-{}-budget", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let points = report::read_budget_points(&copies).unwrap();
+    assert_eq!(points.len(), dirs.len());
+    let figs = figures::plot_label_budget(&points, &out).unwrap();
+    let table = report::write_label_budget(&points, &out).unwrap();
+    assert!(
+        std::fs::read(&table).unwrap() == std::fs::read(root.join("label-budget.md")).unwrap(),
+        "label-budget.md is not what `pbrl label-budget` makes of the published cells"
+    );
+    let names: Vec<String> = figs
+        .iter()
+        .map(|p| p.file_name().unwrap().to_string_lossy().to_string())
+        .collect();
+    assert!(same_figures(&out, &root, &names, "label-budget") > 0);
+    let _ = std::fs::remove_dir_all(&out);
+    for c in copies {
+        let _ = std::fs::remove_dir_all(c);
+    }
+}

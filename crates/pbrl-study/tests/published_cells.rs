@@ -17,17 +17,26 @@ fn every_published_cell_is_the_cell_its_study_file_resolves_to() {
     let mut studies = 0;
     let mut compared = 0;
     let mut with_methods = 0;
+    // The top-level results directories, and those of a curve's points (the label-budget
+    // curve's `budget-N/`, from configs/studies/label-budget/).
+    let mut dirs: Vec<(PathBuf, PathBuf)> = Vec::new();
     for e in std::fs::read_dir(&results).unwrap() {
         let dir = e.unwrap().path();
+        dirs.push((dir.clone(), root().join("configs/studies")));
+        if dir.file_name().is_some_and(|n| n == "label-budget") {
+            for p in std::fs::read_dir(&dir).unwrap() {
+                dirs.push((p.unwrap().path(), root().join("configs/studies/label-budget")));
+            }
+        }
+    }
+    for (dir, configs) in dirs {
         let copy = dir.join("study.toml");
         if !copy.is_file() {
             continue;
         }
         let text = std::fs::read_to_string(&copy).unwrap();
         let file: StudyFile = parse_toml(&copy, &text).unwrap();
-        let source = root()
-            .join("configs/studies")
-            .join(format!("{}.toml", file.name));
+        let source = configs.join(format!("{}.toml", file.name));
         if !source.is_file() {
             continue;
         }
