@@ -164,7 +164,11 @@ fn the_published_label_budget_curve_regenerates_byte_for_byte() {
         .filter(|p| p.join("cells").is_dir())
         .collect();
     dirs.sort();
-    assert!(dirs.len() >= 2, "{}: fewer than two budgets", root.display());
+    assert!(
+        dirs.len() >= 2,
+        "{}: fewer than two budgets",
+        root.display()
+    );
     let copies: Vec<PathBuf> = dirs.iter().map(|d| published_copy(d, "budget")).collect();
     let out = std::env::temp_dir().join(format!("pbrl-published-{}-budget", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);

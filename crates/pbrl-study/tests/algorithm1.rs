@@ -292,3 +292,119 @@ fn a_normalised_reward_is_measured_per_round_and_changes_what_the_agent_learns()
     let curves = |r: &pbrl_study::cell::CellResult| r.learner.curves.csv.clone();
     assert_ne!(curves(&plain), curves(&normalised));
 }
+
+/// A tiny learning-protocol cell: the published stack (Swimmer's CleanRL stack, the baseline's
+/// reward normalised), evaluations every `eval_every` iterations and at each round's last (the
+/// others NaN in `ppo.csv`, absent from the evaluations), and `reward.csv` with a row per
+/// round of what the standardised r̂ paid on the agent's own transitions.
+#[test]
+fn a_learning_protocol_cell_evaluates_per_round_and_measures_what_r_hat_paid() {
+    use pbrl_study::config::LearningTable;
+    use pbrl_study::task::EnvStack;
+    let (device, _) = pbrl_nn::select_device(None).unwrap();
+    let mut task = TaskConfig::paper("Swimmer-v4").unwrap();
+    LearningTable {
+        pairs_per_round: 6,
+        label_budget: 12,
+        evals_per_round: 1,
+        ..LearningTable::default()
+    }
+    .apply(&mut task)
+    .unwrap();
+    assert_eq!(
+        (task.stack, task.outer_iterations, task.pairs),
+        (EnvStack::Published, 2, 6)
+    );
+    // Shrunk to a test's size: 3 iterations of 4 × 32 steps a round, evaluated at the 2nd and
+    // the 3rd (the round's last).
+    task.ppo_iterations = 3;
+    task.eval_every = 2;
+    task.ppo.num_steps = 32;
+    task.ppo.num_minibatches = 2;
+    task.ppo.update_epochs = 1;
+    task.eval_episodes = 2;
+    task.reward_model.hidden = vec![16, 16];
+    task.reward_train.epochs = 2;
+    let mut spec = CellSpec::new(task, 3, 0.0, Protocol::Learning);
+    spec.baseline = true;
+    let r = run_cell(&spec, None, &device, &mut |_: &str| {}).unwrap();
+    // Labels accumulate: 6 then 12 pairs trained on (80/20 split).
+    let trained: Vec<usize> = r
+        .outer
+        .iter()
+        .map(|o| o.report.train_pairs + o.report.val_pairs)
+        .collect();
+    assert_eq!(trained, vec![6, 12]);
+    assert!(r.outer.iter().all(|o| o.reward_moments.is_some()));
+    // Evaluations at iterations 2, 3, 5, 6 of each agent.
+    for agent in ["pbrl", "baseline"] {
+        let steps: Vec<usize> = r.evals_of(agent).map(|e| e.steps).collect();
+        assert_eq!(steps, vec![256, 384, 640, 768], "{agent}");
+    }
+    let curves = String::from_utf8(r.learner.curves.csv.clone()).unwrap();
+    assert_eq!(
+        curves
+            .lines()
+            .filter(|l| l.contains(",NaN,NaN,NaN,NaN"))
+            .count(),
+        4
+    );
+    // reward.csv: the PbRL agent's two rounds, 384 steps each, r̂ standardised so its spread
+    // is of order 1; the baseline trains on the task's reward and has no row.
+    let reward = String::from_utf8(r.learner.reward.expect("reward.csv").csv).unwrap();
+    let rows: Vec<Vec<&str>> = reward
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    assert_eq!(
+        reward.lines().next().unwrap(),
+        "agent,outer,steps,reward_mean,reward_std,share_positive,pearson_true,true_mean"
+    );
+    assert_eq!(rows.len(), 2);
+    for (d, row) in rows.iter().enumerate() {
+        assert_eq!(
+            (row[0], row[1], row[2]),
+            ("pbrl", d.to_string().as_str(), "384")
+        );
+        let sd: f64 = row[4].parse().unwrap();
+        let share: f64 = row[5].parse().unwrap();
+        let pearson: f64 = row[6].parse().unwrap();
+        assert!(sd > 0.05 && sd < 20.0, "{reward}");
+        assert!(
+            (0.0..=1.0).contains(&share) && (-1.0..=1.0).contains(&pearson),
+            "{reward}"
+        );
+    }
+}
+
+/// The published stack: with `normalize` (Swimmer, RL Zoo's `normalize: true`) the baseline's
+/// training environment hands PPO a normalised reward while the PbRL agent's, the pairs' and
+/// the evaluations' environments hand the true one; without it (LunarLander) both are the
+/// environment's own reward.
+#[test]
+fn only_the_baselines_environment_normalises_the_published_reward() {
+    use pbrl_envs::Action;
+    use pbrl_study::config::LearningTable;
+    for (id, normalised) in [("Swimmer-v4", true), ("LunarLanderContinuous-v3", false)] {
+        let mut task = TaskConfig::paper(id).unwrap();
+        LearningTable::default().apply(&mut task).unwrap();
+        let (mut plain, mut base) = (task.make_env(None), task.make_baseline_env(None));
+        plain.reset(Some(4));
+        base.reset(Some(4));
+        let dim = plain.action_space().flat_dim();
+        let (mut same, mut steps) = (0, 0);
+        for k in 0..50 {
+            let a = Action::Continuous(vec![((k % 7) as f64 - 3.0) / 3.0; dim]);
+            let (p, b) = (plain.step(&a), base.step(&a));
+            assert_eq!(p.obs, b.obs, "{id}: the same observations");
+            same += usize::from(p.reward == b.reward);
+            steps += 1;
+        }
+        if normalised {
+            assert!(same < steps, "{id}: the baseline's reward is normalised");
+        } else {
+            assert_eq!(same, steps, "{id}: no reward normalisation");
+        }
+    }
+}

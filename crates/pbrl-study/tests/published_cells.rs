@@ -25,7 +25,10 @@ fn every_published_cell_is_the_cell_its_study_file_resolves_to() {
         dirs.push((dir.clone(), root().join("configs/studies")));
         if dir.file_name().is_some_and(|n| n == "label-budget") {
             for p in std::fs::read_dir(&dir).unwrap() {
-                dirs.push((p.unwrap().path(), root().join("configs/studies/label-budget")));
+                dirs.push((
+                    p.unwrap().path(),
+                    root().join("configs/studies/label-budget"),
+                ));
             }
         }
     }
