@@ -23,6 +23,6 @@ pub use loss::PreferenceLoss;
 pub use method::{Method, MethodError};
 pub use model::{OutputScale, RewardModel, RewardModelConfig};
 pub use robust::{LabelFilter, QuerySelection, RimeConfig};
-pub use segment::{Segment, collect_pair};
+pub use segment::{Segment, collect_pair, episode_window};
 pub use teacher::{LabeledPair, TeacherConfig, TieRule};
 pub use train::{RewardTrainer, TrainConfig, TrainReport};

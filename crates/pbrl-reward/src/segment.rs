@@ -73,3 +73,58 @@ pub fn collect_pair(
     let b = rollout_segment(env, seed, max_len, policy);
     (a, b)
 }
+
+/// A segment of at most `max_len` consecutive steps from anywhere in one episode (Christiano et
+/// al. 2017's clips; PEBBLE samples its segments from the agent's whole experience): the episode
+/// rolled out from `reset(seed)` with `policy` to its end (termination or truncation: the
+/// environment's time limit bounds it), then the window starting at `start(n)` among the
+/// episode's `n = len − max_len + 1` windows (`start` returns an index below `n`; an episode
+/// shorter than `max_len` is the whole segment). `ended` says the window holds the episode's
+/// last step.
+pub fn episode_window(
+    env: &mut dyn Env,
+    seed: u64,
+    max_len: usize,
+    policy: &mut dyn FnMut(&[f64]) -> Action,
+    start: &mut dyn FnMut(usize) -> usize,
+) -> Segment {
+    let (mut obs, _) = env.reset(Some(seed));
+    let mut episode = Segment {
+        obs: Vec::new(),
+        actions: Vec::new(),
+        rewards: Vec::new(),
+        final_obs: Vec::new(),
+        ended: false,
+    };
+    let mut after = Vec::new();
+    loop {
+        let a = policy(&obs);
+        let s = env.step(&a);
+        let done = s.done();
+        episode.obs.push(std::mem::replace(&mut obs, s.obs));
+        after.push(obs.clone());
+        episode.actions.push(a);
+        episode.rewards.push(s.reward);
+        if done {
+            break;
+        }
+    }
+    let len = episode.len();
+    let (from, to) = if len <= max_len {
+        (0, len)
+    } else {
+        let k = start(len - max_len + 1);
+        assert!(
+            k + max_len <= len,
+            "a window start of {k} leaves the episode"
+        );
+        (k, k + max_len)
+    };
+    Segment {
+        obs: episode.obs.drain(from..to).collect(),
+        actions: episode.actions.drain(from..to).collect(),
+        rewards: episode.rewards.drain(from..to).collect(),
+        final_obs: std::mem::take(&mut after[to - 1]),
+        ended: to == len,
+    }
+}

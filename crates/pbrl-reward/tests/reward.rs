@@ -520,3 +520,47 @@ fn pairs_start_from_the_same_state_and_stop_at_the_end() {
         assert_eq!(s.ret(), s.len() as f64);
     }
 }
+
+/// A window is `max_len` consecutive steps of one whole episode, starting where `start` says:
+/// replaying the episode's actions from the same reset reproduces it step for step, and the
+/// last window holds the episode's end.
+#[test]
+fn an_episode_window_is_a_stretch_of_the_whole_episode() {
+    use pbrl_reward::episode_window;
+    let mut env = make("Pendulum-v1").unwrap();
+    let torque = |k: usize| Action::Continuous(vec![((k % 5) as f64 - 2.0) / 2.0]);
+    let (mut k, mut n_seen) = (0, 0);
+    let mut policy = |_: &[f64]| {
+        k += 1;
+        torque(k - 1)
+    };
+    let mut start = |n: usize| {
+        n_seen = n;
+        17
+    };
+    let w = episode_window(&mut *env, 9, 50, &mut policy, &mut start);
+    // Pendulum's 200-step episodes have 151 windows of 50.
+    assert_eq!((n_seen, w.len(), w.ended), (151, 50, false));
+    let (mut obs, _) = env.reset(Some(9));
+    for t in 0..67 {
+        let s = env.step(&torque(t));
+        if t >= 17 {
+            assert_eq!(w.obs[t - 17], obs, "step {t}");
+            assert_eq!(w.rewards[t - 17], s.reward, "step {t}");
+        }
+        obs = s.obs;
+    }
+    assert_eq!(w.final_obs, obs);
+    // The last window ends with the episode; a window longer than the episode is all of it.
+    let mut j = 0;
+    let mut policy = |_: &[f64]| {
+        j += 1;
+        torque(j - 1)
+    };
+    let last = episode_window(&mut *env, 9, 50, &mut policy, &mut |n| n - 1);
+    assert!(last.ended && last.len() == 50);
+    let mut cart = make("CartPole-v1").unwrap();
+    let mut right = |_: &[f64]| Action::Discrete(1);
+    let whole = episode_window(&mut *cart, 3, 500, &mut right, &mut |_| unreachable!());
+    assert!(whole.ended && whole.len() < 500, "{}", whole.len());
+}

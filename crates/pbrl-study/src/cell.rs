@@ -24,7 +24,7 @@ use pbrl_results::{OuterCsvRow, PhaseTimes};
 use pbrl_reward::model::ActionEncoding;
 use pbrl_reward::{
     LabeledPair, OutputScale, RewardTrainer, Segment, TeacherConfig, TrainConfig, TrainReport,
-    collect_pair,
+    collect_pair, episode_window,
 };
 use rand::RngExt;
 use rand::rngs::StdRng;
@@ -84,6 +84,8 @@ struct PairRngs {
     pairs: StdRng,
     teacher: StdRng,
     actions: StdRng,
+    /// Where each segment's window starts (`segment_windows`).
+    windows: StdRng,
 }
 
 impl PairRngs {
@@ -92,6 +94,7 @@ impl PairRngs {
             pairs: streams.rng(Agent::Pbrl, Purpose::PairSeeds),
             teacher: streams.rng(Agent::Pbrl, Purpose::Teacher),
             actions: streams.rng(Agent::Pbrl, Purpose::PairActions),
+            windows: streams.rng(Agent::Pbrl, Purpose::SegmentWindows),
         }
     }
 }
@@ -119,12 +122,22 @@ fn collect_candidates(
                 learner.pair_action(obs, actions)
             }
         };
-        candidates.push(collect_pair(
-            &mut *env,
-            reset_seed,
-            task.segment_len,
-            &mut policy,
-        ));
+        if spec.quirks.segment_windows {
+            // Two windows from two episodes of the same start state, each drawn uniformly.
+            let starts = &mut rngs.windows;
+            let mut start = |n: usize| starts.random_range(0..n);
+            let len = task.segment_len;
+            let a = episode_window(&mut *env, reset_seed, len, &mut policy, &mut start);
+            let b = episode_window(&mut *env, reset_seed, len, &mut policy, &mut start);
+            candidates.push((a, b));
+        } else {
+            candidates.push(collect_pair(
+                &mut *env,
+                reset_seed,
+                task.segment_len,
+                &mut policy,
+            ));
+        }
     }
     candidates
 }

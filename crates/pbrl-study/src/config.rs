@@ -173,6 +173,7 @@ pub struct QuirkOverrides {
     pub shared_training_env: Option<bool>,
     pub accumulate_labels: Option<bool>,
     pub normalize_reward: Option<bool>,
+    pub segment_windows: Option<bool>,
 }
 
 /// A study's `[teacher]` table: B-Pref's teacher parameters (ε comes from the grid).
@@ -1139,6 +1140,9 @@ fn resolve_quirks(file: &StudyFile, path: &Path) -> Result<(Quirks, TeacherSpec)
     }
     if let Some(v) = q.normalize_reward {
         quirks.normalize_reward = v;
+    }
+    if let Some(v) = q.segment_windows {
+        quirks.segment_windows = v;
     }
     let mut teacher = TeacherSpec::paper();
     if let Some(t) = &file.teacher {

@@ -59,6 +59,8 @@ pub enum Purpose {
     Learner,
     /// Evaluation: reset seeds and the policy's actions.
     Evaluation,
+    /// Where each segment's window starts in its episode (quirk `segment_windows`).
+    SegmentWindows,
 }
 
 impl Agent {
@@ -73,13 +75,14 @@ impl Agent {
 }
 
 impl Purpose {
-    pub const ALL: [Purpose; 6] = [
+    pub const ALL: [Purpose; 7] = [
         Purpose::PairSeeds,
         Purpose::PairActions,
         Purpose::Teacher,
         Purpose::RewardModel,
         Purpose::Learner,
         Purpose::Evaluation,
+        Purpose::SegmentWindows,
     ];
 
     fn name(self) -> &'static str {
@@ -90,6 +93,7 @@ impl Purpose {
             Purpose::RewardModel => "reward-model",
             Purpose::Learner => "learner",
             Purpose::Evaluation => "evaluation",
+            Purpose::SegmentWindows => "segment-windows",
         }
     }
 }

@@ -41,6 +41,13 @@ pub struct Quirks {
     /// normalise r̂ to unit spread); the paper hands r̂ as the model outputs it (`false`).
     #[serde(default, skip_serializing_if = "is_false")]
     pub normalize_reward: bool,
+    /// Not a quirk: each segment a window of `segment_len` steps drawn uniformly from a whole
+    /// episode of the acting policy (Christiano et al. 2017's clips; PEBBLE samples segments
+    /// from all of the agent's experience), where the paper's are the first steps after
+    /// `reset` (`false`; not written then), so that its reward model never sees the states of
+    /// an episode's later steps.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub segment_windows: bool,
 }
 
 fn is_false(b: &bool) -> bool {
@@ -57,15 +64,17 @@ impl Quirks {
             shared_training_env: true,
             accumulate_labels: false,
             normalize_reward: false,
+            segment_windows: false,
         }
     }
 
     /// The learning protocol's (docs/protocol.md §8): every quirk off, labels kept across
-    /// rounds, r̂ standardised.
+    /// rounds, r̂ standardised, segments from anywhere in an episode.
     pub fn learning() -> Self {
         Quirks {
             accumulate_labels: true,
             normalize_reward: true,
+            segment_windows: true,
             ..Quirks::clean()
         }
     }
@@ -79,6 +88,7 @@ impl Quirks {
             shared_training_env: false,
             accumulate_labels: false,
             normalize_reward: false,
+            segment_windows: false,
         }
     }
 }

@@ -204,6 +204,7 @@ fn every_study_key_changes_the_resolved_cells_and_bad_teachers_are_named() {
         "[quirks]\nshared_training_env = false\n",
         "[quirks]\naccumulate_labels = true\n",
         "[quirks]\nnormalize_reward = true\n",
+        "[quirks]\nsegment_windows = true\n",
         "[teacher]\nbeta = 2.0\n",
         "[teacher]\ngamma = 0.9\n",
         "[teacher]\nskip_threshold = 1.0\n",
@@ -283,7 +284,11 @@ fn the_learning_protocol_trains_published_ppo_over_its_label_budget() {
     let t = &cells[0].task;
     let published = pbrl_ppo::published::published("LunarLanderContinuous-v3").unwrap();
     assert_eq!(cells[0].quirks, Quirks::learning());
-    assert!(cells[0].quirks.accumulate_labels && cells[0].quirks.normalize_reward);
+    assert!(
+        cells[0].quirks.accumulate_labels
+            && cells[0].quirks.normalize_reward
+            && cells[0].quirks.segment_windows
+    );
     assert_eq!(t.ppo, (published.config)());
     assert_eq!(
         (t.outer_iterations, t.pairs, t.ppo_iterations),

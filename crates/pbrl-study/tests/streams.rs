@@ -48,8 +48,8 @@ fn no_two_generators_of_the_paper_and_appendix_e_grids_share_their_first_outputs
             }
         }
     }
-    // 160 PPO cells and 24 SAC cells, 2 agents × 6 purposes each.
-    assert_eq!(n, (160 + 24) * 12);
+    // 160 PPO cells and 24 SAC cells, 2 agents × 7 purposes each.
+    assert_eq!(n, (160 + 24) * 14);
 }
 
 #[test]
