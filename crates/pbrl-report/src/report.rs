@@ -1386,38 +1386,6 @@ fn core_hours<'a>(cells: impl Iterator<Item = &'a CellRecord>) -> f64 {
         / 3600.0
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_comparison_of_ppo_and_sac_names_both_learners() {
-        assert_eq!(learner_label(["PPO", "PPO"].into_iter()), "PPO");
-        assert_eq!(learner_label(["SAC", "SAC"].into_iter()), "SAC");
-        assert_eq!(learner_label(["PPO", "SAC"].into_iter()), "PPO or SAC");
-        assert_eq!(learner_label(["SAC", "PPO"].into_iter()), "PPO or SAC");
-        assert_eq!(learner_label(std::iter::empty()), "PPO");
-    }
-
-    #[test]
-    fn the_model_ppo_last_received_is_from_the_last_round_that_trained_it() {
-        // Round 0 trained on 90 pairs; rounds 1 and 2 were all ties, dropped: nothing trained.
-        let csv = "outer,collected,pairs,ties,train_pairs,val_pairs,final_loss,\
-                   final_train_accuracy,best_val_accuracy,val_accuracy_true,paper_val_accuracy,\
-                   paper_val_accuracy_true,effective_flip_rate,pearson,spearman\n\
-                   0,125,113,12,90,23,0.5,0.8,0.75,0.7,0.74,0.69,0.1,NaN,NaN\n\
-                   1,125,0,125,0,0,NaN,NaN,NaN,NaN,NaN,NaN,NaN,NaN,NaN\n\
-                   2,125,0,125,0,0,NaN,NaN,NaN,NaN,NaN,NaN,NaN,NaN,NaN\n";
-        let rows: Vec<pbrl_results::OuterCsvRow> = csv::Reader::from_reader(csv.as_bytes())
-            .deserialize()
-            .collect::<std::result::Result<_, _>>()
-            .unwrap();
-        assert_eq!(last_trained_row(&rows).map(|o| o.outer), Some(0));
-        assert_eq!(last_trained_row(&rows[1..]).map(|o| o.outer), None);
-        assert_eq!(last_trained_row(&[]), None);
-    }
-}
-
 /// The label budget of the learned cells of `records` (outer iterations × pairs per round),
 /// which must all share one; controls and baselines carry none.
 pub fn label_budget(records: &[CellRecord]) -> Result<usize> {
@@ -1586,4 +1554,36 @@ fn label_budget_md(points: &[BudgetPoint], family: &mut Family) -> Result<String
         "\n![Final return against the label budget](label-budget.png)"
     )?;
     Ok(md)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_comparison_of_ppo_and_sac_names_both_learners() {
+        assert_eq!(learner_label(["PPO", "PPO"].into_iter()), "PPO");
+        assert_eq!(learner_label(["SAC", "SAC"].into_iter()), "SAC");
+        assert_eq!(learner_label(["PPO", "SAC"].into_iter()), "PPO or SAC");
+        assert_eq!(learner_label(["SAC", "PPO"].into_iter()), "PPO or SAC");
+        assert_eq!(learner_label(std::iter::empty()), "PPO");
+    }
+
+    #[test]
+    fn the_model_ppo_last_received_is_from_the_last_round_that_trained_it() {
+        // Round 0 trained on 90 pairs; rounds 1 and 2 were all ties, dropped: nothing trained.
+        let csv = "outer,collected,pairs,ties,train_pairs,val_pairs,final_loss,\
+                   final_train_accuracy,best_val_accuracy,val_accuracy_true,paper_val_accuracy,\
+                   paper_val_accuracy_true,effective_flip_rate,pearson,spearman\n\
+                   0,125,113,12,90,23,0.5,0.8,0.75,0.7,0.74,0.69,0.1,NaN,NaN\n\
+                   1,125,0,125,0,0,NaN,NaN,NaN,NaN,NaN,NaN,NaN,NaN,NaN\n\
+                   2,125,0,125,0,0,NaN,NaN,NaN,NaN,NaN,NaN,NaN,NaN,NaN\n";
+        let rows: Vec<pbrl_results::OuterCsvRow> = csv::Reader::from_reader(csv.as_bytes())
+            .deserialize()
+            .collect::<std::result::Result<_, _>>()
+            .unwrap();
+        assert_eq!(last_trained_row(&rows).map(|o| o.outer), Some(0));
+        assert_eq!(last_trained_row(&rows[1..]).map(|o| o.outer), None);
+        assert_eq!(last_trained_row(&[]), None);
+    }
 }

@@ -268,7 +268,9 @@ struct PpoAgent {
 
 impl PpoAgent {
     /// One outer iteration's PPO iterations, `first..first + ppo_iterations` (global,
-    /// 1-based), on `reward`, each followed by an evaluation.
+    /// 1-based), on `reward`, each followed by an evaluation every `eval_every` iterations and
+    /// at the round's last; what r̂ paid goes into `rewards`.
+    #[allow(clippy::too_many_arguments)]
     fn train(
         &mut self,
         spec: &CellSpec,
