@@ -8,6 +8,7 @@
 //! - [`lunar_lander`]: `LunarLander-v3` and `LunarLanderContinuous-v3` on the Box2D 2.3 C++ core
 //!   ([`box2d`], compiled from the pinned `box2d-py` 2.3.8 source).
 //! - [`registry`]: `make("CartPole-v1")` with the registered time limit.
+//! - [`render`]: drawings of states as shapes, for the labelling page.
 //! - [`vector`]: Gymnasium 0.29 `SyncVectorEnv` (same-step autoreset) and a one-episode batch.
 //! - [`wrappers`]: Gymnasium's ClipAction, NormalizeObservation, NormalizeReward, clipping.
 //! - [`np_random`]: NumPy's seeded generator, which Gymnasium's resets draw from.
@@ -21,6 +22,7 @@ pub mod lunar_lander;
 pub mod mujoco;
 pub mod np_random;
 pub mod registry;
+pub mod render;
 pub mod spaces;
 pub mod time_limit;
 pub mod vector;

@@ -14,7 +14,7 @@ use std::f64::consts::PI;
 use thiserror::Error;
 
 const FPS: f64 = 50.0;
-const SCALE: f64 = 30.0;
+pub(crate) const SCALE: f64 = 30.0;
 const MAIN_ENGINE_POWER: f64 = 13.0;
 const SIDE_ENGINE_POWER: f64 = 0.6;
 const INITIAL_RANDOM: f64 = 1000.0;
@@ -331,6 +331,24 @@ fn shaping(state: &[f64; 8]) -> f64 {
 /// `np.array(state, dtype=np.float32)`, carried as float64.
 fn float32(state: &[f64; 8]) -> Vec<f64> {
     state.iter().map(|&v| f64::from(v as f32)).collect()
+}
+
+/// The world's width and height (the viewport in world units).
+pub(crate) fn world_size() -> (f64, f64) {
+    (VIEWPORT_W / SCALE, VIEWPORT_H / SCALE)
+}
+
+/// The hull's polygon in the lander's frame, world units.
+pub(crate) fn hull() -> Vec<(f64, f64)> {
+    LANDER_POLY
+        .iter()
+        .map(|&(x, y)| (x / SCALE, y / SCALE))
+        .collect()
+}
+
+/// A leg box's half-extents, world units (Box2D's `SetAsBox` takes half-extents).
+pub(crate) fn leg_half_extents() -> (f64, f64) {
+    (LEG_W / SCALE, LEG_H / SCALE)
 }
 
 /// `chunk_x[i] = W / (CHUNKS - 1) * i`.

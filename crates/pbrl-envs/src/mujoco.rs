@@ -43,7 +43,29 @@ pub enum MujocoError {
     },
 }
 
-/// The two tasks of the paper, with their Gymnasium v4 constants.
+/// A geom's shape, as [`MujocoEnv::geoms`] reports it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GeomKind {
+    Plane,
+    Sphere,
+    Capsule,
+    Cylinder,
+    Box,
+    Other,
+}
+
+/// One geom in world coordinates: its kind, MuJoCo's size parameters, position, orientation
+/// (row-major 3 × 3) and colour.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GeomPose {
+    pub kind: GeomKind,
+    pub size: [f64; 3],
+    pub pos: [f64; 3],
+    pub mat: [f64; 9],
+    pub rgba: [f32; 4],
+}
+
+/// The MuJoCo tasks, with their Gymnasium v4 constants.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum MujocoTask {
     /// `InvertedPendulum-v4`: frame skip 2, +1 per step, terminates when the state is not
@@ -331,6 +353,30 @@ impl MujocoEnv {
 
     pub fn task(&self) -> MujocoTask {
         self.task
+    }
+
+    /// Every geom's pose and look after the last step (or reset): what a drawing of the
+    /// current state needs (`crate::render`).
+    pub fn geoms(&self) -> Vec<GeomPose> {
+        let model = self.data.model();
+        let (kinds, sizes, rgba) = (model.geom_type(), model.geom_size(), model.geom_rgba());
+        let (pos, mat) = (self.data.geom_xpos(), self.data.geom_xmat());
+        (0..kinds.len())
+            .map(|g| GeomPose {
+                kind: match kinds[g] {
+                    mujoco_rs::prelude::MjtGeomBase::mjGEOM_PLANE => GeomKind::Plane,
+                    mujoco_rs::prelude::MjtGeomBase::mjGEOM_SPHERE => GeomKind::Sphere,
+                    mujoco_rs::prelude::MjtGeomBase::mjGEOM_CAPSULE => GeomKind::Capsule,
+                    mujoco_rs::prelude::MjtGeomBase::mjGEOM_CYLINDER => GeomKind::Cylinder,
+                    mujoco_rs::prelude::MjtGeomBase::mjGEOM_BOX => GeomKind::Box,
+                    _ => GeomKind::Other,
+                },
+                size: sizes[g],
+                pos: pos[g],
+                mat: mat[g],
+                rgba: rgba[g],
+            })
+            .collect()
     }
 
     /// `model.opt.timestep * frame_skip`: simulated seconds per environment step.

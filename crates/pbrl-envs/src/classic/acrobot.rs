@@ -94,6 +94,9 @@ fn bound(x: f64, m: f64, big_m: f64) -> f64 {
 }
 
 impl Acrobot {
+    /// Both links' length.
+    pub const LINK_LENGTH: f64 = LINK_LENGTH_1;
+
     pub fn new() -> Self {
         let high = vec![1.0, 1.0, 1.0, 1.0, MAX_VEL_1, MAX_VEL_2];
         let low = high.iter().map(|h| -h).collect();

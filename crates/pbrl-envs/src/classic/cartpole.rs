@@ -35,6 +35,9 @@ impl Default for CartPole {
 }
 
 impl CartPole {
+    /// The pole's full length (Gymnasium draws `2 · length`).
+    pub const POLE_LENGTH: f64 = 2.0 * LENGTH;
+
     pub fn new() -> Self {
         let high = vec![
             X_THRESHOLD * 2.0,
