@@ -408,16 +408,24 @@ fn mujoco(task: MujocoTask, geoms: &[GeomPose], plane: Plane) -> Frame {
         MujocoTask::Swimmer => [c[0] - 1.5, c[0] + 1.5, c[1] - 1.0, c[1] + 1.0],
         MujocoTask::Reacher => [-0.3, 0.3, -0.3, 0.3],
     };
-    // The floor of a side view, as a line under everything.
+    // The floor of a side view, as a line under everything, with a mark every half metre so
+    // that a camera following the body still shows it move.
     if plane == Plane::Side {
-        shapes.insert(
-            0,
-            Shape::Line {
-                p: vec![pt(view[0] - 1.0, 0.0), pt(view[1] + 1.0, 0.0)],
+        let mut floor = vec![Shape::Line {
+            p: vec![pt(view[0] - 1.0, 0.0), pt(view[1] + 1.0, 0.0)],
+            w: 0.01,
+            c: rgb(90, 90, 90),
+        }];
+        let mut x = (view[0] / 0.5).floor() * 0.5;
+        while x <= view[1] {
+            floor.push(Shape::Line {
+                p: vec![pt(x, 0.0), pt(x - 0.1, -0.1)],
                 w: 0.01,
                 c: rgb(90, 90, 90),
-            },
-        );
+            });
+            x += 0.5;
+        }
+        shapes.splice(0..0, floor);
     }
     Frame {
         view: view.map(|v| v as f32),

@@ -56,6 +56,15 @@ enum Command {
     /// labels (`configs/studies/label-budget/`): the ε = 0 agents' final return against the
     /// budget beside the controls and the baseline (`label-budget.md`, `.png`, `.svg`).
     LabelBudget(LabelBudgetArgs),
+    /// Label pairs of segments in a browser (a human teacher): serves a local page that draws
+    /// each pair's two segments side by side, looping, and appends each choice to the labels
+    /// file, fsynced, so that a kill loses at most the label being given; a restart asks only
+    /// what the annotator has not answered.
+    Label(LabelArgs),
+    /// Write a pairs file for a labelling campaign: pairs of uniformly random segments of a
+    /// task, with the states their drawings need, their true returns and the true-reward
+    /// teacher's label.
+    Pairs(PairsArgs),
     /// Measure what a study's reward model pays per step before the agent learns: at
     /// initialisation and after the first preference round, on that round's transitions, per
     /// seed of a task's cells at one ε (a Markdown table on stdout; nothing is written).
@@ -163,6 +172,44 @@ struct CompareArgs {
     /// The figure's file name, without extension.
     #[arg(long, default_value = "compare")]
     name: String,
+}
+
+#[derive(Args, Debug)]
+struct LabelArgs {
+    /// The pairs file (`pbrl pairs` writes one).
+    #[arg(long)]
+    pairs: PathBuf,
+    /// The labels file (JSON lines), created or continued.
+    #[arg(long)]
+    labels: PathBuf,
+    /// Who is labelling (recorded with every label).
+    #[arg(long)]
+    annotator: String,
+    /// The address to listen on (default: this machine only).
+    #[arg(long, default_value = "127.0.0.1")]
+    host: String,
+    /// The port (0: any free one; the address is printed).
+    #[arg(long, default_value_t = 8000)]
+    port: u16,
+}
+
+#[derive(Args, Debug)]
+struct PairsArgs {
+    /// A registered task that pbrl can draw, e.g. CartPole-v1.
+    #[arg(long)]
+    task: String,
+    /// How many pairs.
+    #[arg(long, default_value_t = 20)]
+    count: usize,
+    /// Steps per segment at most.
+    #[arg(long, default_value_t = 50)]
+    len: usize,
+    /// Seeds the pairs' reset seeds and actions.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// The pairs file to write.
+    #[arg(long)]
+    out: PathBuf,
 }
 
 #[derive(Args, Debug)]
@@ -353,6 +400,31 @@ fn run(cli: Cli) -> Result<()> {
             }
             let table = report::write_comparison(&a.studies, &a.out, &a.name)?;
             writeln!(out, "{}", table.display())?;
+        }
+        Command::Label(a) => {
+            anyhow::ensure!(!a.annotator.trim().is_empty(), "--annotator: give a name");
+            let campaign = pbrl_label::server::Campaign {
+                pairs: pbrl_label::pairs::read_pairs(&a.pairs)?,
+                store: pbrl_label::store::LabelStore::open(&a.labels)?,
+                annotator: a.annotator.clone(),
+            };
+            pbrl_label::server::serve_blocking(&a.host, a.port, campaign)?;
+        }
+        Command::Pairs(a) => {
+            anyhow::ensure!(
+                a.count >= 1 && a.len >= 1,
+                "--count and --len must be at least 1"
+            );
+            let mut rng = <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(a.seed);
+            let pairs = pbrl_label::pairs::random_pairs(&a.task, a.count, a.len, &mut rng, "p")?;
+            pbrl_label::pairs::write_pairs(&a.out, &pairs)?;
+            writeln!(
+                out,
+                "{}: {} pairs of {}",
+                a.out.display(),
+                pairs.len(),
+                a.task
+            )?;
         }
         Command::LabelBudget(a) => {
             let points = report::read_budget_points(&a.dirs)?;

@@ -1,0 +1,14 @@
+//! A human teacher for pbrl (issue 34): pairs of segments served on a local web page
+//! (`pbrl label`), each drawn in the browser from its recorded environment states
+//! (`pbrl_envs::render`), the annotator's choices stored crash-safe and held against the
+//! true-reward teacher's.
+//!
+//! - [`pairs`]: the pairs file (JSON lines): two segments with their states and true returns,
+//!   the synthetic label;
+//! - [`store`]: the labels file (JSON lines, fsynced one by one; a restart asks only what is
+//!   unanswered);
+//! - [`server`]: the page and its API (axum).
+
+pub mod pairs;
+pub mod server;
+pub mod store;

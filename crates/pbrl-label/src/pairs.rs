@@ -1,0 +1,154 @@
+//! Pairs to label: a JSON-lines file of [`PairRecord`]s, each two segments of one task with the
+//! environment states a drawing needs and their true returns, and the synthetic teacher's label
+//! (the true-reward teacher's, which a human's labels are measured against).
+
+use anyhow::{Context, Result, bail, ensure};
+use pbrl_envs::{Action, Env, make};
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::Path;
+
+/// One segment as the page shows it: the states before each step and after the last
+/// (`Env::state`), and its true return.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SegmentRecord {
+    pub states: Vec<Vec<f64>>,
+    #[serde(rename = "return")]
+    pub ret: f64,
+}
+
+/// Which segment is preferred.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Preference {
+    A,
+    B,
+    Equal,
+}
+
+impl Preference {
+    /// The true-reward teacher's label: the higher return, `Equal` for a tie.
+    pub fn of_returns(a: f64, b: f64) -> Self {
+        if a > b {
+            Preference::A
+        } else if b > a {
+            Preference::B
+        } else {
+            Preference::Equal
+        }
+    }
+}
+
+/// One pair of a labelling campaign.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PairRecord {
+    /// Unique within its file.
+    pub id: String,
+    pub env_id: String,
+    /// The reset seed of both segments' episodes (LunarLander's terrain is drawn from it).
+    pub seed: u64,
+    pub a: SegmentRecord,
+    pub b: SegmentRecord,
+    /// The true-reward teacher's label.
+    pub synthetic: Preference,
+}
+
+/// Reads a pairs file; an error names the file and the line (a malformed record, a duplicate
+/// id, a task pbrl cannot draw, a segment without states).
+pub fn read_pairs(path: &Path) -> Result<Vec<PairRecord>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut out: Vec<PairRecord> = Vec::new();
+    let mut seen = std::collections::HashSet::new();
+    for (i, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let at = || format!("{}: line {}", path.display(), i + 1);
+        let p: PairRecord = serde_json::from_str(line).with_context(at)?;
+        if !seen.insert(p.id.clone()) {
+            bail!("{}: pair id {:?} appears twice", at(), p.id);
+        }
+        pbrl_envs::render::Renderer::new(&p.env_id, p.seed).with_context(at)?;
+        for (side, s) in [("a", &p.a), ("b", &p.b)] {
+            ensure!(
+                !s.states.is_empty(),
+                "{}: pair {:?}: segment {side} has no state",
+                at(),
+                p.id
+            );
+        }
+        out.push(p);
+    }
+    ensure!(!out.is_empty(), "{} holds no pair", path.display());
+    Ok(out)
+}
+
+/// Writes `pairs` as a pairs file (one JSON object per line).
+pub fn write_pairs(path: &Path, pairs: &[PairRecord]) -> Result<()> {
+    let mut f =
+        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    for p in pairs {
+        serde_json::to_writer(&mut f, p)?;
+        f.write_all(b"\n")?;
+    }
+    f.sync_all()
+        .with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// One segment of `len` steps at most from `reset(seed)` of a freshly made `env_id`, acted by
+/// `policy`, with its states.
+pub fn record_segment(
+    env: &mut dyn Env,
+    seed: u64,
+    len: usize,
+    policy: &mut dyn FnMut(&[f64]) -> Action,
+) -> SegmentRecord {
+    let (mut obs, _) = env.reset(Some(seed));
+    let mut states = vec![env.state()];
+    let mut ret = 0.0;
+    for _ in 0..len {
+        let s = env.step(&policy(&obs));
+        ret += s.reward;
+        states.push(env.state());
+        obs = s.obs;
+        if s.terminated || s.truncated {
+            break;
+        }
+    }
+    SegmentRecord { states, ret }
+}
+
+/// `count` pairs of `env_id` acted uniformly at random, each pair's two segments from one reset
+/// seed (drawn from `rng`, as a study's preference round draws them), `len` steps at most; ids
+/// `"{prefix}{k}"`.
+pub fn random_pairs(
+    env_id: &str,
+    count: usize,
+    len: usize,
+    rng: &mut StdRng,
+    prefix: &str,
+) -> Result<Vec<PairRecord>> {
+    let mut env = make(env_id)?;
+    pbrl_envs::render::Renderer::new(env_id, 0)?;
+    let space = env.action_space().clone();
+    let mut out = Vec::with_capacity(count);
+    for k in 0..count {
+        let seed = rng.random_range(0..=65534u64);
+        let mut act_rng = StdRng::seed_from_u64(rng.random::<u64>());
+        let mut policy = |_: &[f64]| space.sample(&mut act_rng);
+        let a = record_segment(&mut *env, seed, len, &mut policy);
+        let b = record_segment(&mut *env, seed, len, &mut policy);
+        out.push(PairRecord {
+            id: format!("{prefix}{k}"),
+            env_id: env_id.to_string(),
+            seed,
+            synthetic: Preference::of_returns(a.ret, b.ret),
+            a,
+            b,
+        });
+    }
+    Ok(out)
+}
