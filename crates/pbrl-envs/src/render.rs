@@ -346,7 +346,7 @@ fn mujoco(task: MujocoTask, geoms: &[GeomPose], plane: Plane) -> Frame {
         rgb(c(g.rgba[0]), c(g.rgba[1]), c(g.rgba[2]))
     };
     let mut shapes = Vec::new();
-    let mut centre = None;
+    let mut drawn = Vec::new();
     for g in geoms {
         match g.kind {
             GeomKind::Plane | GeomKind::Other => {}
@@ -397,15 +397,25 @@ fn mujoco(task: MujocoTask, geoms: &[GeomPose], plane: Plane) -> Frame {
                 });
             }
         }
-        if centre.is_none() && g.kind != GeomKind::Plane {
-            centre = Some(project(g.pos));
+        if !matches!(g.kind, GeomKind::Plane | GeomKind::Other) {
+            drawn.push(project(g.pos));
         }
     }
-    let c = centre.unwrap_or([0.0, 0.0]);
+    // The camera follows HalfCheetah's torso (its first geom), the mean of Swimmer's geoms.
+    let c = match task {
+        MujocoTask::HalfCheetah => drawn.first().copied().unwrap_or([0.0, 0.0]),
+        _ => {
+            let n = drawn.len().max(1) as f64;
+            [
+                drawn.iter().map(|p| p[0]).sum::<f64>() / n,
+                drawn.iter().map(|p| p[1]).sum::<f64>() / n,
+            ]
+        }
+    };
     let view = match task {
         MujocoTask::HalfCheetah => [c[0] - 2.5, c[0] + 2.5, -0.6, 1.9],
         MujocoTask::InvertedPendulum => [-1.2, 1.2, -0.7, 1.0],
-        MujocoTask::Swimmer => [c[0] - 1.5, c[0] + 1.5, c[1] - 1.0, c[1] + 1.0],
+        MujocoTask::Swimmer => [c[0] - 2.4, c[0] + 2.4, c[1] - 1.6, c[1] + 1.6],
         MujocoTask::Reacher => [-0.3, 0.3, -0.3, 0.3],
     };
     // The floor of a side view, as a line under everything, with a mark every half metre so
@@ -426,6 +436,28 @@ fn mujoco(task: MujocoTask, geoms: &[GeomPose], plane: Plane) -> Frame {
             x += 0.5;
         }
         shapes.splice(0..0, floor);
+    } else if task == MujocoTask::Swimmer {
+        // A half-metre grid under the swimmer, so that its motion shows.
+        let mut grid = Vec::new();
+        let mut x = (view[0] / 0.5).floor() * 0.5;
+        while x <= view[1] {
+            grid.push(Shape::Line {
+                p: vec![pt(x, view[2]), pt(x, view[3])],
+                w: 0.01,
+                c: rgb(200, 205, 210),
+            });
+            x += 0.5;
+        }
+        let mut y = (view[2] / 0.5).floor() * 0.5;
+        while y <= view[3] {
+            grid.push(Shape::Line {
+                p: vec![pt(view[0], y), pt(view[1], y)],
+                w: 0.01,
+                c: rgb(200, 205, 210),
+            });
+            y += 0.5;
+        }
+        shapes.splice(0..0, grid);
     }
     Frame {
         view: view.map(|v| v as f32),

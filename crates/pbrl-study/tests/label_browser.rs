@@ -1,0 +1,411 @@
+//! The labelling page in a real browser (issue 34): headless Chromium driven over WebDriver
+//! (Debian's `chromium` and `chromium-driver`) against `pbrl label`.
+//!
+//! - A scripted annotator labels a campaign by clicking the page's buttons, choosing the
+//!   segment with the higher true return: every label it gave is in the labels file, in the
+//!   pair's terms, equal to the true-reward teacher's.
+//! - A second annotator flips a planted share of its choices, and the server is killed
+//!   (SIGKILL) mid-campaign and restarted on the same files: no label is lost or duplicated,
+//!   the restart asks only what was unanswered, and the labels disagree with the true-reward
+//!   teacher's on exactly the planted pairs.
+//! - Every task's pair is drawn: both canvases hold non-blank drawings that differ from each
+//!   other (read back from the canvases' pixels); a screenshot of each page is written to
+//!   `target/label-screenshots/` (and, with `PBRL_SCREENSHOTS=record`, to `docs/labeling/`).
+//!
+//! Where chromedriver is missing the test says so and returns, unless `PBRL_REQUIRE_BROWSER=1`
+//! (`.ci/run` installs Chromium and sets it).
+
+use fantoccini::{Client, ClientBuilder, Locator};
+use pbrl_label::pairs::{Preference, read_pairs};
+use pbrl_label::server::left_side;
+use pbrl_label::store::{LabelStore, Side};
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+const PBRL: &str = env!("CARGO_BIN_EXE_pbrl");
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pbrl-browser-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn chromedriver() -> Option<PathBuf> {
+    std::env::var_os("PATH")
+        .into_iter()
+        .flat_map(|p| std::env::split_paths(&p).collect::<Vec<_>>())
+        .map(|d| d.join("chromedriver"))
+        .find(|p| p.is_file())
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A child process killed when dropped.
+struct Killed(Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// `pbrl label` on a free port; returns it with the page's address (read from its stderr).
+fn serve(pairs: &Path, labels: &Path, annotator: &str) -> (Killed, String) {
+    let mut child = Command::new(PBRL)
+        .args(["label", "--pairs"])
+        .arg(pairs)
+        .arg("--labels")
+        .arg(labels)
+        .args(["--annotator", annotator, "--port", "0"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut err = BufReader::new(child.stderr.take().unwrap());
+    let mut line = String::new();
+    err.read_line(&mut line).unwrap();
+    let url = line
+        .split_whitespace()
+        .find(|w| w.starts_with("http://"))
+        .unwrap_or_else(|| panic!("pbrl label said {line:?}"))
+        .to_string();
+    (Killed(child), url)
+}
+
+fn pairs_file(dir: &Path, task: &str, count: usize, seed: u64) -> PathBuf {
+    let path = dir.join(format!("{task}.pairs"));
+    let o = Command::new(PBRL)
+        .args([
+            "pairs",
+            "--task",
+            task,
+            "--count",
+            &count.to_string(),
+            "--seed",
+        ])
+        .arg(seed.to_string())
+        .arg("--out")
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    path
+}
+
+async fn browser(port: u16) -> Client {
+    let mut caps = serde_json::Map::new();
+    caps.insert(
+        "goog:chromeOptions".into(),
+        serde_json::json!({
+            "args": ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+                     "--no-first-run", "--disable-background-networking",
+                     "--disable-component-update", "--disable-sync",
+                     "--window-size=1100,750"],
+        }),
+    );
+    let start = Instant::now();
+    loop {
+        let connector = hyper_util::client::legacy::connect::HttpConnector::new();
+        match ClientBuilder::new(connector)
+            .capabilities(caps.clone())
+            .connect(&format!("http://127.0.0.1:{port}"))
+            .await
+        {
+            Ok(c) => return c,
+            Err(e) if start.elapsed() < Duration::from_secs(20) => {
+                let _ = e;
+                tokio::time::sleep(Duration::from_millis(200)).await;
+            }
+            Err(e) => panic!("chromedriver on port {port}: {e}"),
+        }
+    }
+}
+
+/// What the page's body says: the pair on show once it is ready to be labelled, or that
+/// every pair is labelled.
+async fn wait_ready(c: &Client) -> Option<String> {
+    let start = Instant::now();
+    loop {
+        let v = c
+            .execute(
+                "const d = document.body.dataset; \
+                 return d.done === '1' ? 'done' : (d.ready === '1' ? d.pair : null);",
+                vec![],
+            )
+            .await
+            .unwrap();
+        match v.as_str() {
+            Some("done") => return None,
+            Some(p) => return Some(p.to_string()),
+            None => {
+                assert!(
+                    start.elapsed() < Duration::from_secs(20),
+                    "the page never showed a pair"
+                );
+                tokio::time::sleep(Duration::from_millis(50)).await;
+            }
+        }
+    }
+}
+
+/// The button that says `want` (in the pair's terms) on this annotator's page.
+fn button(annotator: &str, pair: &str, want: Preference) -> &'static str {
+    match (want, left_side(annotator, pair)) {
+        (Preference::Equal, _) => "#choose-equal",
+        (Preference::A, Side::A) | (Preference::B, Side::B) => "#choose-left",
+        (Preference::A, Side::B) | (Preference::B, Side::A) => "#choose-right",
+    }
+}
+
+/// Labels pairs on the page at `url` until `stop` labels were given (or none is left),
+/// choosing the true-reward teacher's label except where `flip` says so; returns the pairs
+/// flipped.
+async fn label(
+    c: &Client,
+    url: &str,
+    annotator: &str,
+    synthetic: &std::collections::HashMap<String, Preference>,
+    stop: usize,
+    flip: &mut dyn FnMut() -> bool,
+) -> Vec<String> {
+    c.goto(url).await.unwrap();
+    let mut flipped = Vec::new();
+    for _ in 0..stop {
+        let Some(pair) = wait_ready(c).await else {
+            break;
+        };
+        let truth = synthetic[&pair];
+        let want = if flip() {
+            flipped.push(pair.clone());
+            match truth {
+                Preference::A => Preference::B,
+                Preference::B => Preference::A,
+                Preference::Equal => Preference::A,
+            }
+        } else {
+            truth
+        };
+        c.find(Locator::Css(button(annotator, &pair, want)))
+            .await
+            .unwrap()
+            .click()
+            .await
+            .unwrap();
+        // The page marks itself not ready until the label is written and the next pair drawn.
+        let start = Instant::now();
+        while c
+            .execute("return document.body.dataset.pair;", vec![])
+            .await
+            .unwrap()
+            .as_str()
+            == Some(pair.as_str())
+            && c.execute("return document.body.dataset.done;", vec![])
+                .await
+                .unwrap()
+                .as_str()
+                != Some("1")
+        {
+            assert!(
+                start.elapsed() < Duration::from_secs(20),
+                "{pair}: no next pair"
+            );
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    }
+    flipped
+}
+
+/// Per canvas, how many distinct colours its pixels hold, and how many pixels differ between
+/// the two.
+async fn canvas_pixels(c: &Client) -> (usize, usize, usize) {
+    let v = c
+        .execute(
+            "const px = (id) => { const k = document.getElementById(id); \
+               return k.getContext('2d').getImageData(0, 0, k.width, k.height).data; }; \
+             const l = px('left'), r = px('right'); \
+             const colours = (d) => { const s = new Set(); \
+               for (let i = 0; i < d.length; i += 4) s.add((d[i] << 16) | (d[i+1] << 8) | d[i+2]); \
+               return s.size; }; \
+             let diff = 0; for (let i = 0; i < l.length; i += 4) \
+               if (l[i] !== r[i] || l[i+1] !== r[i+1] || l[i+2] !== r[i+2]) diff++; \
+             return [colours(l), colours(r), diff];",
+            vec![],
+        )
+        .await
+        .unwrap();
+    let n = |i: usize| v[i].as_u64().unwrap() as usize;
+    (n(0), n(1), n(2))
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn annotators_label_in_a_real_browser_and_a_killed_server_loses_nothing() {
+    let required = std::env::var("PBRL_REQUIRE_BROWSER").is_ok_and(|v| v == "1");
+    let Some(driver) = chromedriver() else {
+        assert!(
+            !required,
+            "PBRL_REQUIRE_BROWSER=1 but chromedriver is not on PATH (Debian: apt-get install \
+             chromium chromium-driver)"
+        );
+        eprintln!(
+            "label_browser: SKIPPED — chromedriver is not on PATH (Debian: apt-get install \
+             chromium chromium-driver); .ci/run installs it and requires this test"
+        );
+        return;
+    };
+    let dir = scratch("campaign");
+    let port = free_port();
+    let _driver = Killed(
+        Command::new(driver)
+            .arg(format!("--port={port}"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let c = browser(port).await;
+
+    // 1. An annotator who always picks the higher true return.
+    let pairs = pairs_file(&dir, "Pendulum-v1", 8, 3);
+    let records = read_pairs(&pairs).unwrap();
+    let synthetic: std::collections::HashMap<String, Preference> = records
+        .iter()
+        .map(|p| (p.id.clone(), p.synthetic))
+        .collect();
+    assert!(records.iter().all(|p| p.synthetic != Preference::Equal));
+    let labels = dir.join("labels.jsonl");
+    {
+        let (_server, url) = serve(&pairs, &labels, "oracle");
+        let flipped = label(&c, &url, "oracle", &synthetic, 100, &mut || false).await;
+        assert!(flipped.is_empty());
+        assert_eq!(
+            wait_ready(&c).await,
+            None,
+            "the page says every pair is labelled"
+        );
+    }
+    let store = LabelStore::open(&labels).unwrap();
+    let oracle: Vec<_> = store
+        .labels()
+        .iter()
+        .filter(|l| l.annotator == "oracle")
+        .collect();
+    assert_eq!(oracle.len(), 8);
+    for l in &oracle {
+        assert_eq!(l.preference, Some(l.synthetic), "{l:?}");
+        assert_eq!(l.left, left_side("oracle", &l.pair));
+    }
+    // Both sides were shown on the left for some pair (the sides are randomised).
+    assert!(oracle.iter().any(|l| l.left == Side::A) && oracle.iter().any(|l| l.left == Side::B));
+
+    // 2. A planted error rate, and the server killed mid-campaign.
+    let mut rng = StdRng::seed_from_u64(11);
+    let mut flip = move || rng.random::<f64>() < 0.4;
+    let mut flipped = {
+        let (mut server, url) = serve(&pairs, &labels, "noisy");
+        let f = label(&c, &url, "noisy", &synthetic, 3, &mut flip).await;
+        server.0.kill().unwrap(); // SIGKILL: no shutdown of any kind
+        server.0.wait().unwrap();
+        f
+    };
+    let before = LabelStore::open(&labels).unwrap();
+    let noisy_before = before
+        .labels()
+        .iter()
+        .filter(|l| l.annotator == "noisy")
+        .count();
+    assert_eq!(
+        noisy_before, 3,
+        "every acknowledged label survived the kill"
+    );
+    {
+        let (_server, url) = serve(&pairs, &labels, "noisy");
+        flipped.extend(label(&c, &url, "noisy", &synthetic, 100, &mut flip).await);
+        assert_eq!(wait_ready(&c).await, None);
+    }
+    let store = LabelStore::open(&labels).unwrap();
+    let noisy: Vec<_> = store
+        .labels()
+        .iter()
+        .filter(|l| l.annotator == "noisy")
+        .collect();
+    assert_eq!(
+        noisy.len(),
+        8,
+        "no label lost, none duplicated (the store refuses a second)"
+    );
+    let mut wrong: Vec<String> = noisy
+        .iter()
+        .filter(|l| l.preference != Some(l.synthetic))
+        .map(|l| l.pair.clone())
+        .collect();
+    wrong.sort();
+    flipped.sort();
+    assert_eq!(
+        wrong, flipped,
+        "the measured disagreements are the planted ones"
+    );
+    assert!(!flipped.is_empty(), "the planted rate flipped some pair");
+
+    // 3. Every task drawn: two different, non-blank drawings per page.
+    let shots = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/label-screenshots");
+    std::fs::create_dir_all(&shots).unwrap();
+    let record = std::env::var("PBRL_SCREENSHOTS").as_deref() == Ok("record");
+    let docs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/labeling");
+    for task in [
+        "CartPole-v1",
+        "Acrobot-v1",
+        "Pendulum-v1",
+        "LunarLander-v3",
+        "LunarLanderContinuous-v3",
+        "InvertedPendulum-v4",
+        "HalfCheetah-v4",
+        "Swimmer-v4",
+        "Reacher-v4",
+    ] {
+        let pairs = pairs_file(&dir, task, 1, 7);
+        let (_server, url) = serve(&pairs, &dir.join(format!("{task}.labels")), "viewer");
+        c.goto(&url).await.unwrap();
+        assert!(wait_ready(&c).await.is_some(), "{task}");
+        // Both clips start from one reset state: pause them at their last common frame (the
+        // page's own speed control) and let the page draw it.
+        c.execute(
+            "t = Math.min(frames.left.length, frames.right.length) - 1; \
+             document.getElementById('speed').value = '0';",
+            vec![],
+        )
+        .await
+        .unwrap();
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        let (l, r, diff) = canvas_pixels(&c).await;
+        assert!(
+            l >= 3 && r >= 3,
+            "{task}: a blank drawing ({l}, {r} colours)"
+        );
+        assert!(
+            diff > 100,
+            "{task}: the two drawings are the same ({diff} pixels differ)"
+        );
+        let png = c.screenshot().await.unwrap();
+        assert!(png.starts_with(b"\x89PNG"), "{task}: not a PNG");
+        std::fs::write(shots.join(format!("{task}.png")), &png).unwrap();
+        if record {
+            std::fs::create_dir_all(&docs).unwrap();
+            std::fs::write(docs.join(format!("{task}.png")), &png).unwrap();
+        }
+    }
+    c.close().await.unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+}
