@@ -358,6 +358,34 @@ async fn annotators_label_in_a_real_browser_and_a_killed_server_loses_nothing() 
         "the measured disagreements are the planted ones"
     );
     assert!(!flipped.is_empty(), "the planted rate flipped some pair");
+    // `pbrl label-summary`: the noisy annotator's measured flip rate is the planted count over
+    // its 8 decided labels, the oracle's 0.
+    let o = Command::new(PBRL)
+        .arg("label-summary")
+        .arg(&labels)
+        .output()
+        .unwrap();
+    let md = String::from_utf8(o.stdout).unwrap();
+    assert!(o.status.success(), "{md}");
+    let row = |who: &str| {
+        md.lines()
+            .find(|l| l.starts_with(&format!("| {who} |")))
+            .unwrap()
+            .to_string()
+    };
+    assert!(
+        row("oracle").starts_with("| oracle | 8 | 8 | 0 | 0.0 % [0.0, "),
+        "{md}"
+    );
+    let k = flipped.len();
+    assert!(
+        row("noisy").starts_with(&format!(
+            "| noisy | 8 | 8 | {k} | {:.1} % [",
+            100.0 * k as f64 / 8.0
+        )),
+        "{md}"
+    );
+    assert!(md.contains("| oracle, noisy | 8 | "), "{md}");
 
     // 3. Every task drawn: two different, non-blank drawings per page.
     let shots = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/label-screenshots");

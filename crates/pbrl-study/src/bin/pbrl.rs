@@ -65,6 +65,10 @@ enum Command {
     /// task, with the states their drawings need, their true returns and the true-reward
     /// teacher's label.
     Pairs(PairsArgs),
+    /// Each annotator of a labels file held against the true-reward teacher: the measured flip
+    /// rate (the human's ε) and "equally good" rate with exact intervals, and the agreement
+    /// between annotators (a Markdown table on stdout).
+    LabelSummary(LabelSummaryArgs),
     /// Measure what a study's reward model pays per step before the agent learns: at
     /// initialisation and after the first preference round, on that round's transitions, per
     /// seed of a task's cells at one ε (a Markdown table on stdout; nothing is written).
@@ -191,6 +195,12 @@ struct LabelArgs {
     /// The port (0: any free one; the address is printed).
     #[arg(long, default_value_t = 8000)]
     port: u16,
+}
+
+#[derive(Args, Debug)]
+struct LabelSummaryArgs {
+    /// A labels file written by `pbrl label`.
+    labels: PathBuf,
 }
 
 #[derive(Args, Debug)]
@@ -409,6 +419,19 @@ fn run(cli: Cli) -> Result<()> {
                 annotator: a.annotator.clone(),
             };
             pbrl_label::server::serve_blocking(&a.host, a.port, campaign)?;
+        }
+        Command::LabelSummary(a) => {
+            anyhow::ensure!(
+                a.labels.is_file(),
+                "{} is not a labels file",
+                a.labels.display()
+            );
+            let store = pbrl_label::store::LabelStore::open(&a.labels)?;
+            write!(
+                out,
+                "{}",
+                pbrl_label::store::summary_markdown(store.labels())
+            )?;
         }
         Command::Pairs(a) => {
             anyhow::ensure!(
