@@ -5,10 +5,10 @@
 //!
 //! - [`pairs`]: the pairs file (JSON lines): two segments with their states and true returns,
 //!   the synthetic label;
-//! - [`store`]: the labels file (JSON lines, fsynced one by one; a restart asks only what is
-//!   unanswered);
+//! - the labels file is `pbrl_results::labels` (JSON lines, fsynced one by one; a restart asks
+//!   only what is unanswered), its summary `pbrl_report::labels`;
 //! - [`server`]: the page and its API (axum).
 
 pub mod pairs;
 pub mod server;
-pub mod store;
+pub use pbrl_results::labels as store;

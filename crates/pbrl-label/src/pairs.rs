@@ -19,27 +19,7 @@ pub struct SegmentRecord {
     pub ret: f64,
 }
 
-/// Which segment is preferred.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Preference {
-    A,
-    B,
-    Equal,
-}
-
-impl Preference {
-    /// The true-reward teacher's label: the higher return, `Equal` for a tie.
-    pub fn of_returns(a: f64, b: f64) -> Self {
-        if a > b {
-            Preference::A
-        } else if b > a {
-            Preference::B
-        } else {
-            Preference::Equal
-        }
-    }
-}
+pub use pbrl_results::labels::Preference;
 
 /// One pair of a labelling campaign.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

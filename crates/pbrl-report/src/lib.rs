@@ -9,5 +9,6 @@
 
 pub mod family;
 pub mod figures;
+pub mod labels;
 pub mod report;
 pub mod stats;

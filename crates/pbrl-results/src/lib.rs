@@ -32,6 +32,7 @@
 //! seconds is kept in `timing.csv` and `meta.json`.
 
 pub mod csv;
+pub mod labels;
 pub mod tensorboard;
 
 use anyhow::{Context, Result};

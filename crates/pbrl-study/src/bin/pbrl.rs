@@ -430,7 +430,7 @@ fn run(cli: Cli) -> Result<()> {
             write!(
                 out,
                 "{}",
-                pbrl_label::store::summary_markdown(store.labels())
+                pbrl_report::labels::summary_markdown(store.labels())
             )?;
         }
         Command::Pairs(a) => {
