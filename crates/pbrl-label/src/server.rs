@@ -38,6 +38,33 @@ pub struct Campaign {
     pub pairs: Vec<PairRecord>,
     pub store: LabelStore,
     pub annotator: String,
+    /// A study cell's directory: its `pairs-D.jsonl` files are read again whenever the page
+    /// asks for the next pair, so that each new preference round's pairs appear.
+    pub dir: Option<std::path::PathBuf>,
+}
+
+/// The pairs of every round a cell's directory holds (`pairs-0.jsonl`, `pairs-1.jsonl`, …), in
+/// round order.
+pub fn cell_pairs(dir: &std::path::Path) -> Result<Vec<PairRecord>> {
+    let mut files: Vec<(usize, std::path::PathBuf)> = std::fs::read_dir(dir)
+        .map_err(|e| anyhow::anyhow!("cannot list {}: {e}", dir.display()))?
+        .filter_map(|e| e.ok())
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().to_string();
+            let d = name
+                .strip_prefix("pairs-")?
+                .strip_suffix(".jsonl")?
+                .parse()
+                .ok()?;
+            Some((d, e.path()))
+        })
+        .collect();
+    files.sort();
+    let mut out = Vec::new();
+    for (_, f) in files {
+        out.extend(crate::pairs::read_pairs(&f)?);
+    }
+    Ok(out)
 }
 
 impl Campaign {
@@ -68,6 +95,8 @@ struct Progress {
 struct Next {
     pair: Option<String>,
     annotator: String,
+    /// No pair is pending but the cell's study is still running: more may come.
+    waiting: bool,
     #[serde(flatten)]
     progress: Progress,
 }
@@ -110,9 +139,16 @@ pub fn app(campaign: Campaign) -> Router {
 }
 
 async fn next(State(c): State<Shared>) -> Json<Next> {
-    let c = c.lock().expect("campaign lock");
+    let mut c = c.lock().expect("campaign lock");
+    if let Some(dir) = c.dir.clone()
+        && let Ok(pairs) = cell_pairs(&dir)
+    {
+        c.pairs = pairs;
+    }
+    let pair = c.pending().next().map(|p| p.id.clone());
     Json(Next {
-        pair: c.pending().next().map(|p| p.id.clone()),
+        waiting: pair.is_none() && c.dir.as_ref().is_some_and(|d| !d.join("DONE").is_file()),
+        pair,
         annotator: c.annotator.clone(),
         progress: c.progress(),
     })

@@ -95,9 +95,12 @@ pub fn summarise(labels: &[LabelRecord]) -> Vec<AnnotatorSummary> {
         .collect()
 }
 
+/// Two annotators, the pairs both chose on, and their agreement (share, exact interval).
+pub type Agreement = (String, String, usize, (f64, f64, f64));
+
 /// Between every two annotators: the pairs both labelled with a preference, and the share on
 /// which they agree, with its exact 95 % interval.
-pub fn agreement(labels: &[LabelRecord]) -> Vec<(String, String, usize, (f64, f64, f64))> {
+pub fn agreement(labels: &[LabelRecord]) -> Vec<Agreement> {
     let names: Vec<String> = summarise(labels).into_iter().map(|s| s.annotator).collect();
     let mut out = Vec::new();
     for (i, x) in names.iter().enumerate() {
@@ -122,6 +125,52 @@ pub fn agreement(labels: &[LabelRecord]) -> Vec<(String, String, usize, (f64, f6
         }
     }
     out
+}
+
+/// The summary of a labels file as Markdown: per annotator the flip rate against the
+/// true-reward teacher with its exact interval, the "equally good" share, "can't tell", the
+/// median time; then the agreement between annotators.
+pub fn summary_markdown(labels: &[LabelRecord]) -> String {
+    use std::fmt::Write as _;
+    let pct = |(p, lo, hi): (f64, f64, f64)| {
+        if p.is_nan() {
+            "—".to_string()
+        } else {
+            format!("{:.1} % [{:.1}, {:.1}]", 100.0 * p, 100.0 * lo, 100.0 * hi)
+        }
+    };
+    let mut md = String::from(
+        "| annotator | labels | decided | flipped | flip rate (ε) [exact 95 %] | equally good [exact 95 %] | can't tell | median s per label |\n|---|---|---|---|---|---|---|---|\n",
+    );
+    for s in summarise(labels) {
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {} | {} | {} | {:.1} |",
+            s.annotator,
+            s.labels,
+            s.decided,
+            s.flipped,
+            pct(s.flip_rate),
+            pct(s.equal_rate),
+            s.cant_tell,
+            s.median_ms as f64 / 1000.0
+        );
+    }
+    let pairs = agreement(labels);
+    if !pairs.is_empty() {
+        md.push_str(
+            "\n| annotators | pairs both chose on | agreement [exact 95 %] |\n|---|---|---|\n",
+        );
+        for (a, b, n, share) in pairs {
+            let _ = writeln!(md, "| {a}, {b} | {n} | {} |", pct(share));
+        }
+    }
+    md.push_str(
+        "\n\"Decided\": labels choosing a segment of a pair whose true returns differ; \
+         \"flipped\": of them, those choosing the lower return. Intervals are Clopper–Pearson's, \
+         exact at every n.\n",
+    );
+    md
 }
 
 #[cfg(test)]
@@ -171,50 +220,4 @@ mod tests {
         // x and y both chose on p0 (A against B) and p1 (A and A): one agreement in two.
         assert_eq!((a[0].2, a[0].3.0), (2, 0.5));
     }
-}
-
-/// The summary of a labels file as Markdown: per annotator the flip rate against the
-/// true-reward teacher with its exact interval, the "equally good" share, "can't tell", the
-/// median time; then the agreement between annotators.
-pub fn summary_markdown(labels: &[LabelRecord]) -> String {
-    use std::fmt::Write as _;
-    let pct = |(p, lo, hi): (f64, f64, f64)| {
-        if p.is_nan() {
-            "—".to_string()
-        } else {
-            format!("{:.1} % [{:.1}, {:.1}]", 100.0 * p, 100.0 * lo, 100.0 * hi)
-        }
-    };
-    let mut md = String::from(
-        "| annotator | labels | decided | flipped | flip rate (ε) [exact 95 %] | equally good [exact 95 %] | can't tell | median s per label |\n|---|---|---|---|---|---|---|---|\n",
-    );
-    for s in summarise(labels) {
-        let _ = writeln!(
-            md,
-            "| {} | {} | {} | {} | {} | {} | {} | {:.1} |",
-            s.annotator,
-            s.labels,
-            s.decided,
-            s.flipped,
-            pct(s.flip_rate),
-            pct(s.equal_rate),
-            s.cant_tell,
-            s.median_ms as f64 / 1000.0
-        );
-    }
-    let pairs = agreement(labels);
-    if !pairs.is_empty() {
-        md.push_str(
-            "\n| annotators | pairs both chose on | agreement [exact 95 %] |\n|---|---|---|\n",
-        );
-        for (a, b, n, share) in pairs {
-            let _ = writeln!(md, "| {a}, {b} | {n} | {} |", pct(share));
-        }
-    }
-    md.push_str(
-        "\n\"Decided\": labels choosing a segment of a pair whose true returns differ; \
-         \"flipped\": of them, those choosing the lower return. Intervals are Clopper–Pearson's, \
-         exact at every n.\n",
-    );
-    md
 }

@@ -1016,8 +1016,31 @@ fn render_report(
             md.push_str(&tables(&of_method(records, m), &mut csv, m, family)?);
         }
     }
+    write_human(&mut md, records)?;
     writeln!(md, "\n{}", family.summary())?;
     Ok((md, csv.into_inner().map_err(|e| e.into_error())?))
+}
+
+/// A study taught by a person (`[teacher] kind = "human"`): every annotator's labels in its
+/// cells (`labels.jsonl`) held against the true-reward teacher, the measured flip rate being
+/// the person's ε. Nothing where no cell holds labels.
+fn write_human(md: &mut String, records: &[CellRecord]) -> Result<()> {
+    let mut labels = Vec::new();
+    let mut cells = 0;
+    for r in records {
+        let l = pbrl_results::labels::read_labels(&r.dir.join("labels.jsonl"))?;
+        cells += usize::from(!l.is_empty());
+        labels.extend(l);
+    }
+    if labels.is_empty() {
+        return Ok(());
+    }
+    writeln!(
+        md,
+        "\n## The human teacher\n\nThe labels a person gave in {cells} cell(s)          (`labels.jsonl`), each held against the true-reward teacher's label of the same pair:\n\n{}",
+        crate::labels::summary_markdown(&labels)
+    )?;
+    Ok(())
 }
 
 /// The methods of a study with a methods axis, in their order of appearance; empty otherwise.

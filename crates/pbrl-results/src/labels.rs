@@ -163,3 +163,22 @@ impl LabelStore {
         Ok(())
     }
 }
+
+/// The complete labels of the file at `path`, read without opening it for writing (a server
+/// may be appending to it: a last line still being written is not read). A missing file holds
+/// none.
+pub fn read_labels(path: &Path) -> Result<Vec<LabelRecord>> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(e).with_context(|| format!("cannot read {}", path.display())),
+    };
+    text.split_inclusive('\n')
+        .filter(|l| l.ends_with('\n'))
+        .enumerate()
+        .map(|(i, l)| {
+            serde_json::from_str(l.trim_end())
+                .with_context(|| format!("{}: line {}: not a label record", path.display(), i + 1))
+        })
+        .collect()
+}

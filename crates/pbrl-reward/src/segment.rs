@@ -12,6 +12,10 @@ pub struct Segment {
     pub final_obs: Vec<f64>,
     /// The episode ended (terminated or truncated) within the segment.
     pub ended: bool,
+    /// The environment's state (`Env::state`) before each step and after the last, `len + 1`
+    /// of them where recorded (empty in segments made otherwise): what a human teacher's page
+    /// draws. Nothing learns from them.
+    pub states: Vec<Vec<f64>>,
 }
 
 impl Segment {
@@ -44,10 +48,12 @@ pub fn rollout_segment(
         rewards: Vec::new(),
         final_obs: Vec::new(),
         ended: false,
+        states: vec![env.state()],
     };
     for _ in 0..max_len {
         let a = policy(&obs);
         let s = env.step(&a);
+        seg.states.push(env.state());
         let done = s.done();
         seg.obs.push(std::mem::replace(&mut obs, s.obs));
         seg.actions.push(a);
@@ -95,11 +101,13 @@ pub fn episode_window(
         rewards: Vec::new(),
         final_obs: Vec::new(),
         ended: false,
+        states: vec![env.state()],
     };
     let mut after = Vec::new();
     loop {
         let a = policy(&obs);
         let s = env.step(&a);
+        episode.states.push(env.state());
         let done = s.done();
         episode.obs.push(std::mem::replace(&mut obs, s.obs));
         after.push(obs.clone());
@@ -126,5 +134,6 @@ pub fn episode_window(
         rewards: episode.rewards.drain(from..to).collect(),
         final_obs: std::mem::take(&mut after[to - 1]),
         ended: to == len,
+        states: episode.states.drain(from..=to).collect(),
     }
 }

@@ -28,6 +28,7 @@ fn seg(rewards: &[f64]) -> Segment {
         rewards: rewards.to_vec(),
         final_obs: vec![0.0; 2],
         ended: false,
+        states: Vec::new(),
     }
 }
 
@@ -256,6 +257,7 @@ fn discrete_seg(rng: &mut StdRng, len: usize) -> Segment {
         rewards: (0..len).map(|_| rng.random_range(0.0..1.0)).collect(),
         final_obs: vec![rng.random_range(-1.0..1.0), 0.5],
         ended: len < 4,
+        states: Vec::new(),
     }
 }
 
@@ -444,6 +446,7 @@ fn learns_a_linear_reward_from_clean_labels() {
             rewards,
             final_obs: vec![0.0, 0.0],
             ended: false,
+            states: Vec::new(),
         }
     };
     let teacher = TeacherConfig::paper(0.0);

@@ -35,6 +35,7 @@ fn segment(rng: &mut StdRng) -> Segment {
         rewards,
         final_obs: vec![0.0, 0.0],
         ended: false,
+        states: Vec::new(),
     }
 }
 

@@ -108,7 +108,7 @@ fn collect_candidates(
     rngs: &mut PairRngs,
     learner: &mut dyn CellLearner,
     space: &Space,
-) -> Vec<(Segment, Segment)> {
+) -> Vec<(u64, (Segment, Segment))> {
     let task = &spec.task;
     let mut candidates = Vec::with_capacity(task.pairs * spec.method.queries.pool());
     for _ in 0..task.pairs * spec.method.queries.pool() {
@@ -129,13 +129,11 @@ fn collect_candidates(
             let len = task.segment_len;
             let a = episode_window(&mut *env, reset_seed, len, &mut policy, &mut start);
             let b = episode_window(&mut *env, reset_seed, len, &mut policy, &mut start);
-            candidates.push((a, b));
+            candidates.push((reset_seed, (a, b)));
         } else {
-            candidates.push(collect_pair(
-                &mut *env,
+            candidates.push((
                 reset_seed,
-                task.segment_len,
-                &mut policy,
+                collect_pair(&mut *env, reset_seed, task.segment_len, &mut policy),
             ));
         }
     }
@@ -159,6 +157,7 @@ fn preference_round(
     space: &Space,
     times: &mut PhaseTimes,
     archive: &mut Vec<LabeledPair>,
+    dir: Option<&std::path::Path>,
     progress: &mut dyn Progress,
 ) -> Result<OuterRow> {
     let task = &spec.task;
@@ -171,24 +170,34 @@ fn preference_round(
     let t = Instant::now();
     let mut pairs = Vec::with_capacity(task.pairs);
     let mut ties = 0;
-    let mut candidates = collect_candidates(spec, d, rngs, learner, space);
-    let collect_steps = candidates.iter().map(|(a, b)| a.len() + b.len()).sum();
+    let collected = collect_candidates(spec, d, rngs, learner, space);
+    let collect_steps = collected.iter().map(|(_, (a, b))| a.len() + b.len()).sum();
+    let (mut seeds, mut candidates): (Vec<u64>, Vec<(Segment, Segment)>) =
+        collected.into_iter().unzip();
     if !spec.method.queries.is_uniform() {
         let probs = trainer.preferences(&candidates)?;
         let chosen = spec.method.queries.select(&probs, task.pairs);
-        let mut keep = chosen.into_iter().peekable();
-        candidates = candidates
+        let keep: std::collections::BTreeSet<usize> = chosen.into_iter().collect();
+        (seeds, candidates) = seeds
             .into_iter()
+            .zip(candidates)
             .enumerate()
-            .filter_map(|(j, c)| keep.next_if_eq(&j).map(|_| c))
-            .collect();
+            .filter(|(j, _)| keep.contains(j))
+            .map(|(_, c)| c)
+            .unzip();
     }
-    for (a, b) in candidates {
+    for (a, b) in &candidates {
         // Counted among the queried pairs, so that ties a teacher drops are counted too.
-        ties += usize::from(teacher.teacher_return(&a) == teacher.teacher_return(&b));
-        if let Some(p) = teacher.label(a, b, &mut rngs.teacher) {
-            pairs.push(p);
+        ties += usize::from(teacher.teacher_return(a) == teacher.teacher_return(b));
+    }
+    if spec.teacher.kind.is_synthetic() {
+        for (a, b) in candidates {
+            if let Some(p) = teacher.label(a, b, &mut rngs.teacher) {
+                pairs.push(p);
+            }
         }
+    } else {
+        pairs = crate::human::labels_of(spec, d, candidates, &seeds, teacher, dir, progress)?;
     }
     let collect_secs = t.elapsed().as_secs_f64();
     progress.phase(&format!(
@@ -323,7 +332,7 @@ pub fn probe_first_round(
     let (mut obs, mut actions, mut near_end) = (Vec::new(), Vec::new(), Vec::new());
     let candidates =
         collect_candidates(spec, 0, &mut PairRngs::of(&streams), &mut *learner, &space);
-    for seg in candidates.into_iter().flat_map(|(a, b)| [a, b]) {
+    for seg in candidates.into_iter().flat_map(|(_, (a, b))| [a, b]) {
         let len = seg.len();
         for (t, (o, act)) in seg.obs.iter().zip(seg.actions).enumerate() {
             obs.extend(o.iter().map(|&x| x as f32));
@@ -344,6 +353,7 @@ pub fn probe_first_round(
         &space,
         &mut times,
         &mut Vec::new(),
+        None,
         &mut |_: &str| {},
     )?;
     Ok((before, trainer.reward(&obs, &actions), near_end))
@@ -408,6 +418,18 @@ pub fn run_cell(
     device: &burn::tensor::Device,
     progress: &mut dyn Progress,
 ) -> Result<CellResult> {
+    run_cell_in(spec, carry, device, progress, None)
+}
+
+/// [`run_cell`] in the cell's results directory `dir`, where a human teacher's pairs and
+/// labels are (`[teacher] kind = "human"` needs one).
+pub fn run_cell_in(
+    spec: &CellSpec,
+    carry: Option<&Carry>,
+    device: &burn::tensor::Device,
+    progress: &mut dyn Progress,
+    dir: Option<&std::path::Path>,
+) -> Result<CellResult> {
     let task = &spec.task;
     let streams = spec.streams();
     let mut rngs = PairRngs::of(&streams);
@@ -430,6 +452,7 @@ pub fn run_cell(
                 &space,
                 &mut round_times,
                 &mut archive,
+                dir,
                 progress,
             )?;
             if let Ok(csv) = csv_bytes(&outer_rows(std::slice::from_ref(&row))) {

@@ -1,7 +1,7 @@
 //! Running one cell in its results directory: the directory's layout and files are
 //! `pbrl-results`' format (re-exported here); this module writes them, the marker last.
 
-use crate::cell::{CellResult, csv_bytes, outer_rows, run_cell};
+use crate::cell::{CellResult, csv_bytes, outer_rows};
 use crate::cell_learner::Carry;
 use crate::cell_learner::{Progress, Table};
 use crate::config::{CellSpec, load_cell, to_toml};
@@ -35,8 +35,26 @@ fn machine() -> String {
 /// Refuses a completed cell.
 pub fn prepare_cell_dir(dir: &Path, spec: &CellSpec) -> Result<()> {
     anyhow::ensure!(!is_done(dir), "{} is already complete", dir.display());
+    // A human teacher's labels (and the pairs they answer) outlive an interrupted run: the
+    // person's work is not redone.
+    let kept: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .filter_map(|e| e.ok())
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().to_string();
+            let keep = name == crate::human::LABELS
+                || (name.starts_with("pairs-") && name.ends_with(".jsonl"));
+            keep.then(|| std::fs::read(e.path()).ok().map(|b| (name, b)))
+                .flatten()
+        })
+        .collect();
     if dir.exists() {
         std::fs::remove_dir_all(dir).with_context(|| format!("cannot clear {}", dir.display()))?;
+    }
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    for (name, bytes) in kept {
+        write_atomic(&dir.join(name), &bytes)?;
     }
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     write_atomic(&dir.join(CONFIG), to_toml(spec)?.as_bytes())
@@ -70,7 +88,7 @@ pub fn run_cell_dir(
         events: pbrl_results::tensorboard::LiveEvents::create(dir, None)?,
         error: None,
     };
-    let result = run_cell(&spec, carry.as_ref(), device, &mut live)
+    let result = crate::cell::run_cell_in(&spec, carry.as_ref(), device, &mut live, Some(dir))
         .with_context(|| format!("cell {}", dir.display()))?;
     if let Some(e) = live.error {
         return Err(e.context(format!(

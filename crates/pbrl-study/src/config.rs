@@ -189,6 +189,14 @@ pub struct TeacherTable {
     pub equal_threshold: Option<f64>,
     /// The tie rule: the same switch as `[quirks] ties` (§6.1); give it in one place.
     pub ties: Option<TieRule>,
+    /// `synthetic` (default), `human` (a person labels each round's pairs through `pbrl label
+    /// CELL_DIR`, docs/labeling.md) or `replay` (a person's labels recorded earlier).
+    #[serde(default)]
+    pub kind: crate::task::TeacherKind,
+    /// `human`, `replay`: whose labels the cells train on.
+    pub annotator: Option<String>,
+    /// `replay`: the labels file, relative to the study file.
+    pub labels: Option<PathBuf>,
 }
 
 fn one() -> f64 {
@@ -1161,13 +1169,90 @@ fn resolve_quirks(file: &StudyFile, path: &Path) -> Result<(Quirks, TeacherSpec)
             gamma: t.gamma,
             skip_threshold: t.skip_threshold,
             equal_threshold: t.equal_threshold,
+            kind: t.kind,
+            annotator: t.annotator.clone(),
+            labels: t.labels.as_ref().map(|l| {
+                path.parent()
+                    .unwrap_or(Path::new("."))
+                    .join(l)
+                    .canonicalize()
+                    .unwrap_or_else(|_| l.clone())
+            }),
         };
+        check_human(t, file, path)?;
         teacher
             .config(0.0, quirks.ties)
             .validate()
             .with_context(|| format!("{}: teacher", path.display()))?;
     }
     Ok((quirks, teacher))
+}
+
+/// A human or replayed teacher's keys: an annotator, a labels file for `replay` (and only
+/// there), none of the synthetic teacher's parameters, and ε = 0 alone (the person is the
+/// corruption).
+fn check_human(t: &TeacherTable, file: &StudyFile, path: &Path) -> Result<()> {
+    use crate::task::TeacherKind;
+    let at = |key: &str| format!("{}: teacher.{key}", path.display());
+    if t.kind == TeacherKind::Synthetic {
+        for (key, given) in [
+            ("annotator", t.annotator.is_some()),
+            ("labels", t.labels.is_some()),
+        ] {
+            if given {
+                bail!(
+                    "{}: applies to kind = \"human\" or \"replay\" only",
+                    at(key)
+                );
+            }
+        }
+        return Ok(());
+    }
+    if t.annotator.as_deref().is_none_or(|a| a.trim().is_empty()) {
+        bail!(
+            "{}: kind = {:?} needs the annotator whose labels count",
+            at("annotator"),
+            t.kind
+        );
+    }
+    match (t.kind, &t.labels) {
+        (TeacherKind::Replay, None) => {
+            bail!(
+                "{}: kind = \"replay\" needs the labels file to replay",
+                at("labels")
+            )
+        }
+        (TeacherKind::Replay, Some(l)) => {
+            let full = path.parent().unwrap_or(Path::new(".")).join(l);
+            if !full.is_file() {
+                bail!("{}: {} is not a file", at("labels"), full.display());
+            }
+        }
+        (_, Some(_)) => bail!("{}: applies to kind = \"replay\" only", at("labels")),
+        _ => {}
+    }
+    for (key, given) in [
+        ("beta", t.beta.is_some()),
+        ("skip_threshold", t.skip_threshold.is_some()),
+        ("equal_threshold", t.equal_threshold.is_some()),
+        ("gamma", t.gamma != 1.0),
+    ] {
+        if given {
+            bail!(
+                "{}: a parameter of the synthetic teacher; a person's labels are theirs",
+                at(key)
+            );
+        }
+    }
+    if file.epsilons != [0.0] {
+        bail!(
+            "{}: epsilons = {:?}; a human or replayed teacher's study runs at ε = 0 alone (the \
+             person's own mistakes are the corruption it measures)",
+            path.display(),
+            file.epsilons
+        );
+    }
+    Ok(())
 }
 
 /// The study's `[sac]` table for a SAC study (`None`: PPO); a SAC study trains every cell on

@@ -20,6 +20,7 @@ pub mod cell_learner;
 pub mod config;
 pub mod env_cmd;
 pub mod floor;
+pub mod human;
 pub mod json;
 pub mod learners;
 pub mod probe;

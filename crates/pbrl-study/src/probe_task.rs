@@ -306,6 +306,7 @@ mod tests {
             rewards: rewards.to_vec(),
             final_obs: vec![0.0],
             ended,
+            states: Vec::new(),
         }
     }
 

@@ -291,6 +291,32 @@ pub struct TeacherSpec {
     pub skip_threshold: Option<f64>,
     /// Label 0.5/0.5 when the returns differ by less than this.
     pub equal_threshold: Option<f64>,
+    /// Who labels: the synthetic teacher (default; not written), a person through `pbrl label`
+    /// (`human`), or a person's labels recorded earlier (`replay`).
+    #[serde(default, skip_serializing_if = "TeacherKind::is_synthetic")]
+    pub kind: TeacherKind,
+    /// `human`, `replay`: whose labels the cell trains on.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub annotator: Option<String>,
+    /// `replay`: the labels file (absolute; a human cell's `labels.jsonl`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub labels: Option<std::path::PathBuf>,
+}
+
+/// `[teacher] kind`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TeacherKind {
+    #[default]
+    Synthetic,
+    Human,
+    Replay,
+}
+
+impl TeacherKind {
+    pub fn is_synthetic(&self) -> bool {
+        *self == TeacherKind::Synthetic
+    }
 }
 
 impl TeacherSpec {
@@ -301,6 +327,9 @@ impl TeacherSpec {
             gamma: 1.0,
             skip_threshold: None,
             equal_threshold: None,
+            kind: TeacherKind::Synthetic,
+            annotator: None,
+            labels: None,
         }
     }
 

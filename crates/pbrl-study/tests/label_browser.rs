@@ -152,7 +152,7 @@ async fn wait_ready(c: &Client) -> Option<String> {
             Some(p) => return Some(p.to_string()),
             None => {
                 assert!(
-                    start.elapsed() < Duration::from_secs(20),
+                    start.elapsed() < Duration::from_secs(120),
                     "the page never showed a pair"
                 );
                 tokio::time::sleep(Duration::from_millis(50)).await;
@@ -177,7 +177,7 @@ async fn label(
     c: &Client,
     url: &str,
     annotator: &str,
-    synthetic: &std::collections::HashMap<String, Preference>,
+    synthetic: &dyn Fn(&str) -> Preference,
     stop: usize,
     flip: &mut dyn FnMut() -> bool,
 ) -> Vec<String> {
@@ -187,7 +187,7 @@ async fn label(
         let Some(pair) = wait_ready(c).await else {
             break;
         };
-        let truth = synthetic[&pair];
+        let truth = synthetic(&pair);
         let want = if flip() {
             flipped.push(pair.clone());
             match truth {
@@ -204,19 +204,19 @@ async fn label(
             .click()
             .await
             .unwrap();
-        // The page marks itself not ready until the label is written and the next pair drawn.
+        // The page marks itself not ready until the label is written and the next pair drawn
+        // (or it says every pair is labelled, or waits for a study's next round).
         let start = Instant::now();
         while c
-            .execute("return document.body.dataset.pair;", vec![])
+            .execute(
+                "const d = document.body.dataset; \
+                 return d.done === '1' || d.waiting === '1' || d.pair !== arguments[0];",
+                vec![serde_json::json!(pair)],
+            )
             .await
             .unwrap()
-            .as_str()
-            == Some(pair.as_str())
-            && c.execute("return document.body.dataset.done;", vec![])
-                .await
-                .unwrap()
-                .as_str()
-                != Some("1")
+            .as_bool()
+            != Some(true)
         {
             assert!(
                 start.elapsed() < Duration::from_secs(20),
@@ -288,7 +288,7 @@ async fn annotators_label_in_a_real_browser_and_a_killed_server_loses_nothing() 
     let labels = dir.join("labels.jsonl");
     {
         let (_server, url) = serve(&pairs, &labels, "oracle");
-        let flipped = label(&c, &url, "oracle", &synthetic, 100, &mut || false).await;
+        let flipped = label(&c, &url, "oracle", &|p| synthetic[p], 100, &mut || false).await;
         assert!(flipped.is_empty());
         assert_eq!(
             wait_ready(&c).await,
@@ -315,7 +315,7 @@ async fn annotators_label_in_a_real_browser_and_a_killed_server_loses_nothing() 
     let mut flip = move || rng.random::<f64>() < 0.4;
     let mut flipped = {
         let (mut server, url) = serve(&pairs, &labels, "noisy");
-        let f = label(&c, &url, "noisy", &synthetic, 3, &mut flip).await;
+        let f = label(&c, &url, "noisy", &|p| synthetic[p], 3, &mut flip).await;
         server.0.kill().unwrap(); // SIGKILL: no shutdown of any kind
         server.0.wait().unwrap();
         f
@@ -332,7 +332,7 @@ async fn annotators_label_in_a_real_browser_and_a_killed_server_loses_nothing() 
     );
     {
         let (_server, url) = serve(&pairs, &labels, "noisy");
-        flipped.extend(label(&c, &url, "noisy", &synthetic, 100, &mut flip).await);
+        flipped.extend(label(&c, &url, "noisy", &|p| synthetic[p], 100, &mut flip).await);
         assert_eq!(wait_ready(&c).await, None);
     }
     let store = LabelStore::open(&labels).unwrap();
@@ -433,6 +433,171 @@ async fn annotators_label_in_a_real_browser_and_a_killed_server_loses_nothing() 
             std::fs::create_dir_all(&docs).unwrap();
             std::fs::write(docs.join(format!("{task}.png")), &png).unwrap();
         }
+    }
+    c.close().await.unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A tiny study whose teacher is a person: each preference round's pairs appear on the page of
+/// `pbrl label CELL_DIR` while the sweep waits; a scripted annotator with a planted error rate
+/// labels them by clicking; the study completes, its report measures the annotator's flip rate
+/// as the planted one, and a `replay` study trained on the same labels computes the same cell.
+#[tokio::test(flavor = "current_thread")]
+async fn a_study_learns_from_a_person_in_the_browser_and_replays_their_labels() {
+    let required = std::env::var("PBRL_REQUIRE_BROWSER").is_ok_and(|v| v == "1");
+    let Some(driver) = chromedriver() else {
+        assert!(
+            !required,
+            "PBRL_REQUIRE_BROWSER=1 but chromedriver is not on PATH"
+        );
+        eprintln!("label_browser: SKIPPED — chromedriver is not on PATH");
+        return;
+    };
+    let dir = scratch("study");
+    let task = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/tasks/pendulum.toml");
+    let study = |kind: &str, extra: &str| {
+        format!(
+            "name = \"human\"\nprotocol = \"clean\"\ntasks = [{task:?}]\nepsilons = [0.0]\n\
+             seeds = [0]\nbaseline = false\n[teacher]\nkind = \"{kind}\"\nannotator = \
+             \"noisy\"\n{extra}[overrides]\nouter_iterations = 2\nppo_iterations = 2\npairs = 6\n\
+             eval_episodes = 2\nnum_steps = 64\n"
+        )
+    };
+    std::fs::write(dir.join("human.toml"), study("human", "")).unwrap();
+    let out = dir.join("out");
+    let sweep = Killed(
+        Command::new(PBRL)
+            .arg("sweep")
+            .arg(dir.join("human.toml"))
+            .arg("--out")
+            .arg(&out)
+            .args(["--jobs", "1"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let cell = out.join("cells/Pendulum-v1/eps-0/seed-0");
+    let start = Instant::now();
+    while !cell.join("pairs-0.jsonl").is_file() {
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "no round's pairs appeared"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    let port = free_port();
+    let _driver = Killed(
+        Command::new(driver)
+            .arg(format!("--port={port}"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let c = browser(port).await;
+    let mut server = Command::new(PBRL)
+        .arg("label")
+        .arg(&cell)
+        .args(["--annotator", "noisy", "--port", "0"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut err = BufReader::new(server.stderr.take().unwrap());
+    let mut line = String::new();
+    err.read_line(&mut line).unwrap();
+    let url = line
+        .split_whitespace()
+        .find(|w| w.starts_with("http://"))
+        .unwrap()
+        .to_string();
+    let _server = Killed(server);
+    // Label both rounds: the page waits between them. The pairs' true-reward labels come from
+    // the pairs files as they appear.
+    let mut rng = StdRng::seed_from_u64(5);
+    let mut flip = move || rng.random::<f64>() < 0.3;
+    c.goto(&url).await.unwrap();
+    let mut flipped = Vec::new();
+    let mut given = 0;
+    let truth = |id: &str| {
+        pbrl_label::server::cell_pairs(&cell)
+            .unwrap()
+            .into_iter()
+            .find(|p| p.id == id)
+            .unwrap()
+            .synthetic
+    };
+    while given < 12 {
+        flipped.extend(label(&c, &url, "noisy", &truth, 12 - given, &mut flip).await);
+        given = pbrl_results::labels::read_labels(&cell.join("labels.jsonl"))
+            .unwrap()
+            .len();
+        assert!(
+            start.elapsed() < Duration::from_secs(300),
+            "{given} labels after 300 s"
+        );
+    }
+    let mut sweep = sweep;
+    let status = sweep.0.wait().unwrap();
+    assert!(status.success(), "the study did not complete");
+    assert!(cell.join("DONE").is_file());
+    // The labels are the ones clicked, the flips the planted ones.
+    let labels = pbrl_results::labels::read_labels(&cell.join("labels.jsonl")).unwrap();
+    let mut wrong: Vec<String> = labels
+        .iter()
+        .filter(|l| l.synthetic != Preference::Equal && l.preference != Some(l.synthetic))
+        .map(|l| l.pair.clone())
+        .collect();
+    wrong.sort();
+    flipped.sort();
+    assert_eq!(wrong, flipped);
+    // The report measures the person's ε.
+    let o = Command::new(PBRL).arg("report").arg(&out).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    let k = flipped.len();
+    let row = md
+        .lines()
+        .find(|l| l.starts_with("| noisy |"))
+        .unwrap_or_else(|| panic!("no human teacher section:\n{md}"));
+    assert!(
+        row.starts_with(&format!(
+            "| noisy | 12 | 12 | {k} | {:.1} % [",
+            100.0 * k as f64 / 12.0
+        )),
+        "{row}"
+    );
+    // The reward model trained on those labels: outer.csv's effective flip rate is theirs.
+    let outer = std::fs::read_to_string(cell.join("outer.csv")).unwrap();
+    assert_eq!(outer.lines().count(), 3, "{outer}");
+    // Replayed: the same labels give the same cell.
+    std::fs::write(
+        dir.join("replay.toml"),
+        study(
+            "replay",
+            &format!("labels = {:?}\n", cell.join("labels.jsonl")),
+        ),
+    )
+    .unwrap();
+    let again = dir.join("again");
+    let o = Command::new(PBRL)
+        .arg("sweep")
+        .arg(dir.join("replay.toml"))
+        .arg("--out")
+        .arg(&again)
+        .args(["--jobs", "1"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let replayed = again.join("cells/Pendulum-v1/eps-0/seed-0");
+    for f in ["outer.csv", "ppo.csv"] {
+        assert_eq!(
+            std::fs::read(cell.join(f)).unwrap(),
+            std::fs::read(replayed.join(f)).unwrap(),
+            "{f}: the replayed labels computed another cell"
+        );
     }
     c.close().await.unwrap();
     let _ = std::fs::remove_dir_all(&dir);

@@ -180,12 +180,15 @@ struct CompareArgs {
 
 #[derive(Args, Debug)]
 struct LabelArgs {
+    /// A study cell's directory whose teacher is human: its rounds' pairs, as they appear,
+    /// and its labels file (instead of --pairs and --labels).
+    dir: Option<PathBuf>,
     /// The pairs file (`pbrl pairs` writes one).
-    #[arg(long)]
-    pairs: PathBuf,
+    #[arg(long, conflicts_with = "dir", requires = "labels")]
+    pairs: Option<PathBuf>,
     /// The labels file (JSON lines), created or continued.
-    #[arg(long)]
-    labels: PathBuf,
+    #[arg(long, conflicts_with = "dir")]
+    labels: Option<PathBuf>,
     /// Who is labelling (recorded with every label).
     #[arg(long)]
     annotator: String,
@@ -413,10 +416,31 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Label(a) => {
             anyhow::ensure!(!a.annotator.trim().is_empty(), "--annotator: give a name");
-            let campaign = pbrl_label::server::Campaign {
-                pairs: pbrl_label::pairs::read_pairs(&a.pairs)?,
-                store: pbrl_label::store::LabelStore::open(&a.labels)?,
-                annotator: a.annotator.clone(),
+            let campaign = match (&a.dir, &a.pairs, &a.labels) {
+                (Some(dir), _, _) => {
+                    anyhow::ensure!(
+                        dir.join("config.toml").is_file(),
+                        "{} is not a cell's directory (no config.toml)",
+                        dir.display()
+                    );
+                    pbrl_label::server::Campaign {
+                        pairs: pbrl_label::server::cell_pairs(dir)?,
+                        store: pbrl_label::store::LabelStore::open(
+                            &dir.join(pbrl_study::human::LABELS),
+                        )?,
+                        annotator: a.annotator.clone(),
+                        dir: Some(dir.clone()),
+                    }
+                }
+                (None, Some(pairs), Some(labels)) => pbrl_label::server::Campaign {
+                    pairs: pbrl_label::pairs::read_pairs(pairs)?,
+                    store: pbrl_label::store::LabelStore::open(labels)?,
+                    annotator: a.annotator.clone(),
+                    dir: None,
+                },
+                _ => anyhow::bail!(
+                    "pbrl label: give a cell's directory, or --pairs FILE and --labels FILE"
+                ),
             };
             pbrl_label::server::serve_blocking(&a.host, a.port, campaign)?;
         }
