@@ -1209,10 +1209,14 @@ fn check_human(t: &TeacherTable, file: &StudyFile, path: &Path) -> Result<()> {
         return Ok(());
     }
     if t.annotator.as_deref().is_none_or(|a| a.trim().is_empty()) {
+        let kind = if t.kind == TeacherKind::Human {
+            "human"
+        } else {
+            "replay"
+        };
         bail!(
-            "{}: kind = {:?} needs the annotator whose labels count",
-            at("annotator"),
-            t.kind
+            "{}: kind = \"{kind}\" needs the annotator whose labels count",
+            at("annotator")
         );
     }
     match (t.kind, &t.labels) {

@@ -234,6 +234,30 @@ fn every_study_key_changes_the_resolved_cells_and_bad_teachers_are_named() {
         ),
         ("epsilons = [0.2]\n", ["study.toml", "epsilons"]),
         (
+            "[teacher]\nkind = \"human\"\n",
+            ["teacher.annotator", "human"],
+        ),
+        (
+            "[teacher]\nkind = \"human\"\nannotator = \"ann\"\n",
+            ["epsilons = [0.0, 0.2]", "ε = 0 alone"],
+        ),
+        (
+            "[teacher]\nkind = \"replay\"\nannotator = \"ann\"\n",
+            ["teacher.labels", "replay"],
+        ),
+        (
+            "[teacher]\nkind = \"replay\"\nannotator = \"ann\"\nlabels = \"nowhere.jsonl\"\n",
+            ["teacher.labels", "nowhere.jsonl is not a file"],
+        ),
+        (
+            "[teacher]\nkind = \"human\"\nannotator = \"ann\"\nbeta = 1.0\n",
+            ["teacher.beta", "synthetic teacher"],
+        ),
+        (
+            "[teacher]\nannotator = \"ann\"\n",
+            ["teacher.annotator", "\"human\" or \"replay\" only"],
+        ),
+        (
             "seeds_by_task = { \"Acrobot-v1\" = [1] }\n",
             ["seeds_by_task names \"Acrobot-v1\"", "CartPole-v1"],
         ),
