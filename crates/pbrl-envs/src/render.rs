@@ -16,6 +16,19 @@ use crate::lunar_lander::{self, LunarLander};
 use crate::mujoco::{GeomKind, GeomPose, MujocoEnv, MujocoTask};
 use serde::{Deserialize, Serialize};
 
+/// Every task a [`Renderer`] draws.
+pub const DRAWN: [&str; 9] = [
+    "CartPole-v1",
+    "Acrobot-v1",
+    "Pendulum-v1",
+    "LunarLander-v3",
+    "LunarLanderContinuous-v3",
+    "InvertedPendulum-v4",
+    "HalfCheetah-v4",
+    "Swimmer-v4",
+    "Reacher-v4",
+];
+
 /// One drawing primitive, in world coordinates; colours as `#rrggbb`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "k", rename_all = "lowercase")]

@@ -1,22 +1,10 @@
 //! Drawings of states (`pbrl_envs::render`): every drawable task's frame is finite, inside its
 //! view where the task has a fixed one, and changes as the state does; bad input is an error.
 
-use pbrl_envs::render::{Frame, Renderer, Shape};
+use pbrl_envs::render::{DRAWN, Frame, Renderer, Shape};
 use pbrl_envs::{Action, Space, make};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
-
-const TASKS: [&str; 9] = [
-    "CartPole-v1",
-    "Acrobot-v1",
-    "Pendulum-v1",
-    "LunarLander-v3",
-    "LunarLanderContinuous-v3",
-    "InvertedPendulum-v4",
-    "HalfCheetah-v4",
-    "Swimmer-v4",
-    "Reacher-v4",
-];
 
 fn points(f: &Frame) -> Vec<[f32; 2]> {
     f.shapes
@@ -30,7 +18,7 @@ fn points(f: &Frame) -> Vec<[f32; 2]> {
 
 #[test]
 fn every_task_draws_its_states_and_the_drawing_moves_with_them() {
-    for id in TASKS {
+    for id in DRAWN {
         let mut env = make(id).unwrap();
         env.reset(Some(5));
         let mut r = Renderer::new(id, 5).unwrap();

@@ -94,29 +94,8 @@ pub fn episode_window(
     policy: &mut dyn FnMut(&[f64]) -> Action,
     start: &mut dyn FnMut(usize) -> usize,
 ) -> Segment {
-    let (mut obs, _) = env.reset(Some(seed));
-    let mut episode = Segment {
-        obs: Vec::new(),
-        actions: Vec::new(),
-        rewards: Vec::new(),
-        final_obs: Vec::new(),
-        ended: false,
-        states: vec![env.state()],
-    };
-    let mut after = Vec::new();
-    loop {
-        let a = policy(&obs);
-        let s = env.step(&a);
-        episode.states.push(env.state());
-        let done = s.done();
-        episode.obs.push(std::mem::replace(&mut obs, s.obs));
-        after.push(obs.clone());
-        episode.actions.push(a);
-        episode.rewards.push(s.reward);
-        if done {
-            break;
-        }
-    }
+    // The whole episode: a segment that stops only where the episode does.
+    let mut episode = rollout_segment(env, seed, usize::MAX, policy);
     let len = episode.len();
     let (from, to) = if len <= max_len {
         (0, len)
@@ -128,11 +107,17 @@ pub fn episode_window(
         );
         (k, k + max_len)
     };
+    // The observation after the window's last step is the next step's, or the episode's last.
+    let final_obs = if to < len {
+        episode.obs[to].clone()
+    } else {
+        std::mem::take(&mut episode.final_obs)
+    };
     Segment {
         obs: episode.obs.drain(from..to).collect(),
         actions: episode.actions.drain(from..to).collect(),
         rewards: episode.rewards.drain(from..to).collect(),
-        final_obs: std::mem::take(&mut after[to - 1]),
+        final_obs,
         ended: to == len,
         states: episode.states.drain(from..=to).collect(),
     }

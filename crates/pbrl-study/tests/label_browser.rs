@@ -61,14 +61,12 @@ impl Drop for Killed {
     }
 }
 
-/// `pbrl label` on a free port; returns it with the page's address (read from its stderr).
-fn serve(pairs: &Path, labels: &Path, annotator: &str) -> (Killed, String) {
+/// `pbrl label ARGS --port 0`; returns it with the page's address (read from its stderr).
+fn serve_with(args: &[&std::ffi::OsStr]) -> (Killed, String) {
     let mut child = Command::new(PBRL)
-        .args(["label", "--pairs"])
-        .arg(pairs)
-        .arg("--labels")
-        .arg(labels)
-        .args(["--annotator", annotator, "--port", "0"])
+        .arg("label")
+        .args(args)
+        .args(["--port", "0"])
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
@@ -83,6 +81,46 @@ fn serve(pairs: &Path, labels: &Path, annotator: &str) -> (Killed, String) {
         .unwrap_or_else(|| panic!("pbrl label said {line:?}"))
         .to_string();
     (Killed(child), url)
+}
+
+/// `pbrl label` of a pairs file into a labels file.
+fn serve(pairs: &Path, labels: &Path, annotator: &str) -> (Killed, String) {
+    serve_with(&[
+        "--pairs".as_ref(),
+        pairs.as_os_str(),
+        "--labels".as_ref(),
+        labels.as_os_str(),
+        "--annotator".as_ref(),
+        annotator.as_ref(),
+    ])
+}
+
+/// chromedriver on a free port and a headless Chromium session through it; `None` (the test
+/// says it skipped) where chromedriver is missing and the test is not required.
+async fn start_browser() -> Option<(Killed, Client)> {
+    let required = std::env::var("PBRL_REQUIRE_BROWSER").is_ok_and(|v| v == "1");
+    let Some(driver) = chromedriver() else {
+        assert!(
+            !required,
+            "PBRL_REQUIRE_BROWSER=1 but chromedriver is not on PATH (Debian: apt-get install \
+             chromium chromium-driver)"
+        );
+        eprintln!(
+            "label_browser: SKIPPED — chromedriver is not on PATH (Debian: apt-get install \
+             chromium chromium-driver); .ci/run installs it and requires this test"
+        );
+        return None;
+    };
+    let port = free_port();
+    let driver = Killed(
+        Command::new(driver)
+            .arg(format!("--port={port}"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    Some((driver, browser(port).await))
 }
 
 fn pairs_file(dir: &Path, task: &str, count: usize, seed: u64) -> PathBuf {
@@ -252,30 +290,10 @@ async fn canvas_pixels(c: &Client) -> (usize, usize, usize) {
 
 #[tokio::test(flavor = "current_thread")]
 async fn annotators_label_in_a_real_browser_and_a_killed_server_loses_nothing() {
-    let required = std::env::var("PBRL_REQUIRE_BROWSER").is_ok_and(|v| v == "1");
-    let Some(driver) = chromedriver() else {
-        assert!(
-            !required,
-            "PBRL_REQUIRE_BROWSER=1 but chromedriver is not on PATH (Debian: apt-get install \
-             chromium chromium-driver)"
-        );
-        eprintln!(
-            "label_browser: SKIPPED — chromedriver is not on PATH (Debian: apt-get install \
-             chromium chromium-driver); .ci/run installs it and requires this test"
-        );
+    let Some((_driver, c)) = start_browser().await else {
         return;
     };
     let dir = scratch("campaign");
-    let port = free_port();
-    let _driver = Killed(
-        Command::new(driver)
-            .arg(format!("--port={port}"))
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap(),
-    );
-    let c = browser(port).await;
 
     // 1. An annotator who always picks the higher true return.
     let pairs = pairs_file(&dir, "Pendulum-v1", 8, 3);
@@ -392,17 +410,7 @@ async fn annotators_label_in_a_real_browser_and_a_killed_server_loses_nothing() 
     std::fs::create_dir_all(&shots).unwrap();
     let record = std::env::var("PBRL_SCREENSHOTS").as_deref() == Ok("record");
     let docs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/labeling");
-    for task in [
-        "CartPole-v1",
-        "Acrobot-v1",
-        "Pendulum-v1",
-        "LunarLander-v3",
-        "LunarLanderContinuous-v3",
-        "InvertedPendulum-v4",
-        "HalfCheetah-v4",
-        "Swimmer-v4",
-        "Reacher-v4",
-    ] {
+    for task in pbrl_envs::render::DRAWN {
         let pairs = pairs_file(&dir, task, 1, 7);
         let (_server, url) = serve(&pairs, &dir.join(format!("{task}.labels")), "viewer");
         c.goto(&url).await.unwrap();
@@ -444,13 +452,7 @@ async fn annotators_label_in_a_real_browser_and_a_killed_server_loses_nothing() 
 /// as the planted one, and a `replay` study trained on the same labels computes the same cell.
 #[tokio::test(flavor = "current_thread")]
 async fn a_study_learns_from_a_person_in_the_browser_and_replays_their_labels() {
-    let required = std::env::var("PBRL_REQUIRE_BROWSER").is_ok_and(|v| v == "1");
-    let Some(driver) = chromedriver() else {
-        assert!(
-            !required,
-            "PBRL_REQUIRE_BROWSER=1 but chromedriver is not on PATH"
-        );
-        eprintln!("label_browser: SKIPPED — chromedriver is not on PATH");
+    let Some((_driver, c)) = start_browser().await else {
         return;
     };
     let dir = scratch("study");
@@ -486,34 +488,7 @@ async fn a_study_learns_from_a_person_in_the_browser_and_replays_their_labels() 
         );
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
-    let port = free_port();
-    let _driver = Killed(
-        Command::new(driver)
-            .arg(format!("--port={port}"))
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap(),
-    );
-    let c = browser(port).await;
-    let mut server = Command::new(PBRL)
-        .arg("label")
-        .arg(&cell)
-        .args(["--annotator", "noisy", "--port", "0"])
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut err = BufReader::new(server.stderr.take().unwrap());
-    let mut line = String::new();
-    err.read_line(&mut line).unwrap();
-    let url = line
-        .split_whitespace()
-        .find(|w| w.starts_with("http://"))
-        .unwrap()
-        .to_string();
-    let _server = Killed(server);
+    let (_server, url) = serve_with(&[cell.as_os_str(), "--annotator".as_ref(), "noisy".as_ref()]);
     // Label both rounds: the page waits between them. The pairs' true-reward labels come from
     // the pairs files as they appear.
     let mut rng = StdRng::seed_from_u64(5);
