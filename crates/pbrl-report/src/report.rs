@@ -618,13 +618,13 @@ pub fn gates(records: &[CellRecord], tasks: &[String]) -> Vec<(String, Gate)> {
 
 /// The gate table: per task, the ε = 0 agents' shift from the constant control with its
 /// corrected interval, and whether the task's corruption verdicts stand.
-fn write_gates(md: &mut String, gates: &[(String, Gate)]) -> Result<()> {
+fn write_gates(md: &mut String, gates: &[(String, Gate)], learner: &str) -> Result<()> {
     let n = gates.len();
     writeln!(
         md,
         "
 Which tasks test preferences here: a task's corruption verdicts (its slope against \
-         ε) stand only where its ε = 0 PbRL agents end above PPO on a constant reward, the \
+         ε) stand only where its ε = 0 PbRL agents end above {learner} on a constant reward, the \
          Hodges–Lehmann shift's exact interval at {:.2} % (95 % corrected for the {n} task(s) \
          of this table, Bonferroni) lying above 0. Elsewhere the slope's estimate is shown and \
          its verdict withheld: the task does not test preferences under this protocol.\n\n\
@@ -700,7 +700,7 @@ fn write_intervals(
         let v = gate.apply(family.verdict(slope_test(records, task), SLOPE_WORDS));
         writeln!(md, "{}", test_row(task, "slope against ε", &v, "—"))?;
     }
-    write_gates(md, &gates)?;
+    write_gates(md, &gates, learner(records))?;
     Ok(())
 }
 
