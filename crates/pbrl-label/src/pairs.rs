@@ -51,7 +51,14 @@ pub fn read_pairs(path: &Path) -> Result<Vec<PairRecord>> {
         if !seen.insert(p.id.clone()) {
             bail!("{}: pair id {:?} appears twice", at(), p.id);
         }
-        pbrl_envs::render::Renderer::new(&p.env_id, p.seed).with_context(at)?;
+        ensure!(
+            pbrl_envs::render::DRAWN.contains(&p.env_id.as_str()),
+            "{}: pair {:?}: pbrl draws no {} (it draws {})",
+            at(),
+            p.id,
+            p.env_id,
+            pbrl_envs::render::DRAWN.join(", ")
+        );
         for (side, s) in [("a", &p.a), ("b", &p.b)] {
             ensure!(
                 !s.states.is_empty(),

@@ -154,18 +154,27 @@ async fn next(State(c): State<Shared>) -> Json<Next> {
     })
 }
 
-fn frames(p: &PairRecord, states: &[Vec<f64>]) -> Result<Vec<Frame>, Refusal> {
+/// Both segments of `p` drawn, `l`'s and `r`'s states, with one renderer (LunarLander's
+/// terrain is the pair's reset seed's, the same for both).
+fn frames(
+    p: &PairRecord,
+    l: &[Vec<f64>],
+    r: &[Vec<f64>],
+) -> Result<(Vec<Frame>, Vec<Frame>), Refusal> {
     let internal = |e: pbrl_envs::render::RenderError| {
         Refusal(
             StatusCode::INTERNAL_SERVER_ERROR,
             format!("pair {:?}: {e}", p.id),
         )
     };
-    let mut r = Renderer::new(&p.env_id, p.seed).map_err(internal)?;
-    states
-        .iter()
-        .map(|s| r.frame(s).map_err(internal))
-        .collect()
+    let mut renderer = Renderer::new(&p.env_id, p.seed).map_err(internal)?;
+    let mut draw = |states: &[Vec<f64>]| -> Result<Vec<Frame>, Refusal> {
+        states
+            .iter()
+            .map(|s| renderer.frame(s).map_err(internal))
+            .collect()
+    };
+    Ok((draw(l)?, draw(r)?))
 }
 
 async fn pair(UrlPath(id): UrlPath<String>, State(c): State<Shared>) -> Response {
@@ -182,15 +191,15 @@ async fn pair(UrlPath(id): UrlPath<String>, State(c): State<Shared>) -> Response
         Side::A => (&p.a, &p.b),
         Side::B => (&p.b, &p.a),
     };
-    match (frames(&p, &l.states), frames(&p, &r.states)) {
-        (Ok(left), Ok(right)) => Json(Drawn {
+    match frames(&p, &l.states, &r.states) {
+        Ok((left, right)) => Json(Drawn {
             id: p.id.clone(),
             env_id: p.env_id.clone(),
             left,
             right,
         })
         .into_response(),
-        (Err(e), _) | (_, Err(e)) => e.into_response(),
+        Err(e) => e.into_response(),
     }
 }
 

@@ -653,14 +653,15 @@ Which tasks test preferences here: a task's corruption verdicts (its slope again
     Ok(())
 }
 
-/// The median table and the slope of final return against ε, per task.
+/// The median table, the slope of final return against ε and the gates, per task; returns
+/// the gates.
 fn write_intervals(
     md: &mut String,
     records: &[CellRecord],
     tasks: &[String],
     epsilons: &[f64],
     family: &mut Family,
-) -> Result<()> {
+) -> Result<Vec<(String, Gate)>> {
     writeln!(
         md,
         "\nWhere the final returns lie: {}:\n",
@@ -701,7 +702,7 @@ fn write_intervals(
         writeln!(md, "{}", test_row(task, "slope against ε", &v, "—"))?;
     }
     write_gates(md, &gates, learner(records))?;
-    Ok(())
+    Ok(gates)
 }
 
 /// The action-type pair: one dynamics and one reward with discrete and with continuous actions.
@@ -729,13 +730,13 @@ fn write_question(
     md: &mut String,
     records: &[CellRecord],
     tasks: &[String],
+    gates: &[(String, Gate)],
     family: &mut Family,
 ) -> Result<()> {
     let (discrete, continuous) = ACTION_PAIR;
     if !tasks.iter().any(|t| t == discrete) || !tasks.iter().any(|t| t == continuous) {
         return Ok(());
     }
-    let gates = gates(records, tasks);
     let gate = |t: &str| &gates.iter().find(|(x, _)| x == t).expect("a task").1;
     let test = stats::slope_difference(
         &epsilon_groups(records, discrete),
@@ -1244,8 +1245,8 @@ fn tables(
             ])?;
         }
     }
-    write_intervals(&mut md, records, &tasks, &epsilons, family)?;
-    write_question(&mut md, records, &tasks, family)?;
+    let gates = write_intervals(&mut md, records, &tasks, &epsilons, family)?;
+    write_question(&mut md, records, &tasks, &gates, family)?;
     write_start_vs_final(&mut md, records, &tasks)?;
     write_findings(&mut md, records, &tasks, family)?;
     writeln!(

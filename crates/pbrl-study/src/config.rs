@@ -1131,26 +1131,18 @@ fn resolve_quirks(file: &StudyFile, path: &Path) -> Result<(Quirks, TeacherSpec)
     if let Some(v) = q.ties {
         quirks.ties = v;
     }
-    if let Some(v) = q.mask_padding {
-        quirks.mask_padding = v;
-    }
-    if let Some(v) = q.shared_normalizer {
-        quirks.shared_normalizer = v;
-    }
-    if let Some(v) = q.eval_same_start {
-        quirks.eval_same_start = v;
-    }
-    if let Some(v) = q.shared_training_env {
-        quirks.shared_training_env = v;
-    }
-    if let Some(v) = q.accumulate_labels {
-        quirks.accumulate_labels = v;
-    }
-    if let Some(v) = q.normalize_reward {
-        quirks.normalize_reward = v;
-    }
-    if let Some(v) = q.segment_windows {
-        quirks.segment_windows = v;
+    for (given, switch) in [
+        (q.mask_padding, &mut quirks.mask_padding),
+        (q.shared_normalizer, &mut quirks.shared_normalizer),
+        (q.eval_same_start, &mut quirks.eval_same_start),
+        (q.shared_training_env, &mut quirks.shared_training_env),
+        (q.accumulate_labels, &mut quirks.accumulate_labels),
+        (q.normalize_reward, &mut quirks.normalize_reward),
+        (q.segment_windows, &mut quirks.segment_windows),
+    ] {
+        if let Some(v) = given {
+            *switch = v;
+        }
     }
     let mut teacher = TeacherSpec::paper();
     if let Some(t) = &file.teacher {
