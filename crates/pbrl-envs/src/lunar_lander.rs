@@ -31,9 +31,9 @@ const LEG_DOWN: f64 = 18.0;
 const LEG_W: f64 = 2.0;
 const LEG_H: f64 = 8.0;
 const LEG_SPRING_TORQUE: f64 = 40.0;
-const SIDE_ENGINE_HEIGHT: f64 = 14.0;
-const SIDE_ENGINE_AWAY: f64 = 12.0;
-const MAIN_ENGINE_Y_LOCATION: f64 = 4.0;
+pub(crate) const SIDE_ENGINE_HEIGHT: f64 = 14.0;
+pub(crate) const SIDE_ENGINE_AWAY: f64 = 12.0;
+pub(crate) const MAIN_ENGINE_Y_LOCATION: f64 = 4.0;
 const VIEWPORT_W: f64 = 600.0;
 const VIEWPORT_H: f64 = 400.0;
 const CHUNKS: usize = 11;
@@ -279,43 +279,54 @@ impl LunarLander {
     /// The engines' throttles and directions for an action, as Gymnasium reads them:
     /// (main engine fires, m_power, side engine fires, direction, s_power).
     fn throttles(&self, action: &Action) -> (bool, f64, bool, f64, f64) {
-        match (self.continuous, action) {
-            (true, Action::Continuous(a)) if a.len() == 2 => {
-                // `np.clip(action, -1, +1).astype(np.float64)`.
-                let a0 = a[0].clamp(-1.0, 1.0);
-                let a1 = a[1].clamp(-1.0, 1.0);
-                let main = a0 > 0.0;
-                let m_power = if main {
-                    (a0.clamp(0.0, 1.0) + 1.0) * 0.5
-                } else {
-                    0.0
-                };
-                let side = a1.abs() > 0.5;
-                let (direction, s_power) = if side {
-                    (np_sign(a1), a1.abs().clamp(0.5, 1.0))
-                } else {
-                    (0.0, 0.0)
-                };
-                (main, m_power, side, direction, s_power)
-            }
-            (false, Action::Discrete(a)) if (0..4).contains(a) => {
-                let main = *a == 2;
-                let side = *a == 1 || *a == 3;
-                (
-                    main,
-                    if main { 1.0 } else { 0.0 },
-                    side,
-                    (*a - 2) as f64,
-                    if side { 1.0 } else { 0.0 },
-                )
-            }
-            (_, other) => panic!(
-                "{}: action {other} is not in the action space {}",
+        match throttles(self.continuous, action) {
+            Some(t) => t,
+            None => panic!(
+                "{}: action {action} is not in the action space {}",
                 self.id(),
                 self.action_space
             ),
         }
     }
+}
+
+/// The engines' throttles and directions for `action` of LunarLander (`continuous`: of
+/// LunarLanderContinuous), as Gymnasium reads them: (main engine fires, m_power, side engine
+/// fires, direction, s_power); `None` for an action outside the action space. The labelling
+/// page draws the engines' flames from it.
+pub fn throttles(continuous: bool, action: &Action) -> Option<(bool, f64, bool, f64, f64)> {
+    Some(match (continuous, action) {
+        (true, Action::Continuous(a)) if a.len() == 2 => {
+            // `np.clip(action, -1, +1).astype(np.float64)`.
+            let a0 = a[0].clamp(-1.0, 1.0);
+            let a1 = a[1].clamp(-1.0, 1.0);
+            let main = a0 > 0.0;
+            let m_power = if main {
+                (a0.clamp(0.0, 1.0) + 1.0) * 0.5
+            } else {
+                0.0
+            };
+            let side = a1.abs() > 0.5;
+            let (direction, s_power) = if side {
+                (np_sign(a1), a1.abs().clamp(0.5, 1.0))
+            } else {
+                (0.0, 0.0)
+            };
+            (main, m_power, side, direction, s_power)
+        }
+        (false, Action::Discrete(a)) if (0..4).contains(a) => {
+            let main = *a == 2;
+            let side = *a == 1 || *a == 3;
+            (
+                main,
+                if main { 1.0 } else { 0.0 },
+                side,
+                (*a - 2) as f64,
+                if side { 1.0 } else { 0.0 },
+            )
+        }
+        _ => return None,
+    })
 }
 
 /// Gymnasium's shaping of a state: distance, speed and tilt cost, leg contacts pay (float64, in

@@ -14,6 +14,7 @@ use crate::classic::{Acrobot, CartPole};
 use crate::env::Env;
 use crate::lunar_lander::{self, LunarLander};
 use crate::mujoco::{GeomKind, GeomPose, MujocoEnv, MujocoTask};
+use crate::spaces::Action;
 use serde::{Deserialize, Serialize};
 
 /// Every task a [`Renderer`] draws.
@@ -151,6 +152,17 @@ impl Renderer {
 
     /// The drawing of `state`.
     pub fn frame(&mut self, state: &[f64]) -> Result<Frame, RenderError> {
+        self.frame_acting(state, None)
+    }
+
+    /// The drawing of `state` with `action` being taken from it: LunarLander's engines that
+    /// fire are drawn as flames (the other tasks' drawings show no action). An action outside
+    /// the task's action space is drawn as no action.
+    pub fn frame_acting(
+        &mut self,
+        state: &[f64],
+        action: Option<&Action>,
+    ) -> Result<Frame, RenderError> {
         let want = self.state_dim();
         if state.len() != want {
             return Err(RenderError::State {
@@ -163,7 +175,17 @@ impl Renderer {
             Kind::CartPole => cartpole(state),
             Kind::Acrobot => acrobot(state),
             Kind::Pendulum => pendulum(state),
-            Kind::Lunar { terrain, helipad } => lunar(state, terrain, *helipad),
+            Kind::Lunar { terrain, helipad } => {
+                let mut f = lunar(state, terrain, *helipad);
+                let continuous = self.id == "LunarLanderContinuous-v3";
+                if let Some(t) = action.and_then(|a| lunar_lander::throttles(continuous, a)) {
+                    // Under the hull and the legs, as Gymnasium's particles are.
+                    let mut shapes = flames(&state[0..3], t);
+                    shapes.append(&mut f.shapes);
+                    f.shapes = shapes;
+                }
+                f
+            }
             Kind::Mujoco(env, plane) => {
                 env.reset_to_state(state);
                 mujoco(env.task(), &env.geoms(), *plane)
@@ -344,6 +366,60 @@ fn lunar(s: &[f64], terrain: &[[f64; 2]], helipad: [f64; 3]) -> Frame {
         bg: rgb(0, 0, 0),
         shapes,
     }
+}
+
+/// The flames of LunarLander's engines as `throttles` fire them from a hull at `pose` (x, y,
+/// angle): Gymnasium draws each impulse as a particle that flies off from where the impulse
+/// is applied, opposite to the push it gives; here each engine that fires is one flame from that
+/// point in that direction, its length in proportion to the engine's power (the dispersion,
+/// Gymnasium's random jitter of the point, left out). Colours of a fresh particle's.
+fn flames(
+    pose: &[f64],
+    (main, m_power, side, direction, s_power): (bool, f64, bool, f64, f64),
+) -> Vec<Shape> {
+    use lunar_lander::{MAIN_ENGINE_Y_LOCATION, SCALE, SIDE_ENGINE_AWAY, SIDE_ENGINE_HEIGHT};
+    let (x, y, angle) = (pose[0], pose[1], pose[2]);
+    let tip = (angle.sin(), angle.cos());
+    let side_dir = (-tip.1, tip.0);
+    let flame = |from: (f64, f64), dir: (f64, f64), len: f64, half: f64, c: String| {
+        let n = (dir.0 * dir.0 + dir.1 * dir.1).sqrt().max(1e-12);
+        let (u, v) = (dir.0 / n, dir.1 / n);
+        Shape::Poly {
+            p: vec![
+                pt(from.0 - v * half, from.1 + u * half),
+                pt(from.0 + u * len, from.1 + v * len),
+                pt(from.0 + v * half, from.1 - u * half),
+            ],
+            c,
+        }
+    };
+    let mut out = Vec::new();
+    if main {
+        let reach = MAIN_ENGINE_Y_LOCATION / SCALE;
+        let (ox, oy) = (tip.0 * reach, -tip.1 * reach);
+        out.push(flame(
+            (x + ox, y + oy),
+            (ox, oy),
+            24.0 / SCALE * m_power,
+            6.0 / SCALE,
+            rgb(255, 140, 64),
+        ));
+    }
+    if side {
+        let lever = direction * SIDE_ENGINE_AWAY / SCALE;
+        let (ox, oy) = (side_dir.0 * lever, -side_dir.1 * lever);
+        out.push(flame(
+            (
+                x + ox - tip.0 * 17.0 / SCALE,
+                y + oy + tip.1 * SIDE_ENGINE_HEIGHT / SCALE,
+            ),
+            (ox, oy),
+            14.0 / SCALE * s_power,
+            3.0 / SCALE,
+            rgb(255, 200, 120),
+        ));
+    }
+    out
 }
 
 /// A MuJoCo model's geoms projected on its plane, the camera following its first body.

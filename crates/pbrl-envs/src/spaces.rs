@@ -57,8 +57,10 @@ pub enum Space {
     Discrete(DiscreteSpace),
 }
 
-/// One action, in the form of the environment's action space.
-#[derive(Debug, Clone, PartialEq)]
+/// One action, in the form of the environment's action space; in JSON an integer or an array
+/// of numbers (as a recorded segment's actions are written, `pbrl pairs`).
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+#[serde(untagged)]
 pub enum Action {
     Discrete(i64),
     Continuous(Vec<f64>),

@@ -11,12 +11,51 @@ use std::io::Write;
 use std::path::Path;
 
 /// One segment as the page shows it: the states before each step and after the last
-/// (`Env::state`), and its true return.
+/// (`Env::state`), and its true return; and, where recorded (every pairs file pbrl writes;
+/// absent from hand-made ones), what a reward model learns from: the actions taken from each
+/// state but the last (the page draws LunarLander's engines from them), the observations
+/// before each step and after the last, the per-step rewards, and whether the episode ended in
+/// the segment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SegmentRecord {
     pub states: Vec<Vec<f64>>,
     #[serde(rename = "return")]
     pub ret: f64,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub actions: Vec<Action>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub obs: Vec<Vec<f64>>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub rewards: Vec<f64>,
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub ended: bool,
+}
+
+impl SegmentRecord {
+    /// Whether the segment carries what a reward model learns from (its observations, actions
+    /// and rewards), not only what the page draws.
+    pub fn learnable(&self) -> bool {
+        !self.actions.is_empty()
+    }
+
+    /// Its lengths are consistent: one action and one reward per step, one state and one
+    /// observation before each step and after the last; `Err` says which is not.
+    fn check(&self) -> std::result::Result<(), String> {
+        if self.actions.is_empty() && self.obs.is_empty() && self.rewards.is_empty() {
+            return Ok(());
+        }
+        let steps = self.actions.len();
+        for (what, got, want) in [
+            ("states", self.states.len(), steps + 1),
+            ("observations", self.obs.len(), steps + 1),
+            ("rewards", self.rewards.len(), steps),
+        ] {
+            if got != want {
+                return Err(format!("{got} {what} for {steps} actions (want {want})"));
+            }
+        }
+        Ok(())
+    }
 }
 
 pub use pbrl_results::labels::Preference;
@@ -66,6 +105,9 @@ pub fn read_pairs(path: &Path) -> Result<Vec<PairRecord>> {
                 at(),
                 p.id
             );
+            if let Err(e) = s.check() {
+                bail!("{}: pair {:?}: segment {side}: {e}", at(), p.id);
+            }
         }
         out.push(p);
     }
@@ -86,26 +128,36 @@ pub fn write_pairs(path: &Path, pairs: &[PairRecord]) -> Result<()> {
 }
 
 /// One segment of `len` steps at most from `reset(seed)` of a freshly made `env_id`, acted by
-/// `policy`, with its states.
+/// `policy`, with its states, observations, actions and rewards.
 pub fn record_segment(
     env: &mut dyn Env,
     seed: u64,
     len: usize,
     policy: &mut dyn FnMut(&[f64]) -> Action,
 ) -> SegmentRecord {
-    let (mut obs, _) = env.reset(Some(seed));
-    let mut states = vec![env.state()];
-    let mut ret = 0.0;
+    let (first, _) = env.reset(Some(seed));
+    let mut rec = SegmentRecord {
+        states: vec![env.state()],
+        ret: 0.0,
+        actions: Vec::new(),
+        obs: vec![first],
+        rewards: Vec::new(),
+        ended: false,
+    };
     for _ in 0..len {
-        let s = env.step(&policy(&obs));
-        ret += s.reward;
-        states.push(env.state());
-        obs = s.obs;
+        let a = policy(rec.obs.last().expect("the first observation"));
+        let s = env.step(&a);
+        rec.ret += s.reward;
+        rec.actions.push(a);
+        rec.rewards.push(s.reward);
+        rec.states.push(env.state());
+        rec.obs.push(s.obs);
         if s.terminated || s.truncated {
+            rec.ended = true;
             break;
         }
     }
-    SegmentRecord { states, ret }
+    rec
 }
 
 /// `count` pairs of `env_id` acted uniformly at random, each pair's two segments from one reset

@@ -9,7 +9,7 @@
 //!   409 for a pair this annotator has labelled, 400/422 for a malformed request; nothing is
 //!   written on an error.
 
-use crate::pairs::PairRecord;
+use crate::pairs::{PairRecord, SegmentRecord};
 use crate::store::{Choice, LabelRecord, LabelStore, Side};
 use anyhow::Result;
 use axum::extract::{Path as UrlPath, State};
@@ -158,8 +158,8 @@ async fn next(State(c): State<Shared>) -> Json<Next> {
 /// terrain is the pair's reset seed's, the same for both).
 fn frames(
     p: &PairRecord,
-    l: &[Vec<f64>],
-    r: &[Vec<f64>],
+    l: &SegmentRecord,
+    r: &SegmentRecord,
 ) -> Result<(Vec<Frame>, Vec<Frame>), Refusal> {
     let internal = |e: pbrl_envs::render::RenderError| {
         Refusal(
@@ -168,10 +168,17 @@ fn frames(
         )
     };
     let mut renderer = Renderer::new(&p.env_id, p.seed).map_err(internal)?;
-    let mut draw = |states: &[Vec<f64>]| -> Result<Vec<Frame>, Refusal> {
-        states
+    // Each state with the action taken from it (the last state, and every state of a segment
+    // recorded without actions, with none).
+    let mut draw = |seg: &SegmentRecord| -> Result<Vec<Frame>, Refusal> {
+        seg.states
             .iter()
-            .map(|s| renderer.frame(s).map_err(internal))
+            .enumerate()
+            .map(|(k, s)| {
+                renderer
+                    .frame_acting(s, seg.actions.get(k))
+                    .map_err(internal)
+            })
             .collect()
     };
     Ok((draw(l)?, draw(r)?))
@@ -191,7 +198,7 @@ async fn pair(UrlPath(id): UrlPath<String>, State(c): State<Shared>) -> Response
         Side::A => (&p.a, &p.b),
         Side::B => (&p.b, &p.a),
     };
-    match frames(&p, &l.states, &r.states) {
+    match frames(&p, l, r) {
         Ok((left, right)) => Json(Drawn {
             id: p.id.clone(),
             env_id: p.env_id.clone(),

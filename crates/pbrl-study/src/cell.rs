@@ -145,7 +145,8 @@ fn collect_candidates(
 /// the learner's agent afterwards, labelled and corrupted by `teacher`, then one reward-model
 /// training call. Records the phases' wall time. With informative queries
 /// ([`CellSpec::queries`]) `pool` × the pairs are collected and the reward model's ensemble
-/// picks the `task.pairs` the teacher labels.
+/// picks the `task.pairs` the teacher labels. A campaign teacher's round collects nothing: it
+/// trains on its share of the campaign's labelled pairs ([`crate::human::campaign_share`]).
 #[allow(clippy::too_many_arguments)]
 fn preference_round(
     spec: &CellSpec,
@@ -162,43 +163,28 @@ fn preference_round(
 ) -> Result<OuterRow> {
     let task = &spec.task;
     let d_total = task.outer_iterations;
-    progress.phase(&format!(
-        "outer {}/{d_total}: collecting {} pairs",
-        d + 1,
-        task.pairs
-    ));
     let t = Instant::now();
-    let mut pairs = Vec::with_capacity(task.pairs);
-    let mut ties = 0;
-    let collected = collect_candidates(spec, d, rngs, learner, space);
-    let collect_steps = collected.iter().map(|(_, (a, b))| a.len() + b.len()).sum();
-    let (mut seeds, mut candidates): (Vec<u64>, Vec<(Segment, Segment)>) =
-        collected.into_iter().unzip();
-    if !spec.method.queries.is_uniform() {
-        let probs = trainer.preferences(&candidates)?;
-        let chosen = spec.method.queries.select(&probs, task.pairs);
-        let keep: std::collections::BTreeSet<usize> = chosen.into_iter().collect();
-        (seeds, candidates) = seeds
-            .into_iter()
-            .zip(candidates)
-            .enumerate()
-            .filter(|(j, _)| keep.contains(j))
-            .map(|(_, c)| c)
-            .unzip();
-    }
-    for (a, b) in &candidates {
-        // Counted among the queried pairs, so that ties a teacher drops are counted too.
-        ties += usize::from(teacher.teacher_return(a) == teacher.teacher_return(b));
-    }
-    if spec.teacher.kind.is_synthetic() {
-        for (a, b) in candidates {
-            if let Some(p) = teacher.label(a, b, &mut rngs.teacher) {
-                pairs.push(p);
-            }
-        }
-    } else {
-        pairs = crate::human::labels_of(spec, d, candidates, &seeds, teacher, dir, progress)?;
-    }
+    let (collected, ties, collect_steps, pairs) =
+        if spec.teacher.kind == crate::task::TeacherKind::Campaign {
+            progress.phase(&format!(
+                "outer {}/{d_total}: reading the campaign's labelled pairs",
+                d + 1
+            ));
+            let mut all = crate::human::campaign_pairs(
+                &spec.teacher,
+                &task.env_id,
+                task.segment_len,
+                spec.quirks.ties,
+            )?;
+            let share = crate::human::campaign_share(all.len(), d, d_total);
+            let pairs: Vec<LabeledPair> = all.drain(share).collect();
+            let ties = pairs.iter().filter(|p| p.tie).count();
+            (pairs.len(), ties, 0, pairs)
+        } else {
+            collect_and_label(
+                spec, d, teacher, trainer, rngs, learner, space, dir, progress,
+            )?
+        };
     let collect_secs = t.elapsed().as_secs_f64();
     progress.phase(&format!(
         "outer {}/{d_total}: training the reward model",
@@ -234,7 +220,7 @@ fn preference_round(
     };
     Ok(OuterRow {
         outer: d,
-        collected: task.pairs,
+        collected,
         pairs: labelled,
         ties,
         report,
@@ -243,6 +229,63 @@ fn preference_round(
         train_secs,
         reward_moments,
     })
+}
+
+/// Steps 1–3 of Algorithm 1 for outer iteration `d` from a teacher that labels the round's own
+/// pairs (the synthetic teacher, a person, a replay): the pairs collected (and ranked, with
+/// informative queries), then labelled; with the pairs collected, the ties among them and the
+/// environment steps of their segments.
+#[allow(clippy::too_many_arguments)]
+fn collect_and_label(
+    spec: &CellSpec,
+    d: usize,
+    teacher: &TeacherConfig,
+    trainer: &mut RewardTrainer,
+    rngs: &mut PairRngs,
+    learner: &mut dyn CellLearner,
+    space: &Space,
+    dir: Option<&std::path::Path>,
+    progress: &mut dyn Progress,
+) -> Result<(usize, usize, usize, Vec<LabeledPair>)> {
+    let task = &spec.task;
+    let d_total = task.outer_iterations;
+    progress.phase(&format!(
+        "outer {}/{d_total}: collecting {} pairs",
+        d + 1,
+        task.pairs
+    ));
+    let mut pairs = Vec::with_capacity(task.pairs);
+    let mut ties = 0;
+    let collected = collect_candidates(spec, d, rngs, learner, space);
+    let collect_steps = collected.iter().map(|(_, (a, b))| a.len() + b.len()).sum();
+    let (mut seeds, mut candidates): (Vec<u64>, Vec<(Segment, Segment)>) =
+        collected.into_iter().unzip();
+    if !spec.method.queries.is_uniform() {
+        let probs = trainer.preferences(&candidates)?;
+        let chosen = spec.method.queries.select(&probs, task.pairs);
+        let keep: std::collections::BTreeSet<usize> = chosen.into_iter().collect();
+        (seeds, candidates) = seeds
+            .into_iter()
+            .zip(candidates)
+            .enumerate()
+            .filter(|(j, _)| keep.contains(j))
+            .map(|(_, c)| c)
+            .unzip();
+    }
+    for (a, b) in &candidates {
+        // Counted among the queried pairs, so that ties a teacher drops are counted too.
+        ties += usize::from(teacher.teacher_return(a) == teacher.teacher_return(b));
+    }
+    if spec.teacher.kind.is_synthetic() {
+        for (a, b) in candidates {
+            if let Some(p) = teacher.label(a, b, &mut rngs.teacher) {
+                pairs.push(p);
+            }
+        }
+    } else {
+        pairs = crate::human::labels_of(spec, d, candidates, &seeds, teacher, dir, progress)?;
+    }
+    Ok((task.pairs, ties, collect_steps, pairs))
 }
 
 /// The mean and (population) standard deviation of r̂ over the transitions of `pairs`; `None`

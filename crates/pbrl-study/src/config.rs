@@ -190,13 +190,16 @@ pub struct TeacherTable {
     /// The tie rule: the same switch as `[quirks] ties` (§6.1); give it in one place.
     pub ties: Option<TieRule>,
     /// `synthetic` (default), `human` (a person labels each round's pairs through `pbrl label
-    /// CELL_DIR`, docs/labeling.md) or `replay` (a person's labels recorded earlier).
+    /// CELL_DIR`, docs/labeling.md), `replay` (a person's labels recorded earlier) or
+    /// `campaign` (an offline campaign's labelled pairs, `pairs` and `labels`).
     #[serde(default)]
     pub kind: crate::task::TeacherKind,
-    /// `human`, `replay`: whose labels the cells train on.
+    /// `human`, `replay`, `campaign`: whose labels the cells train on.
     pub annotator: Option<String>,
-    /// `replay`: the labels file, relative to the study file.
+    /// `replay`, `campaign`: the labels file, relative to the study file.
     pub labels: Option<PathBuf>,
+    /// `campaign`: the pairs file the labels are of (`pbrl pairs`), relative to the study file.
+    pub pairs: Option<PathBuf>,
 }
 
 fn one() -> f64 {
@@ -1163,13 +1166,8 @@ fn resolve_quirks(file: &StudyFile, path: &Path) -> Result<(Quirks, TeacherSpec)
             equal_threshold: t.equal_threshold,
             kind: t.kind,
             annotator: t.annotator.clone(),
-            labels: t.labels.as_ref().map(|l| {
-                path.parent()
-                    .unwrap_or(Path::new("."))
-                    .join(l)
-                    .canonicalize()
-                    .unwrap_or_else(|_| l.clone())
-            }),
+            labels: t.labels.as_ref().map(|l| beside(path, l)),
+            pairs: t.pairs.as_ref().map(|l| beside(path, l)),
         };
         check_human(t, file, path)?;
         teacher
@@ -1180,9 +1178,48 @@ fn resolve_quirks(file: &StudyFile, path: &Path) -> Result<(Quirks, TeacherSpec)
     Ok((quirks, teacher))
 }
 
-/// A human or replayed teacher's keys: an annotator, a labels file for `replay` (and only
-/// there), none of the synthetic teacher's parameters, and ε = 0 alone (the person is the
-/// corruption).
+/// A campaign teacher on `task`: its files read and checked against the task
+/// ([`crate::human::campaign_pairs`]), a task whose observations reach the reward model as
+/// they were recorded (a normalising stack would show the model observations scaled by the
+/// agent's running statistics, which the campaign's raw ones are not) and no methods axis
+/// (informative queries are refused in [`expand_cells`]).
+fn check_campaign(r: &Resolved, task: &TaskConfig) -> Result<()> {
+    let at = |key: &str| format!("{}: {key}", r.path.display());
+    if task.normalizes_observations() {
+        bail!(
+            "{}: kind = \"campaign\" on {}: this protocol's {} environments normalise the \
+             observations the reward model sees, and a campaign's pairs hold raw ones; a \
+             campaign trains tasks whose observations are not normalised (CartPole, Acrobot, \
+             LunarLander)",
+            at("teacher.kind"),
+            task.env_id,
+            task.env_id
+        );
+    }
+    if !r.file.methods.is_empty() {
+        bail!(
+            "{}: kind = \"campaign\": the campaign's pairs are the same for every method; a \
+             methods axis does not apply",
+            at("teacher.kind")
+        );
+    }
+    crate::human::campaign_pairs(r.teacher, &task.env_id, task.segment_len, r.quirks.ties)
+        .with_context(|| at("teacher"))?;
+    Ok(())
+}
+
+/// `rel`, a path given relative to the study file `path`, made absolute.
+fn beside(path: &Path, rel: &Path) -> PathBuf {
+    path.parent()
+        .unwrap_or(Path::new("."))
+        .join(rel)
+        .canonicalize()
+        .unwrap_or_else(|_| rel.to_path_buf())
+}
+
+/// A human, replayed or campaign teacher's keys: an annotator, a labels file for `replay` and
+/// `campaign` (and only there), a pairs file for `campaign` (and only there), none of the
+/// synthetic teacher's parameters, and ε = 0 alone (the person is the corruption).
 fn check_human(t: &TeacherTable, file: &StudyFile, path: &Path) -> Result<()> {
     use crate::task::TeacherKind;
     let at = |key: &str| format!("{}: teacher.{key}", path.display());
@@ -1190,42 +1227,63 @@ fn check_human(t: &TeacherTable, file: &StudyFile, path: &Path) -> Result<()> {
         for (key, given) in [
             ("annotator", t.annotator.is_some()),
             ("labels", t.labels.is_some()),
+            ("pairs", t.pairs.is_some()),
         ] {
             if given {
                 bail!(
-                    "{}: applies to kind = \"human\" or \"replay\" only",
+                    "{}: applies to kind = \"human\", \"replay\" or \"campaign\" only",
                     at(key)
                 );
             }
         }
         return Ok(());
     }
+    let kind = match t.kind {
+        TeacherKind::Human => "human",
+        TeacherKind::Replay => "replay",
+        TeacherKind::Campaign => "campaign",
+        TeacherKind::Synthetic => unreachable!("returned above"),
+    };
     if t.annotator.as_deref().is_none_or(|a| a.trim().is_empty()) {
-        let kind = if t.kind == TeacherKind::Human {
-            "human"
-        } else {
-            "replay"
-        };
         bail!(
             "{}: kind = \"{kind}\" needs the annotator whose labels count",
             at("annotator")
         );
     }
-    match (t.kind, &t.labels) {
-        (TeacherKind::Replay, None) => {
-            bail!(
-                "{}: kind = \"replay\" needs the labels file to replay",
-                at("labels")
-            )
-        }
-        (TeacherKind::Replay, Some(l)) => {
-            let full = path.parent().unwrap_or(Path::new(".")).join(l);
-            if !full.is_file() {
-                bail!("{}: {} is not a file", at("labels"), full.display());
+    let campaign = t.kind == TeacherKind::Campaign;
+    for (key, file, wanted, what) in [
+        (
+            "labels",
+            &t.labels,
+            campaign || t.kind == TeacherKind::Replay,
+            "the labels file to train on",
+        ),
+        (
+            "pairs",
+            &t.pairs,
+            campaign,
+            "the pairs file its labels are of",
+        ),
+    ] {
+        match (wanted, file) {
+            (true, None) => bail!("{}: kind = \"{kind}\" needs {what}", at(key)),
+            (true, Some(l)) => {
+                let full = path.parent().unwrap_or(Path::new(".")).join(l);
+                if !full.is_file() {
+                    bail!("{}: {} is not a file", at(key), full.display());
+                }
             }
+            (false, Some(_)) => bail!(
+                "{}: does not apply to kind = \"{kind}\" ({})",
+                at(key),
+                if key == "labels" {
+                    "kind = \"replay\" or \"campaign\" only"
+                } else {
+                    "kind = \"campaign\" only"
+                }
+            ),
+            (false, None) => {}
         }
-        (_, Some(_)) => bail!("{}: applies to kind = \"replay\" only", at("labels")),
-        _ => {}
     }
     for (key, given) in [
         ("beta", t.beta.is_some()),
@@ -1338,6 +1396,9 @@ struct Resolved<'a> {
 fn expand_cells(r: &Resolved, task: &TaskConfig) -> Result<Vec<CellSpec>> {
     let (file, quirks) = (r.file, r.quirks);
     let at = |key: &str| format!("{}: {key}", r.path.display());
+    if r.teacher.kind == crate::task::TeacherKind::Campaign {
+        check_campaign(r, task)?;
+    }
     let draws = if file.common_random_numbers {
         Draws::Common
     } else {
@@ -1401,6 +1462,15 @@ fn expand_cells(r: &Resolved, task: &TaskConfig) -> Result<Vec<CellSpec>> {
             c.reward = control;
             cells.push(c);
         }
+    }
+    if r.teacher.kind == crate::task::TeacherKind::Campaign
+        && cells.iter().any(|c| !c.method.queries.is_uniform())
+    {
+        bail!(
+            "{}: kind = \"campaign\": the campaign's pairs are fixed, so informative queries \
+             (which rank a round's own candidates) do not apply",
+            at("teacher.kind")
+        );
     }
     Ok(cells)
 }

@@ -170,6 +170,16 @@ impl TaskConfig {
         pbrl_ppo::published::published(&self.env_id)
     }
 
+    /// Whether the task's environments normalise the observations the agent and the reward
+    /// model see (the MuJoCo stack's `NormalizeObservation`, or the published stack's where it
+    /// normalises).
+    pub fn normalizes_observations(&self) -> bool {
+        if self.stack == EnvStack::Published {
+            return self.published().is_some_and(|p| p.normalize);
+        }
+        self.reward_clip.is_some()
+    }
+
     /// Whether the task's actions are continuous (appendix E's SAC needs them).
     pub fn continuous_actions(&self) -> bool {
         pbrl_envs::registry::spec(&self.env_id).is_ok_and(|s| s.continuous_actions())
@@ -292,15 +302,20 @@ pub struct TeacherSpec {
     /// Label 0.5/0.5 when the returns differ by less than this.
     pub equal_threshold: Option<f64>,
     /// Who labels: the synthetic teacher (default; not written), a person through `pbrl label`
-    /// (`human`), or a person's labels recorded earlier (`replay`).
+    /// (`human`), a person's labels recorded earlier (`replay`), or an offline campaign's
+    /// labelled pairs (`campaign`).
     #[serde(default, skip_serializing_if = "TeacherKind::is_synthetic")]
     pub kind: TeacherKind,
-    /// `human`, `replay`: whose labels the cell trains on.
+    /// `human`, `replay`, `campaign`: whose labels the cell trains on.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub annotator: Option<String>,
-    /// `replay`: the labels file (absolute; a human cell's `labels.jsonl`).
+    /// `replay`: the labels file (absolute; a human cell's `labels.jsonl`); `campaign`: the
+    /// campaign's labels file (`pbrl label --pairs FILE --labels LABELS`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub labels: Option<std::path::PathBuf>,
+    /// `campaign`: the campaign's pairs file (`pbrl pairs`; absolute).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pairs: Option<std::path::PathBuf>,
 }
 
 /// `[teacher] kind`.
@@ -311,6 +326,7 @@ pub enum TeacherKind {
     Synthetic,
     Human,
     Replay,
+    Campaign,
 }
 
 impl TeacherKind {
@@ -330,6 +346,7 @@ impl TeacherSpec {
             kind: TeacherKind::Synthetic,
             annotator: None,
             labels: None,
+            pairs: None,
         }
     }
 

@@ -254,8 +254,16 @@ fn every_study_key_changes_the_resolved_cells_and_bad_teachers_are_named() {
             ["teacher.beta", "synthetic teacher"],
         ),
         (
+            "[teacher]\nkind = \"campaign\"\nannotator = \"ann\"\n",
+            ["teacher.labels", "kind = \"campaign\" needs"],
+        ),
+        (
+            "[teacher]\nkind = \"human\"\nannotator = \"ann\"\npairs = \"x.pairs\"\n",
+            ["teacher.pairs", "kind = \"campaign\" only"],
+        ),
+        (
             "[teacher]\nannotator = \"ann\"\n",
-            ["teacher.annotator", "\"human\" or \"replay\" only"],
+            ["teacher.annotator", "\"replay\" or \"campaign\" only"],
         ),
         (
             "seeds_by_task = { \"Acrobot-v1\" = [1] }\n",

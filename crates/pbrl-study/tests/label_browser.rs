@@ -288,6 +288,26 @@ async fn canvas_pixels(c: &Client) -> (usize, usize, usize) {
     (n(0), n(1), n(2))
 }
 
+/// The colour of LunarLander's main engine flame (`pbrl_envs::render`).
+const MAIN_FLAME: &str = "#ff8c40";
+
+/// Per canvas, how many pixels have the main engine flame's colour.
+async fn flame_pixels(c: &Client) -> (usize, usize) {
+    let v = c
+        .execute(
+            "const n = (id) => { const k = document.getElementById(id); \
+               const d = k.getContext('2d').getImageData(0, 0, k.width, k.height).data; \
+               let m = 0; for (let i = 0; i < d.length; i += 4) \
+                 if (d[i] === 255 && d[i+1] === 140 && d[i+2] === 64) m++; return m; }; \
+             return [n('left'), n('right')];",
+            vec![],
+        )
+        .await
+        .unwrap();
+    let n = |i: usize| v[i].as_u64().unwrap() as usize;
+    (n(0), n(1))
+}
+
 #[tokio::test(flavor = "current_thread")]
 async fn annotators_label_in_a_real_browser_and_a_killed_server_loses_nothing() {
     let Some((_driver, c)) = start_browser().await else {
@@ -416,15 +436,29 @@ async fn annotators_label_in_a_real_browser_and_a_killed_server_loses_nothing() 
         c.goto(&url).await.unwrap();
         assert!(wait_ready(&c).await.is_some(), "{task}");
         // Both clips start from one reset state: pause them at their last common frame (the
-        // page's own speed control) and let the page draw it.
-        c.execute(
-            "t = Math.min(frames.left.length, frames.right.length) - 1; \
-             document.getElementById('speed').value = '0';",
-            vec![],
-        )
-        .await
-        .unwrap();
+        // page's own speed control) and let the page draw it; for LunarLander, at the last
+        // common frame where both main engines fire (the flames are drawn from the actions).
+        let at = c
+            .execute(
+                "const n = Math.min(frames.left.length, frames.right.length) - 1; \
+                 const fire = (f) => f.shapes.some((s) => s.c === arguments[0]); \
+                 let i = n; \
+                 for (let k = n; k >= 0; k--) \
+                   if (fire(frames.left[k]) && fire(frames.right[k])) { i = k; break; } \
+                 t = i; document.getElementById('speed').value = '0'; return [i, n];",
+                vec![serde_json::json!(MAIN_FLAME)],
+            )
+            .await
+            .unwrap();
         tokio::time::sleep(Duration::from_millis(300)).await;
+        if task.starts_with("LunarLander") {
+            assert!(
+                at[0].as_u64() < at[1].as_u64(),
+                "{task}: no frame where both main engines fire ({at:?})"
+            );
+            let (l, r) = flame_pixels(&c).await;
+            assert!(l > 0 && r > 0, "{task}: flames not drawn ({l}, {r} pixels)");
+        }
         let (l, r, diff) = canvas_pixels(&c).await;
         assert!(
             l >= 3 && r >= 3,
