@@ -146,7 +146,7 @@ fn collect_candidates(
 /// training call. Records the phases' wall time. With informative queries
 /// ([`CellSpec::queries`]) `pool` × the pairs are collected and the reward model's ensemble
 /// picks the `task.pairs` the teacher labels. A campaign teacher's round collects nothing: it
-/// trains on its share of the campaign's labelled pairs ([`crate::human::campaign_share`]).
+/// trains on its share of the campaign's labelled pairs ([`crate::campaign::campaign_share`]).
 #[allow(clippy::too_many_arguments)]
 fn preference_round(
     spec: &CellSpec,
@@ -170,13 +170,13 @@ fn preference_round(
                 "outer {}/{d_total}: reading the campaign's labelled pairs",
                 d + 1
             ));
-            let mut all = crate::human::campaign_pairs(
+            let mut all = crate::campaign::campaign_pairs(
                 &spec.teacher,
                 &task.env_id,
                 task.segment_len,
                 spec.quirks.ties,
             )?;
-            let share = crate::human::campaign_share(all.len(), d, d_total);
+            let share = crate::campaign::campaign_share(all.len(), d, d_total);
             let pairs: Vec<LabeledPair> = all.drain(share).collect();
             let ties = pairs.iter().filter(|p| p.tie).count();
             (pairs.len(), ties, 0, pairs)

@@ -1179,7 +1179,7 @@ fn resolve_quirks(file: &StudyFile, path: &Path) -> Result<(Quirks, TeacherSpec)
 }
 
 /// A campaign teacher on `task`: its files read and checked against the task
-/// ([`crate::human::campaign_pairs`]), a task whose observations reach the reward model as
+/// ([`crate::campaign::campaign_pairs`]), a task whose observations reach the reward model as
 /// they were recorded (a normalising stack would show the model observations scaled by the
 /// agent's running statistics, which the campaign's raw ones are not) and no methods axis
 /// (informative queries are refused in [`expand_cells`]).
@@ -1203,7 +1203,7 @@ fn check_campaign(r: &Resolved, task: &TaskConfig) -> Result<()> {
             at("teacher.kind")
         );
     }
-    crate::human::campaign_pairs(r.teacher, &task.env_id, task.segment_len, r.quirks.ties)
+    crate::campaign::campaign_pairs(r.teacher, &task.env_id, task.segment_len, r.quirks.ties)
         .with_context(|| at("teacher"))?;
     Ok(())
 }

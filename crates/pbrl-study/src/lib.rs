@@ -14,6 +14,7 @@
 //!
 //! Figures and tables are `pbrl-report`'s, which reads results directories only.
 
+pub mod campaign;
 pub mod cell;
 pub mod cell_dir;
 pub mod cell_learner;

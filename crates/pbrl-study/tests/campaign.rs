@@ -155,7 +155,7 @@ fn a_study_trains_on_an_offline_campaigns_labels_round_by_round() {
         // Each outer iteration trains on its share of the labelled pairs, in order.
         let want: Vec<String> = (0..3)
             .map(|d| {
-                let r = pbrl_study::human::campaign_share(n, d, 3);
+                let r = pbrl_study::campaign::campaign_share(n, d, 3);
                 (r.end - r.start).to_string()
             })
             .collect();
