@@ -138,31 +138,72 @@ const TEST_FEATURES: &str = "pbrl-study/ndarray,pbrl-study/wgpu";
 fn test() -> Result<()> {
     deps::setup(&root())?;
     run(cargo().args(["fmt", "--all", "--", "--check"]))?;
-    // Clippy with the `cuda` feature: it type-checks the CUDA backend, which compiles without a
-    // GPU or a CUDA toolkit (a `cargo check --features cuda` and more), and lints the
-    // CUDA-specific lines. `DOCS_RS=1` keeps a build script of the CubeCL stack from
-    // downloading an LLVM bundle (without it the check fails on a machine without one); the build scripts
-    // that read it (mujoco-rs's among them) rerun for the test build below, which compiles
-    // everything afresh anyway. The wgpu and ndarray lines are few, and the test build
-    // compiles them; checking their stacks here too would cost CI minutes.
+    // The lints and the tests share one build: clippy-driver compiles the workspace's own crates
+    // as their rustc (what `cargo clippy` runs, here with code generation; `CLIPPY_ARGS` is how
+    // `cargo clippy` hands it `-D warnings`), so the dependencies compile once, for the tests,
+    // instead of once checked for clippy and once built (that check was ≈ 10 of CI's minutes).
+    // Every target is built and linted, the benchmarks included; the second call runs the tests
+    // on the same artifacts.
+    let lint = clippy_driver()?;
+    let linted = |c: &mut Command| {
+        c.env("RUSTC_WORKSPACE_WRAPPER", &lint).env(
+            "CLIPPY_ARGS",
+            "-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__",
+        );
+    };
+    let mut build = cargo();
+    build.args([
+        "test",
+        "--workspace",
+        "--all-targets",
+        "--no-run",
+        "--features",
+        TEST_FEATURES,
+    ]);
+    linted(&mut build);
+    run(&mut build)?;
+    // The CUDA backend's lines (all in pbrl-nn) type-checked and linted: it compiles without a
+    // GPU or a CUDA toolkit. `DOCS_RS=1` keeps a build script of the CubeCL stack from
+    // downloading an LLVM bundle (without it the check fails on a machine without one).
     run(cargo()
         .args([
             "clippy",
-            "--workspace",
-            "--all-targets",
+            "-p",
+            "pbrl-nn",
             "--features",
-            "pbrl-study/cuda",
+            "cuda",
             "--",
             "-D",
             "warnings",
         ])
         .env("DOCS_RS", "1"))?;
     let tensorboard = tensorboard_python()?;
-    run(cargo()
+    let mut tests = cargo();
+    tests
         .args(["test", "--workspace", "--features", TEST_FEATURES])
         .env("PBRL_TENSORBOARD_PYTHON", &tensorboard)
-        .env("PBRL_REQUIRE_TENSORBOARD", "1"))?;
+        .env("PBRL_REQUIRE_TENSORBOARD", "1");
+    linted(&mut tests);
+    run(&mut tests)?;
     Ok(())
+}
+
+/// Clippy's compiler driver, beside the toolchain's cargo (`rustup component add clippy`).
+fn clippy_driver() -> Result<PathBuf> {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let beside = Path::new(&cargo).with_file_name("clippy-driver");
+    if beside.is_file() {
+        return Ok(beside);
+    }
+    let o = Command::new("rustup")
+        .args(["which", "clippy-driver"])
+        .output()
+        .context("clippy-driver is not beside cargo and rustup is not there to find it")?;
+    let p = PathBuf::from(String::from_utf8_lossy(&o.stdout).trim());
+    if !o.status.success() || !p.is_file() {
+        bail!("no clippy-driver (install clippy: `rustup component add clippy`)");
+    }
+    Ok(p)
 }
 
 /// A Python with TensorBoard's reader for the event-file test: `target/tensorboard-venv`.
