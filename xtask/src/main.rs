@@ -17,11 +17,15 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Task {
-    /// Formatting check, clippy with warnings denied, the whole test suite with the ndarray and
-    /// wgpu backends compiled in beside flex, and `cargo check --features cuda` (what CI runs).
-    /// Fetches MuJoCo first when it is not there yet. The wgpu test needs a Vulkan driver: on a
-    /// machine without a GPU, Debian's `mesa-vulkan-drivers` (which `.ci/run` installs).
+    /// Formatting check, clippy with warnings denied on every target, and the whole test suite
+    /// with the ndarray and wgpu backends compiled in beside flex (what CI runs). Fetches MuJoCo
+    /// first when it is not there yet. The wgpu test needs a Vulkan driver: on a machine without
+    /// a GPU, Debian's `mesa-vulkan-drivers` (which `.ci/run` installs).
     Test,
+    /// Type-check and lint the CUDA backend (clippy on `pbrl-nn`, where its lines are, with the
+    /// `cuda` feature; no GPU or CUDA toolkit needed). Not part of `test`: it checks the whole
+    /// Burn and CubeCL stack again, ≈ 7.5 minutes on a 2-core machine, which CI cannot spare.
+    CheckCuda,
     /// Fetch MuJoCo 3.17.0 and Gymnasium's model files into .deps/ (pinned by SHA-256), so that
     /// plain `cargo build`, `cargo test` and `cargo run` work in this checkout.
     Setup,
@@ -141,7 +145,9 @@ fn test() -> Result<()> {
     // The lints and the tests share one build: clippy-driver compiles the workspace's own crates
     // as their rustc (what `cargo clippy` runs, here with code generation; `CLIPPY_ARGS` is how
     // `cargo clippy` hands it `-D warnings`), so the dependencies compile once, for the tests,
-    // instead of once checked for clippy and once built (that check was ≈ 10 of CI's minutes).
+    // instead of once checked for clippy and once built (that check was ≈ 13 minutes on a 2-core
+    // machine). The CUDA backend's check, which needs a check of the Burn and CubeCL stack of its
+    // own, is `cargo xtask check-cuda`.
     // Every target is built and linted, the benchmarks included; the second call runs the tests
     // on the same artifacts.
     let lint = clippy_driver()?;
@@ -151,6 +157,7 @@ fn test() -> Result<()> {
             "-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__",
         );
     };
+    lint_probe(&linted)?;
     let mut build = cargo();
     build.args([
         "test",
@@ -162,9 +169,21 @@ fn test() -> Result<()> {
     ]);
     linted(&mut build);
     run(&mut build)?;
-    // The CUDA backend's lines (all in pbrl-nn) type-checked and linted: it compiles without a
-    // GPU or a CUDA toolkit. `DOCS_RS=1` keeps a build script of the CubeCL stack from
-    // downloading an LLVM bundle (without it the check fails on a machine without one).
+    let tensorboard = tensorboard_python()?;
+    let mut tests = cargo();
+    tests
+        .args(["test", "--workspace", "--features", TEST_FEATURES])
+        .env("PBRL_TENSORBOARD_PYTHON", &tensorboard)
+        .env("PBRL_REQUIRE_TENSORBOARD", "1");
+    linted(&mut tests);
+    run(&mut tests)?;
+    Ok(())
+}
+
+/// `cargo xtask check-cuda`: the CUDA backend's lines (all in pbrl-nn) type-checked and linted;
+/// it compiles without a GPU or a CUDA toolkit. `DOCS_RS=1` keeps a build script of the CubeCL
+/// stack from downloading an LLVM bundle (without it the check fails on a machine without one).
+fn check_cuda() -> Result<()> {
     run(cargo()
         .args([
             "clippy",
@@ -176,15 +195,40 @@ fn test() -> Result<()> {
             "-D",
             "warnings",
         ])
-        .env("DOCS_RS", "1"))?;
-    let tensorboard = tensorboard_python()?;
-    let mut tests = cargo();
-    tests
-        .args(["test", "--workspace", "--features", TEST_FEATURES])
-        .env("PBRL_TENSORBOARD_PYTHON", &tensorboard)
-        .env("PBRL_REQUIRE_TENSORBOARD", "1");
-    linted(&mut tests);
-    run(&mut tests)?;
+        .env("DOCS_RS", "1"))
+}
+
+/// That `linted` cargo calls do deny clippy's lints: a scratch crate (`target/lint-probe`, a
+/// workspace of its own) with one `needless_return` must fail to build. Without this check a
+/// change in how clippy-driver takes its arguments would let every lint pass unseen.
+fn lint_probe(linted: &dyn Fn(&mut Command)) -> Result<()> {
+    let dir = root().join("target/lint-probe");
+    std::fs::create_dir_all(dir.join("src"))?;
+    std::fs::write(
+        dir.join("Cargo.toml"),
+        "[package]\nname = \"lint-probe\"\nversion = \"0.0.0\"\nedition = \"2021\"\n\n[workspace]\n",
+    )?;
+    std::fs::write(
+        dir.join("src/lib.rs"),
+        "pub fn next(x: u32) -> u32 {\n    return x + 1;\n}\n",
+    )?;
+    let mut probe = cargo();
+    probe
+        .args(["build", "--quiet", "--manifest-path"])
+        .arg(dir.join("Cargo.toml"))
+        .env("CARGO_TARGET_DIR", dir.join("target"));
+    linted(&mut probe);
+    let o = probe
+        .output()
+        .context("cannot run cargo on the lint probe")?;
+    let err = String::from_utf8_lossy(&o.stderr);
+    if o.status.success() || !err.contains("needless_return") {
+        bail!(
+            "{}: a needless `return` was not refused by clippy's `needless_return` \
+             (so the lints would not run):\n{err}",
+            dir.display()
+        );
+    }
     Ok(())
 }
 
@@ -452,6 +496,7 @@ fn fixtures() -> Result<()> {
 fn main() -> ExitCode {
     let result = match Cli::parse().command {
         Task::Test => test(),
+        Task::CheckCuda => check_cuda(),
         Task::Setup => deps::setup(&root()),
         Task::Bench { what, args } => bench(&what, &args),
         Task::Fixtures => fixtures(),
