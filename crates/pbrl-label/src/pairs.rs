@@ -115,16 +115,24 @@ pub fn read_pairs(path: &Path) -> Result<Vec<PairRecord>> {
     Ok(out)
 }
 
-/// Writes `pairs` as a pairs file (one JSON object per line).
+/// Writes `pairs` as a pairs file (one JSON object per line), atomically: into `PATH.tmp`,
+/// fsynced, then renamed, so that a reader (a labelling server polling a running cell's
+/// directory) sees the whole file or none of it.
 pub fn write_pairs(path: &Path, pairs: &[PairRecord]) -> Result<()> {
+    let tmp = path.with_file_name(format!(
+        "{}.tmp",
+        path.file_name().unwrap_or_default().to_string_lossy()
+    ));
     let mut f =
-        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+        std::fs::File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
     for p in pairs {
         serde_json::to_writer(&mut f, p)?;
         f.write_all(b"\n")?;
     }
     f.sync_all()
-        .with_context(|| format!("cannot write {}", path.display()))
+        .with_context(|| format!("cannot write {}", tmp.display()))?;
+    std::fs::rename(&tmp, path)
+        .with_context(|| format!("cannot rename {} to {}", tmp.display(), path.display()))
 }
 
 /// One segment of `len` steps at most from `reset(seed)` of a freshly made `env_id`, acted by
