@@ -149,7 +149,9 @@ fn test() -> Result<()> {
     // machine). The CUDA backend's check, which needs a check of the Burn and CubeCL stack of its
     // own, is `cargo xtask check-cuda`.
     // Every target is built and linted, the benchmarks included; the second call runs the tests
-    // on the same artifacts.
+    // on the same artifacts (the same target selection: cargo builds the workspace's crates
+    // afresh for another; a bench binary started without `--bench` returns at once,
+    // `pbrl_nn::bench_args::measuring`).
     let lint = clippy_driver()?;
     let linted = |c: &mut Command| {
         c.env("RUSTC_WORKSPACE_WRAPPER", &lint).env(
@@ -172,7 +174,13 @@ fn test() -> Result<()> {
     let tensorboard = tensorboard_python()?;
     let mut tests = cargo();
     tests
-        .args(["test", "--workspace", "--features", TEST_FEATURES])
+        .args([
+            "test",
+            "--workspace",
+            "--all-targets",
+            "--features",
+            TEST_FEATURES,
+        ])
         .env("PBRL_TENSORBOARD_PYTHON", &tensorboard)
         .env("PBRL_REQUIRE_TENSORBOARD", "1");
     linted(&mut tests);

@@ -39,6 +39,11 @@ fn row(name: &str, what: &str, secs: f64, n: u64) {
 }
 
 fn main() {
+    // `cargo bench` passes `--bench`; the test command's `cargo test --all-targets` runs this
+    // target without it, to build it only (pbrl-nn's `bench_args::measuring`, below this crate).
+    if !std::env::args().any(|a| a == "--bench") {
+        return;
+    }
     let ms = std::env::var("PBRL_BENCH_MS")
         .ok()
         .and_then(|v| v.parse().ok())

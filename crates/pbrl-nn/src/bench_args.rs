@@ -4,6 +4,14 @@
 use crate::backend::{BackendError, BackendInfo, COMPILED, select_device};
 use burn::tensor::Device;
 
+/// Whether this benchmark binary was started to measure: `cargo bench` (which `cargo xtask
+/// bench` calls) passes `--bench`; `cargo test --all-targets` (the test command's build, which
+/// compiles and lints every target) runs bench targets without it, and they then measure
+/// nothing and return.
+pub fn measuring() -> bool {
+    std::env::args().any(|a| a == "--bench")
+}
+
 /// Flags are `--name VALUE` or bare `--name`; a value
 /// that does not parse stops the bench with a message naming the flag.
 #[derive(Debug, Clone)]

@@ -245,6 +245,9 @@ fn write_summary(t: &Published, results: &[(f64, usize, f64)]) {
 }
 
 fn main() {
+    if !pbrl_nn::bench_args::measuring() {
+        return;
+    }
     let args = pbrl_nn::bench_args::BenchArgs::from_env();
     let only = args.value("--task");
     let seeds: u64 = args.parse_or("--seeds", 3);

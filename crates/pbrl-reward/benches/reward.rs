@@ -16,6 +16,9 @@ use std::time::Instant;
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() {
+    if !pbrl_nn::bench_args::measuring() {
+        return;
+    }
     let backends = pbrl_nn::bench_args::BenchArgs::from_env().backends();
     for backend in &backends {
         let (device, info) = pbrl_nn::select_device(Some(backend)).expect("checked");

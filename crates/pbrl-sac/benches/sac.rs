@@ -176,6 +176,9 @@ fn learn(t: &Task, steps: usize, seed: u64, device: &burn::tensor::Device) -> (f
 }
 
 fn main() {
+    if !pbrl_nn::bench_args::measuring() {
+        return;
+    }
     let args = pbrl_nn::bench_args::BenchArgs::from_env();
     let seeds: u64 = args.parse_or("--seeds", 3);
     let task = args.value("--task");

@@ -13,6 +13,9 @@ use std::time::Instant;
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() {
+    if !pbrl_nn::bench_args::measuring() {
+        return;
+    }
     let args = pbrl_nn::bench_args::BenchArgs::from_env();
     let id = args.value("--task").unwrap_or_else(|| "CartPole-v1".into());
     let epsilon: f64 = args.parse_or("--epsilon", 0.0);

@@ -78,6 +78,9 @@ fn cell_dir(run: &Path, id: &str) -> PathBuf {
 }
 
 fn main() {
+    if !pbrl_nn::bench_args::measuring() {
+        return;
+    }
     let args = pbrl_nn::bench_args::BenchArgs::from_env();
     let runs: usize = args.parse_or("--runs", 3);
     let jobs: usize = args.parse_or("--jobs", 2);
