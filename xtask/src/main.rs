@@ -185,6 +185,11 @@ fn test() -> Result<()> {
         .env("PBRL_REQUIRE_TENSORBOARD", "1");
     linted(&mut tests);
     run(&mut tests)?;
+    // `--all-targets` leaves out the doctests: they run on the same libraries.
+    let mut doc = cargo();
+    doc.args(["test", "--workspace", "--doc", "--features", TEST_FEATURES]);
+    linted(&mut doc);
+    run(&mut doc)?;
     Ok(())
 }
 
