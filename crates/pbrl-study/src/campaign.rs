@@ -13,7 +13,7 @@ use std::collections::HashMap;
 
 /// A person's preference as a label, "equally good" under the tie rule `ties`; `None` where
 /// the pair is dropped.
-pub(crate) fn label_of(p: Preference, ties: TieRule) -> Option<f64> {
+fn label_of(p: Preference, ties: TieRule) -> Option<f64> {
     match p {
         Preference::A => Some(1.0),
         Preference::B => Some(0.0),
@@ -23,6 +23,28 @@ pub(crate) fn label_of(p: Preference, ties: TieRule) -> Option<f64> {
             TieRule::FirstPreferred => Some(1.0),
         },
     }
+}
+
+/// Segments `a` and `b` labelled by a person's `preference` (none: "can't tell"), with the
+/// true-reward teacher's `synthetic` label beside it; `None` where either label is dropped
+/// under `ties`. What a human, replayed or campaign teacher's round trains on.
+pub(crate) fn person_labelled(
+    a: Segment,
+    b: Segment,
+    preference: Option<Preference>,
+    synthetic: Preference,
+    ties: TieRule,
+) -> Option<LabeledPair> {
+    let label = preference.and_then(|c| label_of(c, ties))?;
+    let true_label = label_of(synthetic, ties)?;
+    Some(LabeledPair {
+        a,
+        b,
+        true_label,
+        label,
+        tie: synthetic == Preference::Equal,
+        flipped: label != true_label && label != 0.5 && true_label != 0.5,
+    })
 }
 
 /// A recorded segment as the reward model takes it; `None` where the record lacks its
@@ -115,20 +137,7 @@ pub fn campaign_pairs(
                 p.synthetic
             );
         }
-        let (Some(label), Some(true_label)) = (
-            l.preference.and_then(|c| label_of(c, ties)),
-            label_of(p.synthetic, ties),
-        ) else {
-            continue;
-        };
-        out.push(LabeledPair {
-            a,
-            b,
-            true_label,
-            label,
-            tie: p.synthetic == Preference::Equal,
-            flipped: label != true_label && label != 0.5 && true_label != 0.5,
-        });
+        out.extend(person_labelled(a, b, l.preference, p.synthetic, ties));
     }
     if let Some(id) = got.keys().min() {
         bail!(

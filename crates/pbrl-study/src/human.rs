@@ -6,7 +6,7 @@
 //! pairs' labels from a file recorded earlier (the cell's streams draw the same pairs again).
 //! (`campaign`, an offline campaign's labelled pairs, is [`crate::campaign`].)
 
-use crate::campaign::label_of;
+use crate::campaign::person_labelled;
 use crate::cell_learner::Progress;
 use crate::config::CellSpec;
 use crate::task::TeacherKind;
@@ -125,20 +125,7 @@ pub fn labels_of(
                 l.synthetic
             );
         }
-        let (Some(label), Some(true_label)) = (
-            l.preference.and_then(|p| label_of(p, ties)),
-            label_of(s, ties),
-        ) else {
-            continue;
-        };
-        out.push(LabeledPair {
-            a,
-            b,
-            true_label,
-            label,
-            tie: s == Preference::Equal,
-            flipped: label != true_label && label != 0.5 && true_label != 0.5,
-        });
+        out.extend(person_labelled(a, b, l.preference, s, ties));
     }
     Ok(out)
 }
