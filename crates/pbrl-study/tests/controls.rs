@@ -6,7 +6,7 @@ use pbrl_reward::OutputScale;
 use pbrl_study::cell::midpoint;
 use pbrl_study::config::{CellReward, load_study, to_toml};
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, Stdio};
 
 mod common;
 use common::{scratch_study, sweep_ok};
@@ -285,26 +285,38 @@ fn the_published_reward_probes_are_what_the_probe_computes() {
         .collect();
     tables.sort();
     assert!(!tables.is_empty());
-    for table in tables {
-        let published = std::fs::read_to_string(&table).unwrap();
-        let head = published.lines().next().unwrap();
-        let inner = head
-            .split_once("pairs (")
-            .and_then(|(_, r)| r.split_once(')'))
-            .unwrap_or_else(|| panic!("{}: no (task, ε, study) in {head:?}", table.display()))
-            .0;
-        let fields: Vec<&str> = inner.split(", ").collect();
-        let [task, eps, study] = fields[..] else {
-            panic!("{}: {inner:?}", table.display())
-        };
-        let eps = eps.strip_prefix("ε = ").unwrap();
-        let study = study.strip_prefix("study ").unwrap();
-        let o = Command::new(PBRL)
-            .arg("probe-reward")
-            .arg(root.join(format!("configs/studies/{study}.toml")))
-            .args(["--task", task, "--epsilon", eps, "--seeds", "0"])
-            .output()
-            .unwrap();
+    // Each table's probe is a process of its own: they all start first and run side by side
+    // (each is single-threaded; run one after another they were over a minute of the suite).
+    let probes: Vec<_> = tables
+        .iter()
+        .map(|table| {
+            let published = std::fs::read_to_string(table).unwrap();
+            let head = published.lines().next().unwrap().to_string();
+            let inner = head
+                .split_once("pairs (")
+                .and_then(|(_, r)| r.split_once(')'))
+                .unwrap_or_else(|| panic!("{}: no (task, ε, study) in {head:?}", table.display()))
+                .0
+                .to_string();
+            let fields: Vec<&str> = inner.split(", ").collect();
+            let [task, eps, study] = fields[..] else {
+                panic!("{}: {inner:?}", table.display())
+            };
+            let eps = eps.strip_prefix("ε = ").unwrap();
+            let study = study.strip_prefix("study ").unwrap();
+            let child = Command::new(PBRL)
+                .arg("probe-reward")
+                .arg(root.join(format!("configs/studies/{study}.toml")))
+                .args(["--task", task, "--epsilon", eps, "--seeds", "0"])
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap();
+            (table, published, head, child)
+        })
+        .collect();
+    for (table, published, head, child) in probes {
+        let o = child.wait_with_output().unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let rows = |t: &str| -> Vec<String> {
             t.lines()
@@ -313,7 +325,12 @@ fn the_published_reward_probes_are_what_the_probe_computes() {
                 .collect()
         };
         let now = String::from_utf8(o.stdout).unwrap();
-        assert_eq!(now.lines().next(), Some(head), "{}", table.display());
+        assert_eq!(
+            now.lines().next(),
+            Some(head.as_str()),
+            "{}",
+            table.display()
+        );
         assert_eq!(rows(&now).len(), 2);
         assert_eq!(rows(&now), rows(&published), "{}", table.display());
     }
