@@ -1309,12 +1309,28 @@ fn tables(
              step; Acrobot pays −1 until the goal)."
         )?;
     }
+    // Cells recorded with their process's CPU time (`meta.json`'s `cpu_secs`) get a column of
+    // it: their cost whatever shared the machine. Directories without any keep the old table.
+    let cpu_measured = records.iter().any(|r| r.meta.cpu_secs.is_some());
     writeln!(
         md,
         "\nWall time per cell (mean over the cells of each task; the ε = 0 cells include the \
-         baseline agent; core-hours: the cells' wall time times their threads, summed):\n\n\
-         | task | cells | mean s / cell | of which baseline | core-hours | backend |\n\
-         |---|---|---|---|---|---|"
+         baseline agent; core-hours: the cells' wall time times their threads, summed{}):\n\n\
+         | task | cells | mean s / cell | of which baseline | core-hours |{} backend |\n\
+         |---|---|---|---|---|{}---|",
+        if cpu_measured {
+            "; CPU hours: the CPU time their processes spent on them, user and system, summed \
+             over the cells that recorded it (their cost whatever else shared the machine; \
+             wall time then overstates it)"
+        } else {
+            ""
+        },
+        if cpu_measured {
+            " CPU hours (cells) |"
+        } else {
+            ""
+        },
+        if cpu_measured { "---|" } else { "" },
     )?;
     for task in &tasks {
         let rs: Vec<&CellRecord> = records
@@ -1335,9 +1351,19 @@ fn tables(
         backends.sort();
         backends.dedup();
         let core_hours = core_hours(rs.iter().copied());
+        let cpu = if cpu_measured {
+            let measured: Vec<f64> = rs.iter().filter_map(|r| r.meta.cpu_secs).collect();
+            format!(
+                " {:.2} ({}) |",
+                measured.iter().sum::<f64>() / 3600.0,
+                measured.len()
+            )
+        } else {
+            String::new()
+        };
         writeln!(
             md,
-            "| {task} | {} | {wall:.1} | {base} | {core_hours:.2} | {} |",
+            "| {task} | {} | {wall:.1} | {base} | {core_hours:.2} |{cpu} {} |",
             rs.len(),
             backends.join(", ")
         )?;

@@ -326,6 +326,11 @@ pub struct Meta {
     pub device: String,
     pub threads: usize,
     pub wall_secs: f64,
+    /// The CPU time the cell's process spent on it, user and system, all threads (Linux;
+    /// absent elsewhere and in cells recorded before it was): its cost whatever shared the
+    /// machine, where `wall_secs × threads` is an upper bound on it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cpu_secs: Option<f64>,
     pub pbrl: PhaseTimes,
     pub baseline: Option<PhaseTimes>,
     pub outer: Vec<OuterTimes>,

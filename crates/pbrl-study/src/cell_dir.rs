@@ -31,6 +31,22 @@ fn machine() -> String {
     format!("{model}, {cores} cores")
 }
 
+/// The CPU time this process has used so far, user and system, over all its threads (exited
+/// ones included), from Linux's `/proc/self/stat` (its 14th and 15th fields, in the kernel's
+/// fixed `USER_HZ` of 100 ticks a second); `None` elsewhere. A cell's difference of two readings
+/// is its cost in core-seconds whatever else shares the machine, where its wall time is not
+/// (a sweep at `nice 19` beside a build). Read by hand: `getrusage` needs `unsafe` (denied in
+/// this workspace) or a crate for one call; the file is the kernel's stable interface.
+pub fn process_cpu_secs() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // The command name (field 2) is in parentheses and may hold spaces: count after it.
+    let rest = &stat[stat.rfind(')')? + 1..];
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    // `rest` starts at field 3 (the state): utime is field 14, stime 15.
+    let ticks = |i: usize| fields.get(i - 3)?.parse::<u64>().ok();
+    Some((ticks(14)? + ticks(15)?) as f64 / 100.0)
+}
+
 /// Makes `dir` hold exactly `spec`'s config, clearing what an unfinished earlier run left.
 /// Refuses a completed cell.
 pub fn prepare_cell_dir(dir: &Path, spec: &CellSpec) -> Result<()> {
@@ -83,6 +99,7 @@ pub fn run_cell_dir(
     }
     let carry = read_carry(dir, &spec)?;
     let t = Instant::now();
+    let cpu = process_cpu_secs();
     let mut live = Live {
         bar: progress,
         events: pbrl_results::tensorboard::LiveEvents::create(dir, None)?,
@@ -97,7 +114,7 @@ pub fn run_cell_dir(
         )));
     }
     live.events.finish()?;
-    write_cell(dir, &result, &meta(backend, t, &result))
+    write_cell(dir, &result, &meta(backend, t, cpu, &result))
 }
 
 /// A running cell's listener: the progress bar hears the phases, TensorBoard's event files
@@ -173,7 +190,7 @@ fn write_cell(dir: &Path, result: &CellResult, meta: &Meta) -> Result<()> {
     write_atomic(&dir.join(MARKER), b"complete\n")
 }
 
-fn meta(backend: &BackendInfo, t: Instant, result: &CellResult) -> Meta {
+fn meta(backend: &BackendInfo, t: Instant, cpu: Option<f64>, result: &CellResult) -> Meta {
     Meta {
         pbrl_version: env!("CARGO_PKG_VERSION").to_string(),
         commit: env!("PBRL_COMMIT").to_string(),
@@ -182,6 +199,7 @@ fn meta(backend: &BackendInfo, t: Instant, result: &CellResult) -> Meta {
         device: backend.device.clone(),
         threads: backend.threads,
         wall_secs: t.elapsed().as_secs_f64(),
+        cpu_secs: cpu.zip(process_cpu_secs()).map(|(a, b)| b - a),
         pbrl: result.learner.pbrl_times.clone(),
         baseline: result.learner.baseline_times.clone(),
         outer: result

@@ -120,6 +120,18 @@ fn a_tiny_study_runs_resumes_after_ctrl_c_and_reproduces_byte_for_byte() {
     ] {
         assert!(meta.contains(k), "meta.json lacks {k}: {meta}");
     }
+    // The cell's CPU time (Linux's /proc): spent, and no more than its wall time allows on
+    // this machine's cores (both are the cell process's own readings).
+    if cfg!(target_os = "linux") {
+        let m: pbrl_results::Meta = serde_json::from_str(&meta).unwrap();
+        let cpu = m.cpu_secs.expect("meta.json records cpu_secs on Linux");
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as f64;
+        assert!(
+            cpu > 0.0 && cpu <= m.wall_secs * cores + 0.02,
+            "cpu_secs {cpu} against wall_secs {} on {cores} cores",
+            m.wall_secs
+        );
+    }
     for f in ["fig1", "fig3", "fig5", "fig8", "final-returns"] {
         for ext in ["png", "svg"] {
             let p = a.join("figures").join(format!("{f}.{ext}"));
