@@ -99,7 +99,21 @@ def final_returns(summary):
     return out
 
 
-def run(code, env, seed, out, steps, d):
+def done(out, env, seed, steps, d):
+    """Whether OUT already holds this run (so that a driver re-run resumes, not repeats)."""
+    if not os.path.exists(out):
+        return False
+    for line in open(out):
+        r = json.loads(line)
+        if (r["env_id"], r["seed"], r["steps_per_outer"], r["outer_iterations"]) == (env, seed, steps, d):
+            return True
+    return False
+
+
+def run(code, env, seed, out, steps, d, skip_done=False):
+    if skip_done and done(out, env, seed, steps, d):
+        print(f"{out}: {env} seed {seed} already there")
+        return
     script = SCRIPTS[env]
     summaries = os.path.join(code, "summary_data")
     before = set(glob.glob(os.path.join(summaries, "*.txt")))
@@ -164,11 +178,12 @@ def main():
     b.add_argument("--out", required=True)
     b.add_argument("--steps", type=int, default=100000, help="per outer iteration (README: 100000)")
     b.add_argument("--outer", type=int, default=4, help="outer iterations D (README: 4)")
+    b.add_argument("--skip-done", action="store_true", help="do nothing where OUT has this run")
     args = p.parse_args()
     if args.cmd == "prepare":
         prepare(args.repo, args.dest)
     else:
-        run(args.code, args.env, args.seed, args.out, args.steps, args.outer)
+        run(args.code, args.env, args.seed, args.out, args.steps, args.outer, args.skip_done)
 
 
 if __name__ == "__main__":

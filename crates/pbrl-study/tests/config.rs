@@ -10,6 +10,27 @@ fn configs() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs")
 }
 
+/// Every study file shipped (configs/studies and its folders) loads, with at least one cell:
+/// a user's `pbrl sweep` of any of them does not stop at its config.
+#[test]
+fn every_shipped_study_file_loads() {
+    let mut stack = vec![configs().join("studies")];
+    let mut loaded = 0;
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.extension().is_some_and(|x| x == "toml") {
+                let s = load_study(&p).unwrap_or_else(|e| panic!("{}: {e:#}", p.display()));
+                assert!(!s.cells.is_empty(), "{}: no cells", p.display());
+                loaded += 1;
+            }
+        }
+    }
+    assert!(loaded >= 20, "{loaded} study files");
+}
+
 #[test]
 fn the_paper_study_is_the_papers_grid() {
     let mut s = load_study(&configs().join("studies/paper.toml")).unwrap();
