@@ -22,6 +22,13 @@ and the process's wall seconds and CPU seconds (user + system, from `getrusage`)
         --env CartPole-v1 --seed 0 --out docs/fidelity/authors-runs.jsonl
 
 (`target/authors-venv`: Python 3.10 with `assets/fidelity/requirements-authors-code.txt`.)
+
+`table` prints the comparison (any Python 3): per seed the authors' runs, pbrl's cells run
+beside them (`assets/fidelity/side_by_side.sh`) and the published paper study's cells, then per
+task the means and the CPU seconds of both programs:
+
+    python3 assets/fidelity/authors.py table docs/fidelity/authors-runs.jsonl \
+        results/fidelity-pbrl docs/results/paper
 """
 
 import argparse
@@ -165,6 +172,57 @@ def run(code, env, seed, out, steps, d, skip_done=False):
     print(json.dumps(rec))
 
 
+def pbrl_finals(cell):
+    """A pbrl cell's final evaluation returns per agent (the last row of each in ppo.csv[.gz])."""
+    import csv
+    import gzip
+
+    path = os.path.join(cell, "ppo.csv")
+    f = open(path) if os.path.exists(path) else gzip.open(path + ".gz", "rt")
+    last = {}
+    for row in csv.DictReader(f):
+        last[row["agent"]] = float(row["eval_mean"])
+    return last
+
+
+def table(runs, fresh, published):
+    """Markdown: per task and seed, the authors' code run here, pbrl's cell run beside it
+    (FRESH, with its CPU seconds) and the published study's cell of the same seed (PUBLISHED),
+    then per task the means and the CPU ratio."""
+    rows = [json.loads(line) for line in open(runs)]
+    print("| task | seed | authors' code: baseline | ε = 0 | CPU s | pbrl here: baseline | ε = 0 | CPU s | pbrl published: baseline | ε = 0 |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    per_task = {}
+    for r in sorted(rows, key=lambda r: (r["env_id"], r["seed"])):
+        rel = os.path.join("cells", r["env_id"], "eps-0", f"seed-{r['seed']}")
+        here, pub = os.path.join(fresh, rel), os.path.join(published, rel)
+        if not os.path.exists(os.path.join(here, "DONE")):
+            sys.exit(f"{here}: not complete")
+        f, p = pbrl_finals(here), pbrl_finals(pub)
+        cpu = json.load(open(os.path.join(here, "meta.json"))).get("cpu_secs")
+        if cpu is None:
+            sys.exit(f"{here}/meta.json: no cpu_secs")
+        print(
+            f"| {r['env_id']} | {r['seed']} | {r['baseline']:.1f} | {r['eps0']:.1f} | {r['cpu_secs']:.0f} "
+            f"| {f['baseline']:.1f} | {f['pbrl']:.1f} | {cpu:.0f} | {p['baseline']:.1f} | {p['pbrl']:.1f} |"
+        )
+        t = per_task.setdefault(r["env_id"], {"a": [], "b": [], "ca": 0.0, "cb": 0.0})
+        t["a"].append((r["baseline"], r["eps0"]))
+        t["b"].append((f["baseline"], f["pbrl"]))
+        t["ca"] += r["cpu_secs"]
+        t["cb"] += cpu
+    print()
+    print("| task | seeds | authors' code: baseline mean | ε = 0 mean | pbrl: baseline mean | ε = 0 mean | CPU s, authors' / pbrl | ratio |")
+    print("|---|---|---|---|---|---|---|---|")
+    for env, t in sorted(per_task.items()):
+        n = len(t["a"])
+        mean = lambda xs, i: sum(x[i] for x in xs) / len(xs)
+        print(
+            f"| {env} | {n} | {mean(t['a'], 0):.1f} | {mean(t['a'], 1):.1f} | {mean(t['b'], 0):.1f} "
+            f"| {mean(t['b'], 1):.1f} | {t['ca']:.0f} / {t['cb']:.0f} | {t['ca'] / t['cb']:.1f} |"
+        )
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -179,9 +237,15 @@ def main():
     b.add_argument("--steps", type=int, default=100000, help="per outer iteration (README: 100000)")
     b.add_argument("--outer", type=int, default=4, help="outer iterations D (README: 4)")
     b.add_argument("--skip-done", action="store_true", help="do nothing where OUT has this run")
+    c = sub.add_parser("table")
+    c.add_argument("runs", help="the authors' runs (docs/fidelity/authors-runs.jsonl)")
+    c.add_argument("fresh", help="pbrl's cells run beside them (results/fidelity-pbrl)")
+    c.add_argument("published", help="the published study (docs/results/paper)")
     args = p.parse_args()
     if args.cmd == "prepare":
         prepare(args.repo, args.dest)
+    elif args.cmd == "table":
+        table(args.runs, args.fresh, args.published)
     else:
         run(args.code, args.env, args.seed, args.out, args.steps, args.outer, args.skip_done)
 
