@@ -29,6 +29,20 @@ task the means and the CPU seconds of both programs:
 
     python3 assets/fidelity/authors.py table docs/fidelity/authors-runs.jsonl \
         results/fidelity-pbrl docs/results/paper
+
+`published` prints the 20 series (4 tasks × ε = 0, 0.05, 0.2, 0.5 and the task-reward
+baseline) of the authors' means beside pbrl's paper study. The paper prints no table of final
+returns; the only numbers the authors published are the ones typed into their
+`project/aggregate_plot.py` (5db4862, the `data` array: a "relative performance" bar chart the
+paper does not include), each a ratio of two means in the format their scripts write to
+`summary_data/` (three decimals: the mean over seeds of each agent's last evaluation). Per row
+one term is the same in every column, the baseline: the numerator on the tasks whose returns
+are negative (baseline / PbRL, Acrobot and HalfCheetah, the magnitudes of negative returns),
+the denominator on the others (PbRL / baseline). The series "agrees" when the authors' mean lies
+inside pbrl's 95 % t-interval of its 10 seeds' mean (pbrl's seed noise only: the authors'
+standard deviations are not published):
+
+    python3 assets/fidelity/authors.py published target/authors-code docs/results/paper
 """
 
 import argparse
@@ -223,6 +237,100 @@ def table(runs, fresh, published):
         )
 
 
+# aggregate_plot.py's environment names, in its order.
+AGGREGATE_ENVS = {
+    "Cart Pole": "CartPole-v1",
+    "Acrobot": "Acrobot-v1",
+    "Inverted Pendulum": "InvertedPendulum-v4",
+    "Half Cheetah": "HalfCheetah-v4",
+}
+AGGREGATE_EPS = ["0", "0.05", "0.2", "0.5"]
+
+
+def authors_means(code):
+    """{task: {"baseline": x, "0": x, "0.05": x, ...}} read from CODE/project/aggregate_plot.py."""
+    import re
+
+    path = os.path.join(code, "project", "aggregate_plot.py")
+    text = open(path).read()
+    envs = re.search(r"^environments = \[(.*?)\]", text, re.M)
+    block = re.search(r"^data = np\.array\(\[\n(.*?)\n\]\)", text, re.M | re.S)
+    if not envs or not block:
+        sys.exit(f"{path}: no `environments` list or `data` array")
+    names = re.findall(r"'([^']*)'", envs.group(1))
+    rows = [r for r in block.group(1).split("\n") if r.strip()]
+    if len(names) != len(rows):
+        sys.exit(f"{path}: {len(names)} environments, {len(rows)} rows of data")
+    out = {}
+    for name, row in zip(names, rows):
+        terms = [tuple(map(float, t)) for t in re.findall(r"([0-9.]+)/([0-9.]+)", row)]
+        if len(terms) != len(AGGREGATE_EPS):
+            sys.exit(f"{path}: {name}: {len(terms)} ratios, not {len(AGGREGATE_EPS)}")
+        nums, dens = {t[0] for t in terms}, {t[1] for t in terms}
+        if len(dens) == 1:  # PbRL / baseline: positive returns
+            means = {"baseline": dens.pop(), **{e: t[0] for e, t in zip(AGGREGATE_EPS, terms)}}
+        elif len(nums) == 1:  # baseline / PbRL: magnitudes of negative returns
+            means = {"baseline": -nums.pop(), **{e: -t[1] for e, t in zip(AGGREGATE_EPS, terms)}}
+        else:
+            sys.exit(f"{path}: {name}: no term common to the row: {row.strip()}")
+        out[AGGREGATE_ENVS[name]] = means
+    return out
+
+
+def t_quantile(p, df):
+    """Student's t quantile (p > 0.5) by bisection on its CDF, the density integrated by
+    Simpson's rule: the standard library has no t distribution."""
+    import math
+
+    c = math.exp(math.lgamma((df + 1) / 2) - math.lgamma(df / 2)) / math.sqrt(df * math.pi)
+    pdf = lambda x: c * (1 + x * x / df) ** (-(df + 1) / 2)
+
+    def cdf(x, n=2000):
+        h = x / n
+        s = pdf(0) + pdf(x) + sum((4 if i % 2 else 2) * pdf(i * h) for i in range(1, n))
+        return 0.5 + s * h / 3
+
+    lo, hi = 0.0, 100.0
+    for _ in range(60):
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if cdf(mid) < p else (lo, mid)
+    return (lo + hi) / 2
+
+
+def published(code, paper):
+    """Markdown: per task and series the authors' mean, pbrl's mean ± sample SD, its 95 %
+    t-interval, and whether the authors' mean lies inside it; then the count."""
+    import statistics
+
+    theirs = authors_means(code)
+    print("| task | series | authors' mean | pbrl paper study: mean ± SD | n | 95 % t-interval | authors' mean inside |")
+    print("|---|---|---|---|---|---|---|")
+    agree = total = 0
+    differ = []
+    for env, means in theirs.items():
+        for series in AGGREGATE_EPS + ["baseline"]:
+            eps = "0" if series == "baseline" else series
+            agent = "baseline" if series == "baseline" else "pbrl"
+            cells = sorted(glob.glob(os.path.join(paper, "cells", env, f"eps-{eps}", "seed-*")))
+            xs = [pbrl_finals(c)[agent] for c in cells if os.path.exists(os.path.join(c, "DONE"))]
+            if len(xs) < 2:
+                sys.exit(f"{paper}/cells/{env}/eps-{eps}: {len(xs)} complete cells")
+            m, sd = statistics.mean(xs), statistics.stdev(xs)
+            half = t_quantile(0.975, len(xs) - 1) * sd / len(xs) ** 0.5
+            inside = m - half <= means[series] <= m + half
+            label = "task-reward baseline" if series == "baseline" else f"ε = {series}"
+            agree += inside
+            total += 1
+            if not inside:
+                differ.append(f"{env} {label}")
+            print(
+                f"| {env} | {label} | {means[series]:.1f} | {m:.1f} ± {sd:.1f} | {len(xs)} "
+                f"| [{m - half:.1f}, {m + half:.1f}] | {'yes' if inside else '**no**'} |"
+            )
+    print()
+    print(f"{agree} of {total} series agree; the others: {', '.join(differ)}.")
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -241,8 +349,13 @@ def main():
     c.add_argument("runs", help="the authors' runs (docs/fidelity/authors-runs.jsonl)")
     c.add_argument("fresh", help="pbrl's cells run beside them (results/fidelity-pbrl)")
     c.add_argument("published", help="the published study (docs/results/paper)")
+    d = sub.add_parser("published")
+    d.add_argument("code", help="the exported authors' code (target/authors-code) or a clone")
+    d.add_argument("paper", help="the published paper study (docs/results/paper)")
     args = p.parse_args()
-    if args.cmd == "prepare":
+    if args.cmd == "published":
+        published(args.code, args.paper)
+    elif args.cmd == "prepare":
         prepare(args.repo, args.dest)
     elif args.cmd == "table":
         table(args.runs, args.fresh, args.published)

@@ -1,0 +1,96 @@
+//! `assets/fidelity/authors.py published` (issue 37, docs/fidelity.md): the authors' means
+//! parsed from a file shaped like their `project/aggregate_plot.py` (never committed, so a
+//! stand-in with chosen numbers), signs and baselines recovered per row, and each set against
+//! the published paper study's 95 % t-interval: a mean inside and a mean outside it, on a
+//! positive-return row and a negative-return row; a row with no common term is refused.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// Writes `project/aggregate_plot.py` under a fresh folder with these `data` rows.
+fn fake_code(name: &str, rows: &[&str]) -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(dir.join("project")).unwrap();
+    let text = format!(
+        "import numpy as np\n\
+         environments = ['Cart Pole', 'Acrobot', 'Inverted Pendulum', 'Half Cheetah']\n\
+         data = np.array([\n{}\n])\n",
+        rows.join(",\n")
+    );
+    std::fs::write(dir.join("project/aggregate_plot.py"), text).unwrap();
+    dir
+}
+
+fn published(code: &Path) -> std::process::Output {
+    Command::new("python3")
+        .arg(root().join("assets/fidelity/authors.py"))
+        .arg("published")
+        .arg(code)
+        .arg(root().join("docs/results/paper"))
+        .output()
+        .expect("python3 runs")
+}
+
+fn row<'a>(out: &'a str, task: &str, series: &str) -> &'a str {
+    out.lines()
+        .find(|l| l.starts_with(&format!("| {task} | {series} |")))
+        .unwrap_or_else(|| panic!("no row {task} {series} in:\n{out}"))
+}
+
+#[test]
+fn published_means_are_read_signed_and_tested() {
+    // CartPole: PbRL / baseline (the denominator common); Acrobot and HalfCheetah: baseline /
+    // PbRL (the numerator common, magnitudes of negative returns).
+    let code = fake_code(
+        "fidelity-published",
+        &[
+            "    [485.0/470.0, 400.0/470.0, 482.0/470.0, 482.0/470.0]",
+            "    [93.8/167.4, 93.8/400.0, 93.8/187.8, 93.8/132.3]",
+            "    [620.0/720.0, 420.0/720.0, 300.0/720.0, 410.0/720.0]",
+            "    [300.0/387.1, 300.0/447.7, 300.0/495.1, 300.0/529.2]",
+        ],
+    );
+    let out = published(&code);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // The published paper study's CartPole ε = 0: 485.5 ± 15.4 over 10 seeds, t(9) = 2.262.
+    assert_eq!(
+        row(&text, "CartPole-v1", "ε = 0"),
+        "| CartPole-v1 | ε = 0 | 485.0 | 485.5 ± 15.4 | 10 | [474.4, 496.5] | yes |"
+    );
+    assert!(row(&text, "CartPole-v1", "ε = 0.05").ends_with("| **no** |"));
+    assert!(row(&text, "CartPole-v1", "task-reward baseline").contains("| 470.0 |"));
+    assert!(row(&text, "Acrobot-v1", "ε = 0").contains("| -167.4 |"));
+    assert!(row(&text, "Acrobot-v1", "ε = 0.05").ends_with("| **no** |"));
+    assert!(row(&text, "Acrobot-v1", "task-reward baseline").starts_with("| Acrobot-v1 | task-reward baseline | -93.8 |"));
+    assert!(row(&text, "HalfCheetah-v4", "task-reward baseline").ends_with("| **no** |"));
+    assert!(
+        text.contains("17 of 20 series agree; the others: CartPole-v1 ε = 0.05, Acrobot-v1 ε = 0.05, HalfCheetah-v4 task-reward baseline."),
+        "{text}"
+    );
+}
+
+#[test]
+fn a_row_without_a_common_term_is_refused() {
+    let code = fake_code(
+        "fidelity-published-bad",
+        &[
+            "    [485.0/470.0, 400.0/471.0, 482.0/470.0, 482.0/470.0]",
+            "    [93.8/167.4, 93.8/400.0, 93.8/187.8, 93.8/132.3]",
+            "    [620.0/720.0, 420.0/720.0, 300.0/720.0, 410.0/720.0]",
+            "    [300.0/387.1, 300.0/447.7, 300.0/495.1, 300.0/529.2]",
+        ],
+    );
+    let out = published(&code);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("aggregate_plot.py: Cart Pole: no term common to the row"),
+        "{err}"
+    );
+}
