@@ -84,6 +84,17 @@ impl PreferenceLoss {
         *self == PreferenceLoss::Bt
     }
 
+    /// Whether the loss assumes a flip rate ε̂ (given, or taken from the cell).
+    pub fn assumes_flip_rate(&self) -> bool {
+        matches!(
+            self,
+            PreferenceLoss::Conservative { .. }
+                | PreferenceLoss::Unbiased { .. }
+                | PreferenceLoss::FlipAware { .. }
+                | PreferenceLoss::RandomResponse { .. }
+        )
+    }
+
     /// Whether an assumed flip rate is left to the cell's ε ([`CELL_EPSILON`]).
     pub fn takes_cell_epsilon(&self) -> bool {
         match *self {

@@ -7,7 +7,7 @@
 //! name = "rdpo"          # its directory on a methods axis (default: the filter's or loss's kind)
 //! ensemble = 3           # default: the filter's own number (RIME 3, co-teaching 2), else 1
 //! [method.loss]
-//! kind = "unbiased"      # epsilon_hat absent: the cell's own ε
+//! kind = "unbiased"      # epsilon_hat absent: the cell's own ε (× method.epsilon_hat_scale)
 //! [method.filter]
 //! kind = "rime"
 //! [method.queries]
@@ -17,7 +17,9 @@
 //!
 //! A study resolves its method for each cell ([`Method::resolve`]): an assumed flip rate
 //! (ε̂, co-teaching's forget rate) left out takes the cell's ε, the ensemble size its default,
-//! and every parameter is checked, the error naming its key.
+//! and every parameter is checked, the error naming its key. `epsilon_hat_scale` misspecifies
+//! the loss's ε̂ on purpose: the cell's ε times it (0.5: the method told half the true flip
+//! rate, 2: twice it), for a loss whose `epsilon_hat` is left out.
 
 use crate::loss::PreferenceLoss;
 use crate::robust::{LabelFilter, QuerySelection};
@@ -53,6 +55,11 @@ pub struct Method {
     /// co-teaching 2, else 1; a resolved method states it when it is not 1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ensemble: Option<usize>,
+    /// The loss's ε̂ as this multiple of the cell's ε (absent: 1, the method told the truth):
+    /// a misspecified flip rate. Only for a loss that takes ε̂ from the cell (`epsilon_hat`
+    /// left out); a resolved method has ε̂ written out and no scale.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub epsilon_hat_scale: Option<f64>,
 }
 
 /// A kind-tagged table read strictly: serde's internally tagged enums let a kind without
@@ -130,12 +137,41 @@ impl Method {
         if self.ensemble == Some(0) {
             return Err(error("ensemble", "an ensemble needs at least 1 member"));
         }
-        let loss = self.loss.resolve(epsilon);
+        let scale = match self.epsilon_hat_scale {
+            None => 1.0,
+            Some(k) if !(k.is_finite() && k > 0.0) => {
+                return Err(error(
+                    "epsilon_hat_scale",
+                    format!("{k}: a scale of the cell's ε must be a positive number"),
+                ));
+            }
+            Some(k) if !self.loss.takes_cell_epsilon() => {
+                return Err(error(
+                    "epsilon_hat_scale",
+                    format!(
+                        "{k}: scales the ε̂ a loss takes from the cell; loss kind = \"{}\" {}",
+                        self.loss.kind(),
+                        if self.loss.assumes_flip_rate() {
+                            "has its epsilon_hat given; leave one of the two out"
+                        } else {
+                            "assumes no flip rate"
+                        }
+                    ),
+                ));
+            }
+            Some(k) => k,
+        };
+        let loss = self.loss.resolve(epsilon * scale);
         loss.validate().map_err(|e| {
-            let origin = if self.loss.takes_cell_epsilon() {
-                format!(" (the cell's ε = {epsilon}, as method.loss.epsilon_hat is not set)")
-            } else {
-                String::new()
+            let origin = match (self.loss.takes_cell_epsilon(), self.epsilon_hat_scale) {
+                (true, Some(k)) => format!(
+                    " (method.epsilon_hat_scale = {k} × the cell's ε = {epsilon}; a loss's \
+                     ε̂ must stay below 0.5, so this method cannot run at this ε)"
+                ),
+                (true, None) => {
+                    format!(" (the cell's ε = {epsilon}, as method.loss.epsilon_hat is not set)")
+                }
+                (false, _) => String::new(),
             };
             error(
                 format!("loss.{}", e.field),
@@ -155,6 +191,7 @@ impl Method {
             filter,
             queries: self.queries,
             ensemble: None,
+            epsilon_hat_scale: None,
         };
         let members = Method {
             ensemble: self.ensemble,
@@ -220,6 +257,55 @@ mod tests {
         assert_eq!(parse(&text), rime);
         let text = toml::to_string(&co).unwrap();
         assert!(text.contains("forget_rate = 0.3"), "{text}");
+    }
+
+    #[test]
+    fn a_scale_misspecifies_the_flip_rate_and_the_resolved_method_writes_it_out() {
+        let half = parse("loss = { kind = \"unbiased\" }\nepsilon_hat_scale = 0.5");
+        let r = half.resolve(0.4).unwrap();
+        assert_eq!(r.loss, PreferenceLoss::Unbiased { epsilon_hat: 0.2 });
+        assert_eq!(r.epsilon_hat_scale, None);
+        let text = toml::to_string(&r).unwrap();
+        assert!(
+            !text.contains("scale") && text.contains("epsilon_hat = 0.2"),
+            "{text}"
+        );
+        let twice = parse("loss = { kind = \"conservative\" }\nepsilon_hat_scale = 2.0");
+        assert_eq!(
+            twice.resolve(0.2).unwrap().loss,
+            PreferenceLoss::Conservative { epsilon_hat: 0.4 }
+        );
+        assert_eq!(
+            twice.resolve(0.0).unwrap().loss,
+            PreferenceLoss::Conservative { epsilon_hat: 0.0 }
+        );
+        // Twice 0.4 is 0.8: past what the loss can take, refused with the scale named.
+        let e = twice.resolve(0.4).unwrap_err().to_string();
+        assert!(
+            e.starts_with("method.loss.epsilon_hat") && e.contains("epsilon_hat_scale = 2"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_scale_without_a_cell_flip_rate_to_scale_is_refused() {
+        let err = |text: &str| parse(text).resolve(0.2).unwrap_err().to_string();
+        let e = err("epsilon_hat_scale = 2.0");
+        assert!(
+            e.starts_with("method.epsilon_hat_scale") && e.contains("\"bt\" assumes no flip rate"),
+            "{e}"
+        );
+        let e = err("loss = { kind = \"unbiased\", epsilon_hat = 0.1 }\nepsilon_hat_scale = 2.0");
+        assert!(e.contains("has its epsilon_hat given"), "{e}");
+        for bad in ["0.0", "-1.0", "nan"] {
+            let e = err(&format!(
+                "loss = {{ kind = \"unbiased\" }}\nepsilon_hat_scale = {bad}"
+            ));
+            assert!(
+                e.starts_with("method.epsilon_hat_scale") && e.contains("positive"),
+                "{e}"
+            );
+        }
     }
 
     #[test]

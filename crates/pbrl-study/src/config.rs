@@ -396,16 +396,29 @@ impl LossTable {
             filter,
             queries,
             ensemble: (ensemble != 1).then_some(ensemble),
+            epsilon_hat_scale: None,
         })
     }
 }
 
 /// An entry of `[[methods]]`: a method's tables (`pbrl_reward::Method`), or the flat spelling
-/// (`kind = …`, [`LossTable`]) of study files written before them. An entry that mixes the
-/// two spellings of the same setting is an error naming both.
+/// (`kind = …`, [`LossTable`]) of study files written before them, and optionally the
+/// `epsilons` it runs at (a subset of the study's; absent: all of them). An entry that mixes
+/// the two spellings of the same setting is an error naming both.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MethodEntry {
+    #[serde(flatten)]
+    pub spelling: MethodSpelling,
+    /// The study's ε values this method runs at (absent: every one): a method that cannot
+    /// run at some ε (a misspecified ε̂ past 0.5) or whose cells there would repeat another's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub epsilons: Option<Vec<f64>>,
+}
+
+/// The two spellings of a `[[methods]]` entry's method.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(untagged)]
-pub enum MethodEntry {
+pub enum MethodSpelling {
     Tables(Method),
     Flat(LossTable),
 }
@@ -413,7 +426,14 @@ pub enum MethodEntry {
 impl<'de> Deserialize<'de> for MethodEntry {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         use serde::de::Error;
-        let table = toml::Table::deserialize(d)?;
+        let mut table = toml::Table::deserialize(d)?;
+        let epsilons = match table.remove("epsilons") {
+            None => None,
+            Some(v) => Some(
+                Vec::<f64>::deserialize(v)
+                    .map_err(|e| D::Error::custom(format!("epsilons: {e}")))?,
+            ),
+        };
         // The tables' keys: `loss` and `filter`, and `queries` as a table (the flat spelling's
         // `queries` is a string).
         let new_keys: Vec<&str> = ["loss", "filter", "queries"]
@@ -422,40 +442,49 @@ impl<'de> Deserialize<'de> for MethodEntry {
             .collect();
         let flat = table.contains_key("kind");
         let value = toml::Value::Table(table);
-        if flat {
+        let spelling = if flat {
             if let Some(k) = new_keys.first() {
                 return Err(D::Error::custom(format!(
                     "`kind` (the flat spelling) and `{k}` (a method table) give the same \
                      setting; use the tables: loss = {{ kind = … }}, filter = {{ kind = … }}"
                 )));
             }
-            return value
+            value
                 .try_into()
-                .map(MethodEntry::Flat)
-                .map_err(D::Error::custom);
-        }
-        value
-            .try_into()
-            .map(MethodEntry::Tables)
-            .map_err(D::Error::custom)
+                .map(MethodSpelling::Flat)
+                .map_err(D::Error::custom)?
+        } else {
+            value
+                .try_into()
+                .map(MethodSpelling::Tables)
+                .map_err(D::Error::custom)?
+        };
+        Ok(MethodEntry { spelling, epsilons })
     }
 }
 
 impl MethodEntry {
     /// Its name on the methods axis.
     pub fn name(&self) -> String {
-        match self {
-            MethodEntry::Tables(m) => m.display_name(),
-            MethodEntry::Flat(t) => t.method_name(),
+        match &self.spelling {
+            MethodSpelling::Tables(m) => m.display_name(),
+            MethodSpelling::Flat(t) => t.method_name(),
         }
     }
 
     /// Its method in a cell with corruption `epsilon`.
     pub fn resolve(&self, epsilon: f64) -> Result<Method> {
-        match self {
-            MethodEntry::Tables(m) => Ok(m.resolve(epsilon)?),
-            MethodEntry::Flat(t) => t.resolve(epsilon),
+        match &self.spelling {
+            MethodSpelling::Tables(m) => Ok(m.resolve(epsilon)?),
+            MethodSpelling::Flat(t) => t.resolve(epsilon),
         }
+    }
+
+    /// Whether it runs at the study's `epsilon`.
+    pub fn runs_at(&self, epsilon: f64) -> bool {
+        self.epsilons
+            .as_ref()
+            .is_none_or(|es| es.contains(&epsilon))
     }
 }
 
@@ -695,6 +724,7 @@ impl TryFrom<CellFile> for CellSpec {
                 filter: f.filter.unwrap_or_default(),
                 queries: f.queries.unwrap_or_default(),
                 ensemble: f.ensemble.filter(|&n| n != 1),
+                epsilon_hat_scale: None,
             },
         };
         Ok(CellSpec {
@@ -1035,6 +1065,26 @@ fn check_grid(file: &StudyFile, path: &Path) -> Result<()> {
                 "{}: two methods are named {name:?}; give them distinct names",
                 at("methods")
             );
+        }
+        if let Some(es) = &m.epsilons {
+            let key = format!("methods[{i}].epsilons ({name})");
+            if es.is_empty() {
+                bail!(
+                    "{}: empty; leave it out to run the method at every ε",
+                    at(&key)
+                );
+            }
+            if let Some(e) = es.iter().find(|e| !file.epsilons.contains(e)) {
+                bail!(
+                    "{}: {e} is not one of the study's epsilons {:?} (a method's ε values are \
+                     a subset of the grid, so that its cells share the others' random streams)",
+                    at(&key),
+                    file.epsilons
+                );
+            }
+            if es.iter().enumerate().any(|(j, e)| es[..j].contains(e)) {
+                bail!("{}: {es:?} names an ε twice", at(&key));
+            }
         }
     }
     if let Some(c) = file.controls.iter().find(|c| c.is_learned()) {
@@ -1434,8 +1484,21 @@ fn expand_cells(r: &Resolved, task: &TaskConfig) -> Result<Vec<CellSpec>> {
     } else {
         file.methods.iter().map(Some).collect()
     };
+    if quirks.shared_training_env
+        && let Some(i) = file.methods.iter().position(|m| m.epsilons.is_some())
+    {
+        bail!(
+            "{}: the shared training environment (§6.6) chains a seed's ε cells in the \
+             grid's order, so a method cannot skip some of them; give [quirks] \
+             shared_training_env = false or leave the method's epsilons out",
+            at(&format!("methods[{i}].epsilons"))
+        );
+    }
     for entry in passes {
         for (j, &epsilon) in file.epsilons.iter().enumerate() {
+            if entry.is_some_and(|m| !m.runs_at(epsilon)) {
+                continue;
+            }
             let method = match entry {
                 None => single(epsilon)?,
                 Some(m) => Method {

@@ -286,3 +286,114 @@ fn bad_robust_parameters_are_errors_naming_the_key() {
         assert!(e.contains(key), "{name}: {e}");
     }
 }
+
+/// The methods of a misspecification study: `unbiased` told the true ε, half and twice it,
+/// the last two only where they differ from the first (ε > 0) and can run (ε̂ < 0.5).
+const MISSPECIFIED: &str = "[[methods]]\nname = \"unbiased\"\nloss = { kind = \"unbiased\" }\n\n\
+    [[methods]]\nname = \"unbiased_half\"\nloss = { kind = \"unbiased\" }\nepsilon_hat_scale = 0.5\n\
+    epsilons = [0.2]\n\n\
+    [[methods]]\nname = \"unbiased_twice\"\nloss = { kind = \"unbiased\" }\nepsilon_hat_scale = 2.0\n\
+    epsilons = [0.2]\n";
+
+#[test]
+fn a_method_may_run_at_some_of_the_epsilons_with_a_misspecified_flip_rate() {
+    let d = setup("misspecified", "clean", MISSPECIFIED);
+    let study = load_study(&d.join("study.toml")).unwrap();
+    let dirs: Vec<String> = study
+        .cells
+        .iter()
+        .map(|c| c.rel_dir().display().to_string())
+        .collect();
+    assert_eq!(
+        dirs,
+        [
+            "CartPole-v1/unbiased/eps-0/seed-0",
+            "CartPole-v1/unbiased/eps-0.2/seed-0",
+            "CartPole-v1/unbiased_half/eps-0.2/seed-0",
+            "CartPole-v1/unbiased_twice/eps-0.2/seed-0",
+        ]
+    );
+    let hats: Vec<f64> = study
+        .cells
+        .iter()
+        .map(|c| match c.method.loss {
+            pbrl_reward::PreferenceLoss::Unbiased { epsilon_hat } => epsilon_hat,
+            ref l => panic!("{l:?}"),
+        })
+        .collect();
+    assert_eq!(hats, [0.0, 0.2, 0.1, 0.4]);
+    // The cell's config writes ε̂ out, not the scale.
+    let text = to_toml(&study.cells[3]).unwrap();
+    assert!(
+        text.contains("epsilon_hat = 0.4") && !text.contains("epsilon_hat_scale"),
+        "{text}"
+    );
+    // A sweep and its report: the methods table has a dash where a method does not run.
+    let out = d.join("out");
+    sweep_ok(&d, &out, &["--jobs", "2", "--plot"]);
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    let row = md
+        .lines()
+        .find(|l| l.starts_with("| unbiased_half |"))
+        .unwrap_or_else(|| panic!("no unbiased_half row:\n{md}"));
+    assert!(row.starts_with("| unbiased_half | — |"), "{row}");
+}
+
+#[test]
+fn a_method_that_cannot_run_at_an_epsilon_or_skips_a_bad_one_names_its_key() {
+    // Twice 0.4 is 0.8, which the unbiased loss cannot take: refused, naming the scale.
+    let over = setup(
+        "over",
+        "clean",
+        "[[methods]]\nname = \"twice\"\nloss = { kind = \"unbiased\" }\nepsilon_hat_scale = 2.0\n",
+    );
+    std::fs::write(
+        over.join("study.toml"),
+        std::fs::read_to_string(over.join("study.toml"))
+            .unwrap()
+            .replace("epsilons = [0.0, 0.2]", "epsilons = [0.0, 0.4]"),
+    )
+    .unwrap();
+    let e = error(&over);
+    assert!(
+        e.contains("methods") && e.contains("epsilon_hat_scale = 2") && e.contains("ε = 0.4"),
+        "{e}"
+    );
+    let outside = setup(
+        "outside",
+        "clean",
+        "[[methods]]\nname = \"bt\"\nepsilons = [0.3]\n",
+    );
+    let e = error(&outside);
+    assert!(
+        e.contains("methods[0].epsilons (bt)") && e.contains("0.3 is not one of"),
+        "{e}"
+    );
+    let empty = setup(
+        "empty",
+        "clean",
+        "[[methods]]\nname = \"bt\"\nepsilons = []\n",
+    );
+    assert!(error(&empty).contains("empty"), "{}", error(&empty));
+    let twice = setup(
+        "twice-eps",
+        "clean",
+        "[[methods]]\nname = \"bt\"\nepsilons = [0.2, 0.2]\n",
+    );
+    assert!(
+        error(&twice).contains("names an ε twice"),
+        "{}",
+        error(&twice)
+    );
+    // §6.6 chains a seed's ε cells: a method cannot skip some of them there.
+    let chained = setup(
+        "chained",
+        "paper",
+        "[[methods]]\nname = \"bt\"\nepsilons = [0.2]\n",
+    );
+    assert!(
+        error(&chained).contains("shared training environment"),
+        "{}",
+        error(&chained)
+    );
+}
