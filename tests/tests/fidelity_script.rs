@@ -57,7 +57,11 @@ fn published_means_are_read_signed_and_tested() {
     );
     let out = published(&code);
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     // The published paper study's CartPole ε = 0: 485.5 ± 15.4 over 10 seeds, t(9) = 2.262.
     assert_eq!(
         row(&text, "CartPole-v1", "ε = 0"),
@@ -67,7 +71,10 @@ fn published_means_are_read_signed_and_tested() {
     assert!(row(&text, "CartPole-v1", "task-reward baseline").contains("| 470.0 |"));
     assert!(row(&text, "Acrobot-v1", "ε = 0").contains("| -167.4 |"));
     assert!(row(&text, "Acrobot-v1", "ε = 0.05").ends_with("| **no** |"));
-    assert!(row(&text, "Acrobot-v1", "task-reward baseline").starts_with("| Acrobot-v1 | task-reward baseline | -93.8 |"));
+    assert!(
+        row(&text, "Acrobot-v1", "task-reward baseline")
+            .starts_with("| Acrobot-v1 | task-reward baseline | -93.8 |")
+    );
     assert!(row(&text, "HalfCheetah-v4", "task-reward baseline").ends_with("| **no** |"));
     assert!(
         text.contains("17 of 20 series agree; the others: CartPole-v1 ε = 0.05, Acrobot-v1 ε = 0.05, HalfCheetah-v4 task-reward baseline."),
