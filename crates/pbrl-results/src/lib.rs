@@ -291,6 +291,12 @@ pub struct OuterCsvRow {
     pub flag_precision: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub flag_recall: Option<f64>,
+    /// Under one of B-Pref's teachers (stochastic, myopic, skip, equal): the round's labels'
+    /// distance from a perfect teacher's (`pbrl_reward::label_error`: a wrong label 1, an
+    /// "equal" one ½, over the pairs whose true returns differ), the teacher's ε-equivalent.
+    /// Absent (no column) under the paper's teacher.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub label_error: Option<f64>,
 }
 
 /// One point of a learning curve, whatever the learner: the columns every learner's curves

@@ -24,5 +24,5 @@ pub use method::{Method, MethodError};
 pub use model::{OutputScale, RewardModel, RewardModelConfig};
 pub use robust::{LabelFilter, QuerySelection, RimeConfig};
 pub use segment::{Segment, collect_pair, episode_window};
-pub use teacher::{LabeledPair, TeacherConfig, TieRule};
+pub use teacher::{LabeledPair, TeacherConfig, TieRule, label_error};
 pub use train::{RewardTrainer, TrainConfig, TrainReport};

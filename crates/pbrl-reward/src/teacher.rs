@@ -110,6 +110,15 @@ impl TeacherConfig {
         Ok(())
     }
 
+    /// Whether any of B-Pref's parameters is set (stochastic, myopic, skip, equal): a teacher
+    /// whose labels can disagree with the true returns without a flip.
+    pub fn is_bpref(&self) -> bool {
+        self.beta.is_some()
+            || self.gamma != 1.0
+            || self.skip_threshold.is_some()
+            || self.equal_threshold.is_some()
+    }
+
     /// The (myopic) return the teacher compares.
     pub fn teacher_return(&self, s: &Segment) -> f64 {
         let h = s.rewards.len();
@@ -174,6 +183,23 @@ impl TeacherConfig {
             flipped: label != true_label,
         })
     }
+}
+
+/// How far the delivered labels are from a perfect teacher's (the undiscounted true returns
+/// compared, no noise): over the pairs whose true returns differ, the mean of |label −
+/// perfect label|, so a wrong label counts 1 and a 0.5 "equal" label counts ½. Under flips
+/// alone this is the effective flip rate; under B-Pref's teachers it is their ε-equivalent
+/// (NaN when every pair's true returns are equal).
+pub fn label_error(pairs: &[LabeledPair]) -> f64 {
+    let untied: Vec<f64> = pairs
+        .iter()
+        .filter(|p| p.a.ret() != p.b.ret())
+        .map(|p| (p.label - f64::from(u8::from(p.a.ret() > p.b.ret()))).abs())
+        .collect();
+    if untied.is_empty() {
+        return f64::NAN;
+    }
+    untied.iter().sum::<f64>() / untied.len() as f64
 }
 
 /// The fraction of informative (non-tie, not 0.5) labels whose delivered label differs from

@@ -135,6 +135,47 @@ fn b_pref_teachers_match_their_definitions() {
 }
 
 #[test]
+fn label_error_is_the_distance_from_a_perfect_teacher() {
+    use pbrl_reward::label_error;
+    let mut rng = StdRng::seed_from_u64(3);
+    // Myopic γ = 0.5 reverses A = [4, 0, 0] against B = [0, 0, 2] (1 < 2), not [8, 0, 0] against
+    // [0, 0, 1] (2 > 1): one wrong label of the two
+    // untied pairs (the tie [1] against [1] is left out).
+    let myopic = TeacherConfig {
+        gamma: 0.5,
+        ..TeacherConfig::paper(0.0)
+    };
+    assert!(myopic.is_bpref() && !TeacherConfig::paper(0.2).is_bpref());
+    let pairs: Vec<LabeledPair> = [
+        (seg(&[4.0, 0.0, 0.0]), seg(&[0.0, 0.0, 2.0])),
+        (seg(&[8.0, 0.0, 0.0]), seg(&[0.0, 0.0, 1.0])),
+        (seg(&[1.0]), seg(&[1.0])),
+    ]
+    .into_iter()
+    .map(|(a, b)| myopic.label(a, b, &mut rng).unwrap())
+    .collect();
+    assert_eq!(label_error(&pairs), 0.5);
+    // An "equal" label counts one half; a tie alone has no error to measure.
+    let equal = TeacherConfig {
+        equal_threshold: Some(0.5),
+        ..TeacherConfig::paper(0.0)
+    };
+    let eq = [equal.label(seg(&[3.0]), seg(&[2.8]), &mut rng).unwrap()];
+    assert_eq!(label_error(&eq), 0.5);
+    assert!(label_error(&pairs[2..]).is_nan());
+    // Under flips alone it is the flip rate.
+    let flips = TeacherConfig::paper(0.3);
+    let pairs: Vec<LabeledPair> = (0..2000)
+        .map(|i| {
+            flips
+                .label(seg(&[f64::from(i % 5)]), seg(&[2.5]), &mut rng)
+                .unwrap()
+        })
+        .collect();
+    assert_eq!(label_error(&pairs), effective_flip_rate(&pairs));
+}
+
+#[test]
 fn flip_rate_matches_epsilon_within_the_binomial_bound() {
     let n = 20_000;
     for eps in [0.05, 0.2, 0.5] {

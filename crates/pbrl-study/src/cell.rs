@@ -49,6 +49,9 @@ pub struct OuterRow {
     /// With `normalize_reward`: the mean and standard deviation of r̂, after this round's
     /// training, over the transitions of the round's labelled pairs.
     pub reward_moments: Option<(f64, f64)>,
+    /// Under one of B-Pref's teachers: the round's labels' distance from a perfect teacher's
+    /// (`pbrl_reward::label_error`).
+    pub label_error: Option<f64>,
 }
 
 /// A finished cell: the learner's records, with the PbRL agent's times including the
@@ -193,6 +196,8 @@ fn preference_round(
     let t = Instant::now();
     // With `accumulate_labels` the model trains on every label so far, this round's last.
     let labelled = pairs.len();
+    let label_error = (spec.teacher.kind.is_synthetic() && teacher.is_bpref())
+        .then(|| pbrl_reward::label_error(&pairs));
     let pairs = if spec.quirks.accumulate_labels {
         archive.extend(pairs);
         archive.as_slice()
@@ -228,6 +233,7 @@ fn preference_round(
         collect_secs,
         train_secs,
         reward_moments,
+        label_error,
     })
 }
 
@@ -435,6 +441,7 @@ pub fn outer_rows(outer: &[OuterRow]) -> Vec<OuterCsvRow> {
                 flagged: o.report.flagged,
                 flag_precision: o.report.flag_precision,
                 flag_recall: o.report.flag_recall,
+                label_error: o.label_error,
             }
         })
         .collect()

@@ -231,6 +231,7 @@ mod tests {
             collect_secs: 0.0,
             train_secs: 0.0,
             reward_moments: None,
+            label_error: None,
         }
     }
 

@@ -397,3 +397,32 @@ fn a_method_that_cannot_run_at_an_epsilon_or_skips_a_bad_one_names_its_key() {
         error(&chained)
     );
 }
+
+#[test]
+fn a_b_pref_teachers_cells_record_their_labels_distance_from_a_perfect_teacher() {
+    let d = setup(
+        "myopic",
+        "clean",
+        "[teacher]\ngamma = 0.9\nequal_threshold = 0.5\n",
+    );
+    let out = d.join("out");
+    sweep_ok(&d, &out, &["--jobs", "2"]);
+    let text =
+        std::fs::read_to_string(out.join("cells/CartPole-v1/eps-0.2/seed-0/outer.csv")).unwrap();
+    let head: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let col = head
+        .iter()
+        .position(|c| *c == "label_error")
+        .unwrap_or_else(|| panic!("no label_error column: {head:?}"));
+    for line in text.lines().skip(1) {
+        let v: f64 = line.split(',').nth(col).unwrap().parse().unwrap();
+        assert!(v.is_nan() || (0.0..=1.0).contains(&v), "{line}");
+    }
+    // The paper's teacher writes no such column (the published cells' files are unchanged).
+    let plain = setup("plain-teacher", "clean", "");
+    let out = plain.join("out");
+    sweep_ok(&plain, &out, &["--jobs", "2"]);
+    let text =
+        std::fs::read_to_string(out.join("cells/CartPole-v1/eps-0.2/seed-0/outer.csv")).unwrap();
+    assert!(!text.lines().next().unwrap().contains("label_error"));
+}
