@@ -438,6 +438,22 @@ fn equivalence(task: &str, a: &[f64], b: &[f64]) -> String {
     s
 }
 
+/// The margins of `tasks` beyond the paper's four, as "; ID ±m, …" (empty for the paper's
+/// tasks alone, whose reports name theirs in the text).
+fn other_margins(tasks: &[String]) -> String {
+    const PAPER: [&str; 4] = [
+        "CartPole-v1",
+        "Acrobot-v1",
+        "InvertedPendulum-v4",
+        "HalfCheetah-v4",
+    ];
+    tasks
+        .iter()
+        .filter(|t| !PAPER.contains(&t.as_str()))
+        .filter_map(|t| stats::equivalence_margin(t).map(|m| format!("; {t} ±{m}")))
+        .collect()
+}
+
 /// Per task, the questions the study's claims rest on: whether the PbRL agent at ε = 0 ends
 /// better than it started (the sign test of each seed's last − first evaluation), and how its
 /// final returns compare with each control's and the task-reward baseline's (the rank-sum test
@@ -463,8 +479,9 @@ fn write_findings(
          \"worsens\" where p ≤ 0.05, raw and after Holm–Bonferroni over this report's tests. \
          Equivalence: two one-sided tests at 5 % against the task's margin (5 % of its return \
          range, a rule that reads no result: CartPole and Acrobot ±25, InvertedPendulum ±50, \
-         HalfCheetah ±79), i.e. the 90 % interval inside it; a series at the task's cap is \
-         flagged:\n\n{TESTS_HEAD}"
+         HalfCheetah ±79{}), i.e. the 90 % interval inside it; a series at the task's cap is \
+         flagged:\n\n{TESTS_HEAD}",
+        other_margins(tasks)
     )?;
     for task in tasks {
         let cs = curves(records, task);

@@ -454,12 +454,25 @@ pub fn holm(p: &[f64]) -> Vec<f64> {
 /// InvertedPendulum-v4 [0, 1000] (its limit); HalfCheetah-v4 has no bounded return, so its
 /// range is from the random policy's return (−280, D4RL's reference score) to the 1 M-step
 /// PPO threshold of `cargo xtask bench ppo` (1300, from CleanRL's published runs): 79.
+/// The action-type study's tasks by the same rule, from the uniform random policy's mean
+/// return in Gymnasium 1.4.0 (`assets/gymnasium/random_returns.py`, 100 episodes) to the task's
+/// `bench ppo` threshold (docs/benchmarks.md: RL Zoo's published mean minus its standard
+/// deviation, Reacher's Gymnasium `reward_threshold`), rounded to a whole number:
+/// LunarLander-v3 [−191.0, 210.3] 20, LunarLanderContinuous-v3 [−206.7, 238.8] 22,
+/// Pendulum-v1 [−1197.2, −276.4] 46, Swimmer-v4 [3.2, 271.9] 13, Reacher-v4 [−42.9, −3.75] 2.
+/// (These five were fixed after the label-budget study and part of the action-type study had
+/// run; the rule reads none of their results.)
 /// `None` for a task without one (equivalence is then not assessed).
 pub fn equivalence_margin(task: &str) -> Option<f64> {
     match task {
         "CartPole-v1" | "Acrobot-v1" => Some(25.0),
         "InvertedPendulum-v4" => Some(50.0),
         "HalfCheetah-v4" => Some(79.0),
+        "LunarLander-v3" => Some(20.0),
+        "LunarLanderContinuous-v3" => Some(22.0),
+        "Pendulum-v1" => Some(46.0),
+        "Swimmer-v4" => Some(13.0),
+        "Reacher-v4" => Some(2.0),
         _ => None,
     }
 }
