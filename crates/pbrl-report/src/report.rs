@@ -271,7 +271,7 @@ fn fmt_ms((m, s): (f64, f64)) -> String {
 
 /// Where a series' seeds lie: the median with its distribution-free 95 % interval, or, with
 /// too few seeds for one (fewer than 6), the median and the seeds' values.
-fn fmt_located(values: &[f64]) -> String {
+pub(crate) fn fmt_located(values: &[f64]) -> String {
     if values.is_empty() {
         return "—".into();
     }

@@ -56,6 +56,10 @@ enum Command {
     /// labels (`configs/studies/label-budget/`): the ε = 0 agents' final return against the
     /// budget beside the controls and the baseline (`label-budget.md`, `.png`, `.svg`).
     LabelBudget(LabelBudgetArgs),
+    /// Which reward-learning methods keep their clean-label return under each kind of label
+    /// error: `LABEL=DIR` results roots with a methods axis, the flips grid first (its ε = 0
+    /// cells are the reference), then one per B-Pref teacher (`robustness.md` in --out).
+    Robustness(RobustnessArgs),
     /// Label pairs of segments in a browser (a human teacher): serves a local page that draws
     /// each pair's two segments side by side, looping, and appends each choice to the labels
     /// file, fsynced, so that a kill loses at most the label being given; a restart asks only
@@ -221,6 +225,16 @@ struct PairsArgs {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// The pairs file to write.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(Args, Debug)]
+struct RobustnessArgs {
+    /// `LABEL=DIR`: a results root written by `pbrl sweep`, and its name in the tables.
+    #[arg(required = true, value_parser = label_dir)]
+    studies: Vec<(String, PathBuf)>,
+    /// Where the table goes.
     #[arg(long)]
     out: PathBuf,
 }
@@ -472,6 +486,10 @@ fn run(cli: Cli) -> Result<()> {
                 pairs.len(),
                 a.task
             )?;
+        }
+        Command::Robustness(a) => {
+            let table = pbrl_report::robustness::write_robustness(&a.studies, &a.out)?;
+            writeln!(out, "{}", table.display())?;
         }
         Command::LabelBudget(a) => {
             let points = report::read_budget_points(&a.dirs)?;

@@ -1,0 +1,159 @@
+//! `pbrl robustness` on synthetic cells whose final returns are chosen: a method that keeps its
+//! ε = 0 return is said to keep it, one that loses it to drop, one whose interval straddles
+//! both to be undecided, one that never beats the constant control has its verdicts withheld,
+//! a method run at one ε only is measured against `bt`'s ε = 0 cells, and a teacher
+//! directory's rows carry its measured label error.
+
+use pbrl_report::robustness::write_robustness;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// Writes one complete cell whose PbRL agent's only evaluation returned `ret`.
+fn cell(root: &Path, method: Option<&str>, epsilon: f64, seed: u64, ret: f64, label_error: f64) {
+    let env = "LunarLander-v3";
+    let rel = match method {
+        Some(m) => format!("cells/{env}/{m}/eps-{epsilon}/seed-{seed}"),
+        None => format!("cells/{env}/constant/seed-{seed}"),
+    };
+    let d = root.join(rel);
+    std::fs::create_dir_all(&d).unwrap();
+    let mut config =
+        format!("study = \"robust\"\nseed = {seed}\nepsilon = {epsilon}\nbaseline = false\n");
+    if method.is_none() {
+        config.push_str("reward = \"constant\"\n");
+    }
+    config.push_str(&format!(
+        "[task]\nenv_id = \"{env}\"\nouter_iterations = 1\nppo_iterations = 1\npairs = 10\n"
+    ));
+    if let Some(m) = method {
+        writeln!(config, "[method]\nname = \"{m}\"").unwrap();
+    }
+    std::fs::write(d.join("config.toml"), config).unwrap();
+    std::fs::write(
+        d.join("ppo.csv"),
+        format!("agent,steps,eval_mean\npbrl,100,{ret}\n"),
+    )
+    .unwrap();
+    let (head, extra) = if label_error.is_nan() {
+        ("", String::new())
+    } else {
+        (",label_error", format!(",{label_error}"))
+    };
+    std::fs::write(
+        d.join("outer.csv"),
+        format!(
+            "outer,collected,pairs,ties,train_pairs,val_pairs,final_loss,final_train_accuracy,\
+             best_val_accuracy,val_accuracy_true,paper_val_accuracy,paper_val_accuracy_true,\
+             effective_flip_rate,pearson,spearman{head}\n\
+             0,10,10,0,8,2,0.5,0.8,0.75,0.7,0.74,0.69,{epsilon},0.5,0.5{extra}\n"
+        ),
+    )
+    .unwrap();
+    let t = r#"{"pair_collection":0,"reward_training":0,"rollout":1,"update":1,"evaluation":0}"#;
+    std::fs::write(
+        d.join("meta.json"),
+        format!(
+            r#"{{"pbrl_version":"0","commit":"c","machine":"m","backend":"flex","device":"cpu","threads":1,"wall_secs":7200,"cpu_secs":3600,"pbrl":{t},"baseline":null,"outer":[]}}"#
+        ),
+    )
+    .unwrap();
+    std::fs::write(d.join("DONE"), "complete\n").unwrap();
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pbrl-robustness-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn row<'a>(md: &'a str, task_section: &str, start: &str) -> &'a str {
+    md.split(task_section)
+        .nth(1)
+        .unwrap()
+        .split("Shift from the method's ε = 0 return")
+        .nth(1)
+        .unwrap()
+        .lines()
+        .find(|l| l.starts_with(start))
+        .unwrap_or_else(|| panic!("no row {start:?} in:\n{md}"))
+}
+
+#[test]
+fn methods_keep_drop_or_are_withheld_per_error_kind() {
+    let flips = scratch("flips");
+    let noisy = scratch("noisy");
+    for seed in 0..5u64 {
+        let s = seed as f64;
+        // (method, ε, return)
+        for (m, e, r) in [
+            ("bt", 0.0, 200.0 + s),
+            ("bt", 0.2, 100.0 + s),
+            ("bt", 0.4, 0.0 + s),
+            ("rime", 0.0, 200.0 + s),
+            ("rime", 0.2, 200.0 + s),
+            ("rime", 0.4, 150.0 + 40.0 * s),
+            ("weak", 0.0, -100.0 + s),
+            ("weak", 0.2, -100.0 + s),
+            ("weak", 0.4, -100.0 + s),
+            ("half", 0.2, 160.0 + s),
+        ] {
+            cell(&flips, Some(m), e, seed, r, f64::NAN);
+        }
+        cell(&flips, None, 0.0, seed, -100.0 + s, f64::NAN);
+        cell(&noisy, Some("bt"), 0.0, seed, 120.0 + s, 0.15);
+        cell(&noisy, Some("rime"), 0.0, seed, 201.0 + s, 0.25);
+    }
+    let out = scratch("out");
+    let path = write_robustness(&[("flips".into(), flips), ("noisy".into(), noisy)], &out).unwrap();
+    let md = std::fs::read_to_string(path).unwrap();
+    // Four methods in a row (in the cells' order): intervals at 1 − 0.05/4; 5 seeds against 5
+    // have one at 99.2 %.
+    assert!(md.contains("Methods: bt, half, rime, weak."), "{md}");
+    let sec = "## LunarLander-v3";
+    assert!(
+        md.contains("| none (ε = 0) | 202.0 (seeds 200.0, 201.0, 202.0, 203.0, 204.0) | — (measured against `bt`'s) |"),
+        "{md}"
+    );
+    let r = row(&md, sec, "| flips ε = 0.2 |");
+    let cells: Vec<&str> = r.split(" | ").collect();
+    assert_eq!(cells[1], "0.200", "{r}");
+    assert!(cells[2].ends_with("**drops**"), "bt: {r}");
+    // `half` has no ε = 0 cells: measured against bt's, 40 below them.
+    assert!(
+        cells[3].starts_with("-40.0") && cells[3].contains("**drops**"),
+        "half: {r}"
+    );
+    assert!(cells[4].ends_with("**keeps** (±20)"), "rime: {r}");
+    assert_eq!(cells[5], "withheld |", "weak: {r}");
+    let r = row(&md, sec, "| flips ε = 0.4 |");
+    let cells: Vec<&str> = r.split(" | ").collect();
+    assert_eq!(cells[3], "—", "half does not run at 0.4: {r}");
+    assert!(cells[4].ends_with("not decided"), "rime, wide: {r}");
+    let r = row(&md, sec, "| noisy |");
+    let cells: Vec<&str> = r.split(" | ").collect();
+    assert_eq!(cells[1], "0.200", "the teacher's measured label error: {r}");
+    assert!(
+        cells[2].ends_with("**drops**") && cells[4].ends_with("**keeps** (±20)"),
+        "{r}"
+    );
+    assert!(
+        md.contains("`weak` ") && md.contains("(does not beat it)"),
+        "{md}"
+    );
+    // Cost: every cell cost one CPU hour (its wall time, two, is not what is counted).
+    assert!(md.contains("| bt | 20 | 1.000 |"), "{md}");
+}
+
+#[test]
+fn directories_without_a_methods_axis_are_refused() {
+    let plain = scratch("plain");
+    cell(&plain, None, 0.0, 0, 1.0, f64::NAN);
+    let e = write_robustness(&[("flips".into(), plain)], &scratch("o"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("no methods axis"), "{e}");
+    let e = write_robustness(&[("flips".into(), scratch("missing"))], &scratch("o2"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("no cells/ directory"), "{e}");
+}
