@@ -12,7 +12,8 @@
 //! do not beat the constant control (its corrected interval above 0, over the methods) learns
 //! nothing from clean labels there, and its verdicts are withheld. Beside them: each error
 //! kind's ε-equivalent as measured (the cells' effective flip rate, or `label_error` under a
-//! B-Pref teacher) and each method's CPU cost per cell.
+//! B-Pref teacher), the share of collected pairs left unlabelled (skipped queries, dropped
+//! ties), and each method's CPU cost per cell.
 
 use crate::family::fmt_interval;
 use crate::report::{self, Series};
@@ -292,6 +293,18 @@ fn render(dirs: &[Dir]) -> Result<String> {
                 .collect();
             let err = measured_error(here.iter().copied())
                 .map_or("—".to_string(), |e| format!("{e:.3}"));
+            let (collected, labelled) = here
+                .iter()
+                .flat_map(|r| r.outer.iter())
+                .fold((0, 0), |(c, l), o| (c + o.collected, l + o.pairs));
+            let err = if collected > labelled {
+                format!(
+                    "{err}; {:.0} % unlabelled",
+                    100.0 * (collected - labelled) as f64 / collected as f64
+                )
+            } else {
+                err
+            };
             let cells: Vec<String> = learns
                 .iter()
                 .map(|(meth, _, ok)| {

@@ -10,6 +10,8 @@ use std::path::{Path, PathBuf};
 
 /// Writes one complete cell whose PbRL agent's only evaluation returned `ret`.
 fn cell(root: &Path, method: Option<&str>, epsilon: f64, seed: u64, ret: f64, label_error: f64) {
+    // A B-Pref teacher's cells (those with a label error) answered 8 of the 10 queries.
+    let labelled = if label_error.is_nan() { 10 } else { 8 };
     let env = "LunarLander-v3";
     let rel = match method {
         Some(m) => format!("cells/{env}/{m}/eps-{epsilon}/seed-{seed}"),
@@ -45,7 +47,7 @@ fn cell(root: &Path, method: Option<&str>, epsilon: f64, seed: u64, ret: f64, la
             "outer,collected,pairs,ties,train_pairs,val_pairs,final_loss,final_train_accuracy,\
              best_val_accuracy,val_accuracy_true,paper_val_accuracy,paper_val_accuracy_true,\
              effective_flip_rate,pearson,spearman{head}\n\
-             0,10,10,0,8,2,0.5,0.8,0.75,0.7,0.74,0.69,{epsilon},0.5,0.5{extra}\n"
+             0,10,{labelled},0,8,2,0.5,0.8,0.75,0.7,0.74,0.69,{epsilon},0.5,0.5{extra}\n"
         ),
     )
     .unwrap();
@@ -131,7 +133,10 @@ fn methods_keep_drop_or_are_withheld_per_error_kind() {
     assert!(cells[4].ends_with("not decided"), "rime, wide: {r}");
     let r = row(&md, sec, "| noisy |");
     let cells: Vec<&str> = r.split(" | ").collect();
-    assert_eq!(cells[1], "0.200", "the teacher's measured label error: {r}");
+    assert_eq!(
+        cells[1], "0.200; 20 % unlabelled",
+        "the teacher's measured label error and skipped share: {r}"
+    );
     assert!(
         cells[2].ends_with("**drops**") && cells[4].ends_with("**keeps** (±20)"),
         "{r}"
