@@ -67,6 +67,11 @@ enum Task {
     /// The action-type study (configs/studies/action-type.toml: LunarLander in both action
     /// types and four dense-reward tasks, ε grid, learning protocol), like `reproduce`.
     ActionType(ReproduceArgs),
+    /// Issue 36's methods study under the learning protocol (configs/studies/robust-learning/:
+    /// the flips grid with ε̂ told true, half and twice, then one study per B-Pref teacher),
+    /// each like `reproduce` into OUT/NAME (default results/robust-learning), then `pbrl
+    /// robustness` of them all into OUT/robustness.md.
+    RobustLearning(ReproduceArgs),
 }
 
 #[derive(clap::Args, Debug)]
@@ -410,6 +415,42 @@ fn label_budget(a: &ReproduceArgs) -> Result<()> {
     Ok(())
 }
 
+/// The studies of `configs/studies/robust-learning/`, the flips grid first (its ε = 0 cells are
+/// every method's reference in `pbrl robustness`), then the teachers.
+const ROBUST_LEARNING: [&str; 5] = ["flips", "noisy", "myopic", "equal", "skip"];
+
+fn robust_learning(a: &ReproduceArgs) -> Result<()> {
+    let t = std::time::Instant::now();
+    build_pbrl(a)?;
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("results/robust-learning"));
+    let mut studies = Vec::new();
+    for name in ROBUST_LEARNING {
+        let study = format!("configs/studies/robust-learning/{name}.toml");
+        let dir = out.join(name);
+        sweep(a, &study, &dir, true)?;
+        studies.push(format!("{name}={}", dir.display()));
+    }
+    if a.slurm {
+        return Ok(());
+    }
+    let mut table = Command::new(root().join("target/release/pbrl"));
+    table
+        .arg("robustness")
+        .args(&studies)
+        .arg("--out")
+        .arg(&out);
+    run(&mut table)?;
+    eprintln!(
+        "xtask: robust-learning finished in {:.1} min; robustness.md is in {}",
+        t.elapsed().as_secs_f64() / 60.0,
+        out.display()
+    );
+    Ok(())
+}
+
 fn reproduce(a: &ReproduceArgs, appendix_e: bool, robust: bool) -> Result<()> {
     let t = std::time::Instant::now();
     build_pbrl(a)?;
@@ -521,14 +562,15 @@ fn main() -> ExitCode {
              says so); drop --protocol"
         )),
         Task::Robust(a) => reproduce(&a, false, true),
-        Task::LabelBudget(a) | Task::ActionType(a)
+        Task::LabelBudget(a) | Task::ActionType(a) | Task::RobustLearning(a)
             if a.protocol != "paper" || a.profile != "paper" =>
         {
             Err(anyhow::anyhow!(
-                "xtask label-budget / action-type: the studies' protocol (learning) and budgets \
-                 are their files'; drop --protocol and --profile"
+                "xtask label-budget / action-type / robust-learning: the studies' protocol \
+                 (learning) and budgets are their files'; drop --protocol and --profile"
             ))
         }
+        Task::RobustLearning(a) => robust_learning(&a),
         Task::LabelBudget(a) => label_budget(&a),
         Task::ActionType(a) => {
             let study = "configs/studies/action-type.toml";
