@@ -4,47 +4,24 @@
 //! answered as the gates allow.
 
 use pbrl_report::report;
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
+
+mod common;
+use common::{Cell, write_cell};
 
 /// Writes one complete cell whose PbRL agent's only evaluation returned `ret`.
 fn cell(root: &Path, env: &str, reward: Option<&str>, epsilon: f64, seed: u64, ret: f64) {
-    let rel = match reward {
-        Some(r) => format!("cells/{env}/{r}/seed-{seed}"),
-        None => format!("cells/{env}/eps-{epsilon}/seed-{seed}"),
-    };
-    let d = root.join(rel);
-    std::fs::create_dir_all(&d).unwrap();
-    let mut config =
-        format!("study = \"gates\"\nseed = {seed}\nepsilon = {epsilon}\nbaseline = false\n");
-    if let Some(r) = reward {
-        writeln!(config, "reward = \"{r}\"").unwrap();
-    }
-    config.push_str(&format!(
-        "[task]\nenv_id = \"{env}\"\nouter_iterations = 1\nppo_iterations = 1\npairs = 10\n"
-    ));
-    std::fs::write(d.join("config.toml"), config).unwrap();
-    std::fs::write(
-        d.join("ppo.csv"),
-        format!("agent,steps,eval_mean\npbrl,100,{ret}\n"),
-    )
-    .unwrap();
-    std::fs::write(
-        d.join("outer.csv"),
-        "outer,collected,pairs,ties,train_pairs,val_pairs,final_loss,final_train_accuracy,\
-         best_val_accuracy,val_accuracy_true,paper_val_accuracy,paper_val_accuracy_true,\
-         effective_flip_rate,pearson,spearman\n0,10,10,0,8,2,0.5,0.8,0.75,0.7,0.74,0.69,0.1,0.5,0.5\n",
-    )
-    .unwrap();
-    let t = r#"{"pair_collection":0,"reward_training":0,"rollout":1,"update":1,"evaluation":0}"#;
-    std::fs::write(
-        d.join("meta.json"),
-        format!(
-            r#"{{"pbrl_version":"0","commit":"c","machine":"m","backend":"flex","device":"cpu","threads":1,"wall_secs":2,"pbrl":{t},"baseline":null,"outer":[]}}"#
-        ),
-    )
-    .unwrap();
-    std::fs::write(d.join("DONE"), "complete\n").unwrap();
+    write_cell(
+        root,
+        &Cell {
+            env,
+            reward,
+            epsilon,
+            seed,
+            ret,
+            ..Cell::default()
+        },
+    );
 }
 
 fn scratch(name: &str) -> PathBuf {

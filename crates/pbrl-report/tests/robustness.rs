@@ -5,61 +5,31 @@
 //! directory's rows carry its measured label error.
 
 use pbrl_report::robustness::write_robustness;
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-/// Writes one complete cell whose PbRL agent's only evaluation returned `ret`.
+mod common;
+use common::{Cell, write_cell};
+
+/// Writes one complete cell whose PbRL agent's only evaluation returned `ret`; a B-Pref
+/// teacher's (one with a label error) answered 8 of its 10 queries. Each cost an hour of CPU
+/// and two of wall time.
 fn cell(root: &Path, method: Option<&str>, epsilon: f64, seed: u64, ret: f64, label_error: f64) {
-    // A B-Pref teacher's cells (those with a label error) answered 8 of the 10 queries.
-    let labelled = if label_error.is_nan() { 10 } else { 8 };
-    let env = "LunarLander-v3";
-    let rel = match method {
-        Some(m) => format!("cells/{env}/{m}/eps-{epsilon}/seed-{seed}"),
-        None => format!("cells/{env}/constant/seed-{seed}"),
-    };
-    let d = root.join(rel);
-    std::fs::create_dir_all(&d).unwrap();
-    let mut config =
-        format!("study = \"robust\"\nseed = {seed}\nepsilon = {epsilon}\nbaseline = false\n");
-    if method.is_none() {
-        config.push_str("reward = \"constant\"\n");
-    }
-    config.push_str(&format!(
-        "[task]\nenv_id = \"{env}\"\nouter_iterations = 1\nppo_iterations = 1\npairs = 10\n"
-    ));
-    if let Some(m) = method {
-        writeln!(config, "[method]\nname = \"{m}\"").unwrap();
-    }
-    std::fs::write(d.join("config.toml"), config).unwrap();
-    std::fs::write(
-        d.join("ppo.csv"),
-        format!("agent,steps,eval_mean\npbrl,100,{ret}\n"),
-    )
-    .unwrap();
-    let (head, extra) = if label_error.is_nan() {
-        ("", String::new())
-    } else {
-        (",label_error", format!(",{label_error}"))
-    };
-    std::fs::write(
-        d.join("outer.csv"),
-        format!(
-            "outer,collected,pairs,ties,train_pairs,val_pairs,final_loss,final_train_accuracy,\
-             best_val_accuracy,val_accuracy_true,paper_val_accuracy,paper_val_accuracy_true,\
-             effective_flip_rate,pearson,spearman{head}\n\
-             0,10,{labelled},0,8,2,0.5,0.8,0.75,0.7,0.74,0.69,{epsilon},0.5,0.5{extra}\n"
-        ),
-    )
-    .unwrap();
-    let t = r#"{"pair_collection":0,"reward_training":0,"rollout":1,"update":1,"evaluation":0}"#;
-    std::fs::write(
-        d.join("meta.json"),
-        format!(
-            r#"{{"pbrl_version":"0","commit":"c","machine":"m","backend":"flex","device":"cpu","threads":1,"wall_secs":7200,"cpu_secs":3600,"pbrl":{t},"baseline":null,"outer":[]}}"#
-        ),
-    )
-    .unwrap();
-    std::fs::write(d.join("DONE"), "complete\n").unwrap();
+    let error = (!label_error.is_nan()).then_some(label_error);
+    write_cell(
+        root,
+        &Cell {
+            method,
+            reward: method.is_none().then_some("constant"),
+            epsilon,
+            seed,
+            ret,
+            labelled: if error.is_some() { 8 } else { 10 },
+            label_error: error,
+            wall_secs: 7200.0,
+            cpu_secs: Some(3600.0),
+            ..Cell::default()
+        },
+    );
 }
 
 fn scratch(name: &str) -> PathBuf {

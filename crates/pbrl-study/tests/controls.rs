@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
 mod common;
-use common::{scratch_study, sweep_ok};
+use common::{cell_dirs, scratch_study, sweep_ok};
 
 const PBRL: &str = env!("CARGO_BIN_EXE_pbrl");
 
@@ -37,11 +37,7 @@ fn controls_are_cells_of_their_own_and_leave_the_grid_unchanged() {
         "epsilons = [0.0, 0.5]\ncontrols = [\"untrained\", \"constant\"]\n",
     );
     let study = load_study(&d.join("study.toml")).unwrap();
-    let dirs: Vec<String> = study
-        .cells
-        .iter()
-        .map(|c| c.rel_dir().display().to_string())
-        .collect();
+    let dirs = cell_dirs(&study);
     assert_eq!(
         dirs,
         [

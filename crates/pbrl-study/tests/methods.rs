@@ -6,7 +6,7 @@ use pbrl_study::config::{load_study, to_toml};
 use std::path::{Path, PathBuf};
 
 mod common;
-use common::{scratch_study, sweep_ok, tiny_task};
+use common::{cell_dirs, scratch_study, sweep_ok, tiny_task};
 
 const METHODS: &str = "[[methods]]\nkind = \"bt\"\n\n[[methods]]\nkind = \"flip_aware\"\n";
 
@@ -29,11 +29,7 @@ fn error(d: &Path) -> String {
 fn each_method_has_its_cells_and_under_6_6_its_own_seed_groups() {
     let d = setup("cells", "paper", METHODS);
     let study = load_study(&d.join("study.toml")).unwrap();
-    let dirs: Vec<String> = study
-        .cells
-        .iter()
-        .map(|c| c.rel_dir().display().to_string())
-        .collect();
+    let dirs = cell_dirs(&study);
     assert_eq!(
         dirs,
         [
@@ -299,11 +295,7 @@ const MISSPECIFIED: &str = "[[methods]]\nname = \"unbiased\"\nloss = { kind = \"
 fn a_method_may_run_at_some_of_the_epsilons_with_a_misspecified_flip_rate() {
     let d = setup("misspecified", "clean", MISSPECIFIED);
     let study = load_study(&d.join("study.toml")).unwrap();
-    let dirs: Vec<String> = study
-        .cells
-        .iter()
-        .map(|c| c.rel_dir().display().to_string())
-        .collect();
+    let dirs = cell_dirs(&study);
     assert_eq!(
         dirs,
         [
@@ -359,43 +351,36 @@ fn a_method_that_cannot_run_at_an_epsilon_or_skips_a_bad_one_names_its_key() {
         e.contains("methods") && e.contains("epsilon_hat_scale = 2") && e.contains("ε = 0.4"),
         "{e}"
     );
-    let outside = setup(
-        "outside",
-        "clean",
-        "[[methods]]\nname = \"bt\"\nepsilons = [0.3]\n",
-    );
-    let e = error(&outside);
-    assert!(
-        e.contains("methods[0].epsilons (bt)") && e.contains("0.3 is not one of"),
-        "{e}"
-    );
-    let empty = setup(
-        "empty",
-        "clean",
-        "[[methods]]\nname = \"bt\"\nepsilons = []\n",
-    );
-    assert!(error(&empty).contains("empty"), "{}", error(&empty));
-    let twice = setup(
-        "twice-eps",
-        "clean",
-        "[[methods]]\nname = \"bt\"\nepsilons = [0.2, 0.2]\n",
-    );
-    assert!(
-        error(&twice).contains("names an ε twice"),
-        "{}",
-        error(&twice)
-    );
-    // §6.6 chains a seed's ε cells: a method cannot skip some of them there.
-    let chained = setup(
-        "chained",
-        "paper",
-        "[[methods]]\nname = \"bt\"\nepsilons = [0.2]\n",
-    );
-    assert!(
-        error(&chained).contains("shared training environment"),
-        "{}",
-        error(&chained)
-    );
+    for (name, protocol, methods, want) in [
+        (
+            "outside",
+            "clean",
+            "[[methods]]\nname = \"bt\"\nepsilons = [0.3]\n",
+            "methods[0].epsilons (bt): 0.3 is not one of",
+        ),
+        (
+            "empty",
+            "clean",
+            "[[methods]]\nname = \"bt\"\nepsilons = []\n",
+            "methods[0].epsilons (bt): empty",
+        ),
+        (
+            "twice-eps",
+            "clean",
+            "[[methods]]\nname = \"bt\"\nepsilons = [0.2, 0.2]\n",
+            "names an ε twice",
+        ),
+        // §6.6 chains a seed's ε cells: a method cannot skip some of them there.
+        (
+            "chained",
+            "paper",
+            "[[methods]]\nname = \"bt\"\nepsilons = [0.2]\n",
+            "shared training environment",
+        ),
+    ] {
+        let e = error(&setup(name, protocol, methods));
+        assert!(e.contains(want), "{name}: {e}");
+    }
 }
 
 #[test]

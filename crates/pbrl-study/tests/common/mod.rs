@@ -53,3 +53,13 @@ pub fn sweep_ok(dir: &std::path::Path, out: &std::path::Path, args: &[&str]) -> 
         String::from_utf8_lossy(&o.stderr)
     )
 }
+
+/// The cells' directories of a loaded study, relative to its `cells/`, in its order.
+#[allow(dead_code)] // not every test binary that includes this module uses it
+pub fn cell_dirs(study: &pbrl_study::config::Study) -> Vec<String> {
+    study
+        .cells
+        .iter()
+        .map(|c| c.rel_dir().display().to_string())
+        .collect()
+}
