@@ -28,7 +28,7 @@ beside them (`assets/fidelity/side_by_side.sh`) and the published paper study's 
 task the means and the CPU seconds of both programs:
 
     python3 assets/fidelity/authors.py table docs/fidelity/authors-runs.jsonl \
-        results/fidelity-pbrl docs/results/paper
+        results/fidelity-pbrl docs/results/paper --code target/authors-code
 
 `published` prints the 20 series (4 tasks × ε = 0, 0.05, 0.2, 0.5 and the task-reward
 baseline) of the authors' means beside pbrl's paper study. The paper prints no table of final
@@ -199,10 +199,12 @@ def pbrl_finals(cell):
     return last
 
 
-def table(runs, fresh, published):
+def table(runs, fresh, published, code=None):
     """Markdown: per task and seed, the authors' code run here, pbrl's cell run beside it
     (FRESH, with its CPU seconds) and the published study's cell of the same seed (PUBLISHED),
-    then per task the means and the CPU ratio."""
+    then per task the means, the authors' published means (CODE's aggregate_plot.py, where
+    given) and the CPU ratio."""
+    theirs = authors_means(code) if code else {}
     rows = [json.loads(line) for line in open(runs)]
     print("| task | seed | authors' code: baseline | ε = 0 | CPU s | pbrl here: baseline | ε = 0 | CPU s | pbrl published: baseline | ε = 0 |")
     print("|---|---|---|---|---|---|---|---|---|---|")
@@ -226,14 +228,16 @@ def table(runs, fresh, published):
         t["ca"] += r["cpu_secs"]
         t["cb"] += cpu
     print()
-    print("| task | seeds | authors' code: baseline mean | ε = 0 mean | pbrl: baseline mean | ε = 0 mean | CPU s, authors' / pbrl | ratio |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| task | seeds | authors' code: baseline mean | ε = 0 mean | pbrl: baseline mean | ε = 0 mean | authors' published (10 seeds): baseline | ε = 0 | CPU s, authors' / pbrl | ratio |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for env, t in sorted(per_task.items()):
         n = len(t["a"])
         mean = lambda xs, i: sum(x[i] for x in xs) / len(xs)
+        pub = theirs.get(env)
+        pb, p0 = (f"{pub['baseline']:.1f}", f"{pub['0']:.1f}") if pub else ("—", "—")
         print(
             f"| {env} | {n} | {mean(t['a'], 0):.1f} | {mean(t['a'], 1):.1f} | {mean(t['b'], 0):.1f} "
-            f"| {mean(t['b'], 1):.1f} | {t['ca']:.0f} / {t['cb']:.0f} | {t['ca'] / t['cb']:.1f} |"
+            f"| {mean(t['b'], 1):.1f} | {pb} | {p0} | {t['ca']:.0f} / {t['cb']:.0f} | {t['ca'] / t['cb']:.1f} |"
         )
 
 
@@ -349,6 +353,7 @@ def main():
     c.add_argument("runs", help="the authors' runs (docs/fidelity/authors-runs.jsonl)")
     c.add_argument("fresh", help="pbrl's cells run beside them (results/fidelity-pbrl)")
     c.add_argument("published", help="the published study (docs/results/paper)")
+    c.add_argument("--code", help="the authors' code (target/authors-code): their published means beside")
     d = sub.add_parser("published")
     d.add_argument("code", help="the exported authors' code (target/authors-code) or a clone")
     d.add_argument("paper", help="the published paper study (docs/results/paper)")
@@ -358,7 +363,7 @@ def main():
     elif args.cmd == "prepare":
         prepare(args.repo, args.dest)
     elif args.cmd == "table":
-        table(args.runs, args.fresh, args.published)
+        table(args.runs, args.fresh, args.published, args.code)
     else:
         run(args.code, args.env, args.seed, args.out, args.steps, args.outer, args.skip_done)
 

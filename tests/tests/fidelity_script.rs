@@ -101,3 +101,66 @@ fn a_row_without_a_common_term_is_refused() {
         "{err}"
     );
 }
+
+#[test]
+fn the_side_by_side_table_puts_both_programs_and_the_published_means_together() {
+    let code = fake_code(
+        "fidelity-table",
+        &[
+            "    [485.0/470.0, 400.0/470.0, 482.0/470.0, 482.0/470.0]",
+            "    [93.8/167.4, 93.8/400.0, 93.8/187.8, 93.8/132.3]",
+            "    [620.0/720.0, 420.0/720.0, 300.0/720.0, 410.0/720.0]",
+            "    [300.0/387.1, 300.0/447.7, 300.0/495.1, 300.0/529.2]",
+        ],
+    );
+    // pbrl's cell "run here": the published paper cell of seed 0, given a CPU time.
+    let fresh = code.join("fresh");
+    let rel = "cells/CartPole-v1/eps-0/seed-0";
+    pbrl_tests::copy_tree(
+        &root().join("docs/results/paper").join(rel),
+        &fresh.join(rel),
+    );
+    let meta = fresh.join(rel).join("meta.json");
+    let text = std::fs::read_to_string(&meta).unwrap();
+    std::fs::write(&meta, text.replacen('{', "{\"cpu_secs\": 500.0,", 1)).unwrap();
+    let runs = code.join("runs.jsonl");
+    std::fs::write(
+        &runs,
+        "{\"env_id\": \"CartPole-v1\", \"seed\": 0, \"steps_per_outer\": 100000, \
+         \"outer_iterations\": 4, \"baseline\": 421.5, \"eps0\": 480.25, \"wall_secs\": 1100.0, \
+         \"cpu_secs\": 1000.0}\n",
+    )
+    .unwrap();
+    let out = Command::new("python3")
+        .arg(root().join("assets/fidelity/authors.py"))
+        .arg("table")
+        .arg(&runs)
+        .arg(&fresh)
+        .arg(root().join("docs/results/paper"))
+        .arg("--code")
+        .arg(&code)
+        .output()
+        .expect("python3 runs");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let seed = text
+        .lines()
+        .find(|l| l.starts_with("| CartPole-v1 | 0 |"))
+        .unwrap_or_else(|| panic!("{text}"));
+    assert!(
+        seed.starts_with("| CartPole-v1 | 0 | 421.5 | 480.2 | 1000 |"),
+        "{seed}"
+    );
+    let task = text
+        .lines()
+        .find(|l| l.starts_with("| CartPole-v1 | 1 |"))
+        .unwrap_or_else(|| panic!("{text}"));
+    assert!(
+        task.ends_with("| 470.0 | 485.0 | 1000 / 500 | 2.0 |"),
+        "the published means and the CPU ratio: {task}"
+    );
+}
