@@ -64,6 +64,14 @@ fn measured_error<'a>(records: impl Iterator<Item = &'a CellRecord>) -> Option<f
     (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
 }
 
+/// Whether `method` is a variant of another of `methods`: named `BASE_…` after one of them
+/// (`unbiased_half` of `unbiased`: the same loss told a misspecified ε̂).
+fn is_variant(method: &str, methods: &[String]) -> bool {
+    methods
+        .iter()
+        .any(|b| b != method && method.starts_with(&format!("{b}_")))
+}
+
 /// One comparison's cell: the shift with its corrected interval and the verdict.
 fn verdict(task: &str, a: &[f64], reference: &[f64], m: usize) -> String {
     if a.is_empty() {
@@ -157,12 +165,14 @@ fn render(dirs: &[Dir]) -> Result<String> {
          every method is its own ε = 0 cells in `{}` (a method without any there: `bt`'s, which \
          is what a loss told ε̂ = k·ε computes at ε = 0). Methods: {}.\n\n\
          Each cell: the Hodges–Lehmann shift of the method's final returns under the error \
-         from its ε = 0 returns, with its exact interval at 1 − 0.05/m (m, the methods of the \
-         row: Bonferroni), and a verdict: **keeps** where the two one-sided tests' interval \
-         at 1 − 2·0.05/m lies inside the task's equivalence margin, **drops** or **rises** \
-         where the corrected interval lies below or above 0, else not decided. A method's \
-         verdicts are withheld on a task where its ε = 0 agents do not beat the constant \
-         control (corrected interval above 0, over the methods).\n",
+         from its ε = 0 returns, with its exact interval at 1 − 0.05/m (Bonferroni; m, the \
+         methods of its family that ran in the row: the methods, or their variants, a method \
+         named `BASE_…` after another being one, e.g. a misspecified ε̂), and a verdict: \
+         **keeps** where the two one-sided tests' interval at 1 − 2·0.05/m lies inside the \
+         task's equivalence margin, **drops** or **rises** where the corrected interval lies \
+         below or above 0, else not decided. A method's verdicts are withheld on a task where \
+         its ε = 0 agents do not beat the constant control (the corrected interval above 0, \
+         over the methods with ε = 0 cells of their own; the others share `bt`'s).\n",
         kinds
             .iter()
             .map(|k| k.name.as_str())
@@ -191,8 +201,10 @@ fn render(dirs: &[Dir]) -> Result<String> {
             }
         };
         let control = constant(&flips.records, task);
-        let m = methods.len();
-        // Which methods learn from clean labels here at all.
+        // Which methods learn from clean labels here at all: a test per method with ε = 0 cells
+        // of its own (the others share `bt`'s, and its verdict), corrected over those.
+        let own = |meth: &str| !finals(&flips.records, meth, task, 0.0).is_empty();
+        let m = methods.iter().filter(|x| own(x)).count().max(1);
         let learns: Vec<(String, String, bool)> = methods
             .iter()
             .map(|meth| {
@@ -265,7 +277,8 @@ fn render(dirs: &[Dir]) -> Result<String> {
         }
         writeln!(
             md,
-            "\nε = 0 − constant control [interval corrected over the {m} methods]: {}.\n",
+            "\nε = 0 − constant control [interval corrected over the {m} method(s) with ε = 0 \
+             cells of their own]: {}.\n",
             learns
                 .iter()
                 .map(|(meth, s, ok)| format!(
@@ -305,6 +318,16 @@ fn render(dirs: &[Dir]) -> Result<String> {
             } else {
                 err
             };
+            // The row's two families, each corrected over the methods of it that ran here:
+            // the methods, and their variants (a misspecified ε̂).
+            let ran = |meth: &str| !finals(&k.dir.records, meth, task, k.epsilon).is_empty();
+            let family_size = |variant: bool| {
+                methods
+                    .iter()
+                    .filter(|x| is_variant(x, &methods) == variant && ran(x))
+                    .count()
+                    .max(1)
+            };
             let cells: Vec<String> = learns
                 .iter()
                 .map(|(meth, _, ok)| {
@@ -314,6 +337,7 @@ fn render(dirs: &[Dir]) -> Result<String> {
                     } else if !ok {
                         "withheld".into()
                     } else {
+                        let m = family_size(is_variant(meth, &methods));
                         verdict(task, &a, &reference(meth), m)
                     }
                 })

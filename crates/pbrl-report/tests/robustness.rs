@@ -67,7 +67,7 @@ fn methods_keep_drop_or_are_withheld_per_error_kind() {
             ("weak", 0.0, -100.0 + s),
             ("weak", 0.2, -100.0 + s),
             ("weak", 0.4, -100.0 + s),
-            ("half", 0.2, 160.0 + s),
+            ("rime_half", 0.2, 160.0 + s),
         ] {
             cell(&flips, Some(m), e, seed, r, f64::NAN);
         }
@@ -78,29 +78,28 @@ fn methods_keep_drop_or_are_withheld_per_error_kind() {
     let out = scratch("out");
     let path = write_robustness(&[("flips".into(), flips), ("noisy".into(), noisy)], &out).unwrap();
     let md = std::fs::read_to_string(path).unwrap();
-    // Four methods in a row (in the cells' order): intervals at 1 − 0.05/4; 5 seeds against 5
-    // have one at 99.2 %.
-    assert!(md.contains("Methods: bt, half, rime, weak."), "{md}");
+    // In the cells' order; `rime_half` is a variant of `rime`, in a family of its own.
+    assert!(md.contains("Methods: bt, rime, rime_half, weak."), "{md}");
     let sec = "## LunarLander-v3";
     assert!(
-        md.contains("| none (ε = 0) | 202.0 (seeds 200.0, 201.0, 202.0, 203.0, 204.0) | — (measured against `bt`'s) |"),
+        md.contains("| none (ε = 0) | 202.0 (seeds 200.0, 201.0, 202.0, 203.0, 204.0) | 202.0 (seeds 200.0, 201.0, 202.0, 203.0, 204.0) | — (measured against `bt`'s) |"),
         "{md}"
     );
     let r = row(&md, sec, "| flips ε = 0.2 |");
     let cells: Vec<&str> = r.split(" | ").collect();
     assert_eq!(cells[1], "0.200", "{r}");
-    assert!(cells[2].ends_with("**drops**"), "bt: {r}");
-    // `half` has no ε = 0 cells: measured against bt's, 40 below them.
-    assert!(
-        cells[3].starts_with("-40.0") && cells[3].contains("**drops**"),
-        "half: {r}"
-    );
-    assert!(cells[4].ends_with("**keeps** (±20)"), "rime: {r}");
+    // The methods' family ran three here: intervals at 1 − 0.05/3 (5 seeds against 5: the
+    // second smallest and largest differences).
+    assert_eq!(cells[2], "-100.0 [-103.0, -97.0] **drops**", "bt: {r}");
+    assert!(cells[3].ends_with("**keeps** (±20)"), "rime: {r}");
+    // `rime_half` has no ε = 0 cells: measured against bt's, 40 below them; alone in its
+    // family, at 95 %.
+    assert_eq!(cells[4], "-40.0 [-43.0, -37.0] **drops**", "rime_half: {r}");
     assert_eq!(cells[5], "withheld |", "weak: {r}");
     let r = row(&md, sec, "| flips ε = 0.4 |");
     let cells: Vec<&str> = r.split(" | ").collect();
-    assert_eq!(cells[3], "—", "half does not run at 0.4: {r}");
-    assert!(cells[4].ends_with("not decided"), "rime, wide: {r}");
+    assert!(cells[3].ends_with("not decided"), "rime, wide: {r}");
+    assert_eq!(cells[4], "—", "rime_half does not run at 0.4: {r}");
     let r = row(&md, sec, "| noisy |");
     let cells: Vec<&str> = r.split(" | ").collect();
     assert_eq!(
@@ -108,7 +107,7 @@ fn methods_keep_drop_or_are_withheld_per_error_kind() {
         "the teacher's measured label error and skipped share: {r}"
     );
     assert!(
-        cells[2].ends_with("**drops**") && cells[4].ends_with("**keeps** (±20)"),
+        cells[2].ends_with("**drops**") && cells[3].ends_with("**keeps** (±20)"),
         "{r}"
     );
     assert!(
@@ -117,6 +116,7 @@ fn methods_keep_drop_or_are_withheld_per_error_kind() {
     );
     // Cost: every cell cost one CPU hour (its wall time, two, is not what is counted).
     assert!(md.contains("| bt | 20 | 1.000 |"), "{md}");
+    assert!(md.contains("corrected over the 3 method(s)"), "{md}");
 }
 
 #[test]
