@@ -192,19 +192,26 @@ fn render(dirs: &[Dir]) -> Result<String> {
     }
     for task in &tasks {
         writeln!(md, "\n## {task}\n")?;
-        let reference = |m: &str| {
-            let own = finals(&flips.records, m, task, 0.0);
+        // Each method's own ε = 0 returns, read once; a method without any is measured
+        // against `bt`'s.
+        let clean: Vec<Vec<f64>> = methods
+            .iter()
+            .map(|meth| finals(&flips.records, meth, task, 0.0))
+            .collect();
+        let bt = finals(&flips.records, "bt", task, 0.0);
+        let own_of = |meth: &str| &clean[methods.iter().position(|x| x == meth).unwrap()];
+        let reference = |meth: &str| {
+            let own = own_of(meth);
             if own.is_empty() {
-                finals(&flips.records, "bt", task, 0.0)
+                bt.clone()
             } else {
-                own
+                own.clone()
             }
         };
         let control = constant(&flips.records, task);
         // Which methods learn from clean labels here at all: a test per method with ε = 0 cells
         // of its own (the others share `bt`'s, and its verdict), corrected over those.
-        let own = |meth: &str| !finals(&flips.records, meth, task, 0.0).is_empty();
-        let m = methods.iter().filter(|x| own(x)).count().max(1);
+        let m = clean.iter().filter(|v| !v.is_empty()).count().max(1);
         let learns: Vec<(String, String, bool)> = methods
             .iter()
             .map(|meth| {
@@ -244,14 +251,13 @@ fn render(dirs: &[Dir]) -> Result<String> {
                 .collect();
             format!("| {name} | {} |", cells.join(" | "))
         };
-        let own_clean: Vec<String> = methods
+        let own_clean: Vec<String> = clean
             .iter()
-            .map(|meth| {
-                let own = finals(&flips.records, meth, task, 0.0);
+            .map(|own| {
                 if own.is_empty() {
                     "— (measured against `bt`'s)".into()
                 } else {
-                    report::fmt_located(&own)
+                    report::fmt_located(own)
                 }
             })
             .collect();
