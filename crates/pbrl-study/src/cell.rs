@@ -450,7 +450,24 @@ pub fn outer_rows(outer: &[OuterRow]) -> Vec<OuterCsvRow> {
 /// How many steps before an episode's end [`probe_first_round`] counts as near it.
 pub const NEAR_END: usize = 10;
 
-/// The middle of the reward model's output range: the constant control's reward.
+/// The constant control's reward per step: the middle of the reward model's output range
+/// ([`midpoint`]), what a model that has learnt nothing outputs; under `normalize_reward` 0,
+/// the mean of the standardised r̂ every learned agent of the cell's protocol trains on. The
+/// midpoint is what an agent on r̂ as the model outputs it would see; once r̂ is standardised
+/// no agent sees it, and it differs by task (0.5 on LunarLander-v3's sigmoid range [0, 1], 0 on
+/// LunarLanderContinuous-v3's [−10, 10]): on a task whose episodes end early a positive
+/// constant pays for staying alive, so the two twins' controls would ask different questions
+/// (docs/results.md, "The paper's question").
+pub fn constant_reward(scale: OutputScale, normalize_reward: bool) -> f32 {
+    if normalize_reward {
+        0.0
+    } else {
+        midpoint(scale)
+    }
+}
+
+/// The middle of the reward model's output range: the constant control's reward where r̂ is
+/// not standardised ([`constant_reward`]).
 pub fn midpoint(scale: OutputScale) -> f32 {
     match scale {
         OutputScale::Sigmoid { min, max } => ((min + max) / 2.0) as f32,
@@ -488,7 +505,7 @@ pub fn run_cell_in(
     let mut round_times = PhaseTimes::default();
     // Every label so far (kept only with `accumulate_labels`).
     let mut archive = Vec::new();
-    let constant = midpoint(task.reward_model.scale);
+    let constant = constant_reward(task.reward_model.scale, spec.quirks.normalize_reward);
     for d in 0..task.outer_iterations {
         // A control cell collects no pairs and trains no reward model.
         if spec.reward.is_learned() {

@@ -84,6 +84,58 @@ fn the_constant_is_the_middle_of_the_output_range() {
     assert_eq!(midpoint(OutputScale::NegSigmoid), -0.5);
 }
 
+/// Under the learning protocol (r̂ standardised) the constant control pays 0, the standardised
+/// reward's mean, whatever the model's range; under the clean protocol the range's middle
+/// (CartPole's sigmoid [0, 1]: 0.5). Read from what the agent was paid (`reward.csv`).
+#[test]
+fn under_a_standardised_reward_the_constant_control_pays_zero() {
+    use pbrl_study::cell::{constant_reward, run_cell};
+    use pbrl_study::config::{CellSpec, LearningTable, Protocol};
+    use pbrl_study::task::TaskConfig;
+    let scale = OutputScale::Sigmoid { min: 0.0, max: 1.0 };
+    assert_eq!(constant_reward(scale, false), 0.5);
+    assert_eq!(constant_reward(scale, true), 0.0);
+    assert_eq!(constant_reward(OutputScale::NegSigmoid, true), 0.0);
+    let (device, _) = pbrl_nn::select_device(None).unwrap();
+    let paid = |protocol: Protocol| {
+        let mut task = TaskConfig::paper("CartPole-v1").unwrap();
+        if protocol == Protocol::Learning {
+            LearningTable {
+                pairs_per_round: 2,
+                label_budget: 2,
+                ..LearningTable::default()
+            }
+            .apply(&mut task)
+            .unwrap();
+        } else {
+            task.outer_iterations = 1;
+        }
+        task.ppo_iterations = 1;
+        task.ppo.num_steps = 32;
+        task.ppo.num_minibatches = 2;
+        task.ppo.update_epochs = 1;
+        task.eval_episodes = 1;
+        let mut spec = CellSpec::new(task, 0, 0.0, protocol);
+        spec.reward = CellReward::Constant;
+        let r = run_cell(&spec, None, &device, &mut |_: &str| {}).unwrap();
+        let csv = String::from_utf8(r.learner.reward.expect("reward.csv").csv).unwrap();
+        let row: Vec<String> = csv
+            .lines()
+            .nth(1)
+            .unwrap()
+            .split(',')
+            .map(String::from)
+            .collect();
+        // reward_mean, reward_std
+        (
+            row[3].parse::<f64>().unwrap(),
+            row[4].parse::<f64>().unwrap(),
+        )
+    };
+    assert_eq!(paid(Protocol::Clean), (0.5, 0.0));
+    assert_eq!(paid(Protocol::Learning), (0.0, 0.0));
+}
+
 #[test]
 fn a_sweep_runs_the_controls_and_the_report_shows_them() {
     let d = setup(
