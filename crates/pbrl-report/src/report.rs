@@ -1018,7 +1018,8 @@ fn render_report(
         if computed < cells {
             write!(
                 md,
-                "; the other {} were computed by sweeps that predate the record",
+                "; the other {} by sweeps it does not list (older than the record, or stopped \
+                 before they could write their line)",
                 cells - computed
             )?;
         }
