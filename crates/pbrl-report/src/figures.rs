@@ -651,9 +651,11 @@ fn reference_lines(records: &[CellRecord], task: &str, (lo, hi): (f64, f64)) -> 
 
 /// The statistics of `results.md` as a figure: per task, the median of the PbRL agents' final
 /// returns against ε with its 95 % interval (or the seeds' range), the controls and the
-/// task-reward baseline as flat lines with theirs, and the slope against ε in the title.
+/// task-reward baseline as flat lines with theirs, and the slope against ε in the title
+/// (marked where the report's gate withholds its verdict).
 fn final_returns_figure(records: &[CellRecord]) -> Figure {
     let tasks = tasks(records);
+    let gates = crate::report::gates(records, &tasks);
     let panels = tasks
         .iter()
         .map(|task| {
@@ -680,13 +682,21 @@ fn final_returns_figure(records: &[CellRecord]) -> Figure {
             }];
             lines.extend(reference_lines(records, task, span));
             let slope = crate::report::slope_test(records, task).and_then(|t| t.interval);
+            let withheld = gates
+                .iter()
+                .any(|(t, g)| t == task && matches!(g, crate::report::Gate::Failed(_)));
             let title = match slope {
                 Some(i) if !i.estimate.is_nan() => format!(
-                    "{}: slope {:.0} [{:.0}, {:.0}]",
+                    "{}: slope {:.0} [{:.0}, {:.0}]{}",
                     short(task),
                     i.estimate,
                     i.low,
-                    i.high
+                    i.high,
+                    if withheld {
+                        ", verdict withheld (gate)"
+                    } else {
+                        ""
+                    }
                 ),
                 _ => short(task),
             };
