@@ -1564,7 +1564,13 @@ fn label_budget_md(points: &[BudgetPoint], family: &mut Family) -> Result<String
         md,
         "The PbRL agent's final evaluation return at ε = 0 for each total number of labels, \
          beside the series that do not depend on it: {}:\n\n{}",
-        located_note(&seed_counts(&all, &tasks)),
+        // Each budget's seeds, not all budgets' pooled as one series.
+        located_note(
+            &points
+                .iter()
+                .flat_map(|(_, rs)| seed_counts(rs, &tasks))
+                .collect::<Vec<_>>()
+        ),
         table_head(&cols)
     )?;
     let mut tests = String::new();

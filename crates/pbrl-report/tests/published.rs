@@ -185,6 +185,33 @@ fn the_published_label_budget_curve_regenerates_byte_for_byte() {
         .map(|p| p.file_name().unwrap().to_string_lossy().to_string())
         .collect();
     assert!(same_figures(&out, &root, &names, "label-budget") > 0);
+    // A coverage the table states ("96.1 % at n = 12") is at a number of seeds some series of
+    // some budget has: the budgets' seeds are never pooled into one series.
+    let sizes: Vec<usize> = points
+        .iter()
+        .flat_map(|(_, rs)| {
+            report::tasks(rs)
+                .into_iter()
+                .flat_map(|t| {
+                    report::final_returns(rs, &t)
+                        .into_iter()
+                        .map(|(_, v)| v.len())
+                })
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let md = std::fs::read_to_string(&table).unwrap();
+    for part in md.split(" at n = ").skip(1) {
+        let n: usize = part
+            .split(|c: char| !c.is_ascii_digit())
+            .next()
+            .and_then(|d| d.parse().ok())
+            .expect("a number of seeds");
+        assert!(
+            sizes.contains(&n),
+            "label-budget.md states a coverage at n = {n}, which no series has ({sizes:?})"
+        );
+    }
     let _ = std::fs::remove_dir_all(&out);
     for c in copies {
         let _ = std::fs::remove_dir_all(c);
