@@ -174,6 +174,7 @@ pub struct QuirkOverrides {
     pub accumulate_labels: Option<bool>,
     pub normalize_reward: Option<bool>,
     pub segment_windows: Option<bool>,
+    pub continue_envs: Option<bool>,
 }
 
 /// A study's `[teacher]` table: B-Pref's teacher parameters (ε comes from the grid).
@@ -1192,6 +1193,7 @@ fn resolve_quirks(file: &StudyFile, path: &Path) -> Result<(Quirks, TeacherSpec)
         (q.accumulate_labels, &mut quirks.accumulate_labels),
         (q.normalize_reward, &mut quirks.normalize_reward),
         (q.segment_windows, &mut quirks.segment_windows),
+        (q.continue_envs, &mut quirks.continue_envs),
     ] {
         if let Some(v) = given {
             *switch = v;
@@ -1367,7 +1369,18 @@ fn resolve_learner<'a>(
     path: &Path,
 ) -> Result<Option<&'a SacStudy>> {
     match (file.learner, &file.sac) {
-        (Learner::Ppo, None) => Ok(None),
+        (Learner::Ppo, None) => {
+            // Under §6.6 the agents of a seed take turns on one environment, each from where
+            // the last left it: there is no one agent's run to continue.
+            if quirks.continue_envs && quirks.shared_training_env {
+                bail!(
+                    "{}: quirks.continue_envs needs quirks.shared_training_env = false (under \
+                     §6.6 the baseline and the ε passes share one training environment)",
+                    path.display()
+                );
+            }
+            Ok(None)
+        }
         (Learner::Sac, Some(s)) => {
             // §6.6 is about PPO's observation normaliser, which SAC cells do not have: each
             // SAC cell trains on an environment of its own.
@@ -1375,6 +1388,13 @@ fn resolve_learner<'a>(
                 bail!(
                     "{}: quirks.shared_training_env applies to PPO studies only (SAC cells have \
                      no observation normaliser to share)",
+                    path.display()
+                );
+            }
+            if file.quirks.continue_envs == Some(true) {
+                bail!(
+                    "{}: quirks.continue_envs applies to PPO studies only (a SAC cell resets its \
+                     environment and its replay buffer every outer iteration)",
                     path.display()
                 );
             }

@@ -48,6 +48,14 @@ pub struct Quirks {
     /// an episode's later steps.
     #[serde(default, skip_serializing_if = "is_false")]
     pub segment_windows: bool,
+    /// Not a quirk: the PbRL agent's PPO training environment reset once, at the start of the
+    /// first round, and continued across rounds, as CleanRL's PPO does over its one run; the
+    /// paper's structure (§1), kept by every protocol, resets it with the run seed at the start
+    /// of every round, so that each round's rollouts start from the same sequence of episode
+    /// start states (`false`; not written then). PPO studies without the shared training
+    /// environment (§6.6) only.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub continue_envs: bool,
 }
 
 fn is_false(b: &bool) -> bool {
@@ -65,6 +73,7 @@ impl Quirks {
             accumulate_labels: false,
             normalize_reward: false,
             segment_windows: false,
+            continue_envs: false,
         }
     }
 
@@ -89,6 +98,7 @@ impl Quirks {
             accumulate_labels: false,
             normalize_reward: false,
             segment_windows: false,
+            continue_envs: false,
         }
     }
 }

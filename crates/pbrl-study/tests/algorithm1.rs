@@ -258,6 +258,38 @@ fn accumulated_labels_train_the_reward_model_on_every_round_so_far() {
     assert_eq!(kept, vec![(12, 12), (12, 24)]);
 }
 
+/// `continue_envs`: the PbRL agent's training environment continues across rounds instead of
+/// being reset with the run seed at each. Pendulum's episodes last 200 steps and a round here is
+/// 128: reset every round, no training episode ever ends; continued, the first ends in the
+/// second round, at step 200.
+#[test]
+fn continued_training_environments_finish_episodes_that_span_rounds() {
+    let (device, _) = pbrl_nn::select_device(None).unwrap();
+    assert!(!Protocol::Paper.quirks().continue_envs && !Protocol::Learning.quirks().continue_envs);
+    let mut task = tiny("Pendulum-v1");
+    task.ppo.num_envs = 1;
+    let run = |continued: bool| {
+        let mut spec = CellSpec::new(task.clone(), 2, 0.0, Protocol::Clean);
+        spec.quirks.continue_envs = continued;
+        let r = run_cell(&spec, None, &device, &mut |_: &str| {}).unwrap();
+        String::from_utf8(r.learner.episodes.csv).unwrap()
+    };
+    let ended = |csv: &str| -> Vec<(usize, usize)> {
+        csv.lines()
+            .skip(1)
+            .filter(|l| l.starts_with("pbrl,"))
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                (f[1].parse().unwrap(), f[3].parse().unwrap())
+            })
+            .collect()
+    };
+    assert_eq!(ended(&run(false)), vec![]);
+    let continued = run(true);
+    assert_eq!(ended(&continued), vec![(256, 200)], "{continued}");
+    assert_eq!(run(true), continued, "not deterministic");
+}
+
 /// `normalize_reward`: each round records r̂'s mean and spread over its labelled pairs'
 /// transitions, and the agent then trains on the standardised reward (so on other numbers than
 /// the paper's r̂); off by default in both protocols, and then nothing is recorded.

@@ -215,6 +215,34 @@ fn every_study_key_changes_the_resolved_cells_and_bad_teachers_are_named() {
         let cells = study_cells(&d, extra).unwrap_or_else(|e| panic!("{extra}: {e:#}"));
         assert_ne!(cells, base, "{extra} changed no cell");
     }
+    // `continue_envs` (without §6.6, which it needs) is written into the cells it changes.
+    let own_envs = study_cells(&d, "[quirks]\nshared_training_env = false\n").unwrap();
+    let continued = study_cells(
+        &d,
+        "[quirks]\nshared_training_env = false\ncontinue_envs = true\n",
+    )
+    .unwrap();
+    assert_ne!(continued, own_envs);
+    assert!(
+        continued[0].contains("continue_envs = true"),
+        "{}",
+        continued[0]
+    );
+    assert!(!own_envs[0].contains("continue_envs"), "{}", own_envs[0]);
+    // A SAC study cannot take it.
+    let sac = std::fs::read_to_string(configs().join("studies/appendix-e.toml"))
+        .unwrap()
+        .replace("\"../tasks/", &format!("\"{}/tasks/", configs().display()));
+    std::fs::write(
+        d.join("sac.toml"),
+        format!("{sac}\n[quirks]\ncontinue_envs = true\n"),
+    )
+    .unwrap();
+    let msg = format!("{:#}", load_study(&d.join("sac.toml")).unwrap_err());
+    assert!(
+        msg.contains("quirks.continue_envs") && msg.contains("PPO studies only"),
+        "{msg}"
+    );
     let cells = study_cells(&d, "[teacher]\nbeta = 2.0\ngamma = 0.9\n").unwrap();
     assert!(
         cells[1].contains("beta = 2.0") && cells[1].contains("gamma = 0.9"),
@@ -264,6 +292,10 @@ fn every_study_key_changes_the_resolved_cells_and_bad_teachers_are_named() {
         (
             "[teacher]\nannotator = \"ann\"\n",
             ["teacher.annotator", "\"replay\" or \"campaign\" only"],
+        ),
+        (
+            "[quirks]\ncontinue_envs = true\n",
+            ["quirks.continue_envs", "shared_training_env = false"],
         ),
         (
             "seeds_by_task = { \"Acrobot-v1\" = [1] }\n",

@@ -446,8 +446,11 @@ impl CellLearner for PpoLearner<'_> {
                 base.ppo.exchange_envs(&mut self.pbrl.ppo);
             }
         }
-        // The PbRL agent's training env is reset with the run seed every outer iteration.
-        self.pbrl.ppo.reset_envs(spec.seed);
+        // The PbRL agent's training env is reset with the run seed every outer iteration (the
+        // paper's structure), or only before the first with `continue_envs`.
+        if d == 0 || !spec.quirks.continue_envs {
+            self.pbrl.ppo.reset_envs(spec.seed);
+        }
         self.pbrl.train(
             spec,
             d,
