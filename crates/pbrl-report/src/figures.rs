@@ -703,7 +703,15 @@ fn final_returns_figure(records: &[CellRecord]) -> Figure {
             CurvePanel {
                 title,
                 x_desc: "ε (label flip rate)",
-                y_desc: crate::stats::band_label(min_seeds(records)).into(),
+                // This task's seeds: a study may give tasks different numbers of them.
+                y_desc: crate::stats::band_label(
+                    crate::report::final_returns(records, task)
+                        .iter()
+                        .map(|(_, v)| v.len())
+                        .min()
+                        .unwrap_or(0),
+                )
+                .into(),
                 lines,
             }
         })
