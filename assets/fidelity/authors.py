@@ -137,7 +137,11 @@ def run(code, env, seed, out, steps, d, skip_done=False):
         return
     script = SCRIPTS[env]
     summaries = os.path.join(code, "summary_data")
-    before = set(glob.glob(os.path.join(summaries, "*.txt")))
+    # The script names its summary file after the environment: runs of two environments may
+    # share the directory at once (side_by_side.sh runs CartPole and InvertedPendulum seeds on
+    # one core each); two runs of one environment may not.
+    pattern = os.path.join(summaries, f"{env}__*.txt")
+    before = set(glob.glob(pattern))
     environ = dict(os.environ, AUTHORS_SEED=str(seed), OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
     environ["PYTHONPATH"] = os.path.abspath(code)
     cmd = [
@@ -161,9 +165,9 @@ def run(code, env, seed, out, steps, d, skip_done=False):
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     wall = time.time() - t
     cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
-    new = sorted(set(glob.glob(os.path.join(summaries, "*.txt"))) - before)
+    new = sorted(set(glob.glob(pattern)) - before)
     if len(new) != 1:
-        sys.exit(f"{summaries}: {len(new)} new summary files")
+        sys.exit(f"{summaries}: {len(new)} new {env} summary files (one run of {env} at a time)")
     got = final_returns(new[0])
     rec = {
         "env_id": env,
@@ -218,15 +222,20 @@ def table(runs, fresh, published, code=None):
         cpu = json.load(open(os.path.join(here, "meta.json"))).get("cpu_secs")
         if cpu is None:
             sys.exit(f"{here}/meta.json: no cpu_secs")
+        # A run whose CPU seconds were not recorded (cpu_secs null, said in its "note") is in
+        # the returns and out of the CPU ratio.
+        timed = r.get("cpu_secs") is not None
+        theirs_cpu = f"{r['cpu_secs']:.0f}" if timed else "—"
         print(
-            f"| {r['env_id']} | {r['seed']} | {r['baseline']:.1f} | {r['eps0']:.1f} | {r['cpu_secs']:.0f} "
+            f"| {r['env_id']} | {r['seed']} | {r['baseline']:.1f} | {r['eps0']:.1f} | {theirs_cpu} "
             f"| {f['baseline']:.1f} | {f['pbrl']:.1f} | {cpu:.0f} | {p['baseline']:.1f} | {p['pbrl']:.1f} |"
         )
         t = per_task.setdefault(r["env_id"], {"a": [], "b": [], "ca": 0.0, "cb": 0.0})
         t["a"].append((r["baseline"], r["eps0"]))
         t["b"].append((f["baseline"], f["pbrl"]))
-        t["ca"] += r["cpu_secs"]
-        t["cb"] += cpu
+        if timed:
+            t["ca"] += r["cpu_secs"]
+            t["cb"] += cpu
     print()
     print("| task | seeds | authors' code: baseline mean | ε = 0 mean | pbrl: baseline mean | ε = 0 mean | authors' published (10 seeds): baseline | ε = 0 | CPU s, authors' / pbrl | ratio |")
     print("|---|---|---|---|---|---|---|---|---|---|")
@@ -235,9 +244,10 @@ def table(runs, fresh, published, code=None):
         mean = lambda xs, i: sum(x[i] for x in xs) / len(xs)
         pub = theirs.get(env)
         pb, p0 = (f"{pub['baseline']:.1f}", f"{pub['0']:.1f}") if pub else ("—", "—")
+        cost = f"{t['ca']:.0f} / {t['cb']:.0f} | {t['ca'] / t['cb']:.1f}" if t["cb"] else "— | —"
         print(
             f"| {env} | {n} | {mean(t['a'], 0):.1f} | {mean(t['a'], 1):.1f} | {mean(t['b'], 0):.1f} "
-            f"| {mean(t['b'], 1):.1f} | {pb} | {p0} | {t['ca']:.0f} / {t['cb']:.0f} | {t['ca'] / t['cb']:.1f} |"
+            f"| {mean(t['b'], 1):.1f} | {pb} | {p0} | {cost} |"
         )
 
 
