@@ -591,10 +591,14 @@ fn plot_per_method(
 fn min_seeds(records: &[CellRecord]) -> usize {
     tasks(records)
         .iter()
-        .flat_map(|t| crate::report::final_returns(records, t))
-        .map(|(_, v)| v.len())
+        .map(|t| fewest_seeds(&crate::report::final_returns(records, t)))
         .min()
         .unwrap_or(0)
+}
+
+/// The fewest seeds of any of one task's series (`final_returns`); 0 without any.
+fn fewest_seeds(finals: &[(Series, Vec<f64>)]) -> usize {
+    finals.iter().map(|(_, v)| v.len()).min().unwrap_or(0)
 }
 
 /// Per task, the median of the final returns against ε, a line per method with its 95 %
@@ -659,11 +663,12 @@ fn final_returns_figure(records: &[CellRecord]) -> Figure {
     let panels = tasks
         .iter()
         .map(|task| {
-            let mut pts: Vec<MethodPoint> = crate::report::final_returns(records, task)
-                .into_iter()
+            let finals = crate::report::final_returns(records, task);
+            let mut pts: Vec<MethodPoint> = finals
+                .iter()
                 .filter_map(|(s, v)| match s {
                     Series::Pbrl { epsilon } => {
-                        crate::stats::band(&v).map(|(m, lo, hi)| (epsilon, m, lo, hi))
+                        crate::stats::band(v).map(|(m, lo, hi)| (*epsilon, m, lo, hi))
                     }
                     _ => None,
                 })
@@ -704,14 +709,7 @@ fn final_returns_figure(records: &[CellRecord]) -> Figure {
                 title,
                 x_desc: "ε (label flip rate)",
                 // This task's seeds: a study may give tasks different numbers of them.
-                y_desc: crate::stats::band_label(
-                    crate::report::final_returns(records, task)
-                        .iter()
-                        .map(|(_, v)| v.len())
-                        .min()
-                        .unwrap_or(0),
-                )
-                .into(),
+                y_desc: crate::stats::band_label(fewest_seeds(&finals)).into(),
                 lines,
             }
         })

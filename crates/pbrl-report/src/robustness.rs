@@ -200,13 +200,9 @@ fn render(dirs: &[Dir]) -> Result<String> {
             .collect();
         let bt = finals(&flips.records, "bt", task, 0.0);
         let own_of = |meth: &str| &clean[methods.iter().position(|x| x == meth).unwrap()];
-        let reference = |meth: &str| {
+        let reference = |meth: &str| -> &[f64] {
             let own = own_of(meth);
-            if own.is_empty() {
-                bt.clone()
-            } else {
-                own.clone()
-            }
+            if own.is_empty() { &bt } else { own }
         };
         let control = constant(&flips.records, task);
         // Which methods learn from clean labels here at all: a test per method with ε = 0 cells
@@ -216,7 +212,7 @@ fn render(dirs: &[Dir]) -> Result<String> {
             .iter()
             .map(|meth| {
                 let r = reference(meth);
-                match stats::shift_interval(&r, &control, 1.0 - ALPHA / m as f64) {
+                match stats::shift_interval(r, &control, 1.0 - ALPHA / m as f64) {
                     _ if control.is_empty() || r.is_empty() => (
                         meth.clone(),
                         "— (no constant control or no ε = 0 cells)".into(),
@@ -344,7 +340,7 @@ fn render(dirs: &[Dir]) -> Result<String> {
                         "withheld".into()
                     } else {
                         let m = family_size(is_variant(meth, &methods));
-                        verdict(task, &a, &reference(meth), m)
+                        verdict(task, &a, reference(meth), m)
                     }
                 })
                 .collect();
