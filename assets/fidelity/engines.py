@@ -1,10 +1,12 @@
 #!/usr/bin/env python3
 """The engines side by side (issue 37, item 2): the authors' stack (Gymnasium 0.28.1, MuJoCo
 2.3.3, NumPy 1.24.4: their requirements/requirements-mujoco.txt) against pbrl's (Gymnasium
-1.4.0 and MuJoCo 3.17.0, to which pbrl's environments are bit-identical: the parity tests).
+1.4.0 and MuJoCo 3.17.0, to which pbrl's environments are bit-identical: the parity tests), on
+the paper's four tasks: CartPole-v1 and Acrobot-v1 (pure Python in both Gymnasiums) and
+InvertedPendulum-v4 and HalfCheetah-v4 (MuJoCo).
 
     engines.py replay OUT.json   # run in the authors' stack: replays the committed fixtures'
-                                 # episodes of InvertedPendulum-v4 and HalfCheetah-v4 (recorded
+                                 # time-limited episodes of the four tasks (recorded
                                  # in pbrl's stack) from their recorded start states with their
                                  # recorded actions, and records where the two first differ
     engines.py policy OUT.json   # run in either stack: full episodes of a fixed closed-loop
@@ -23,8 +25,10 @@ from pathlib import Path
 import numpy as np
 
 FIXTURES = Path(__file__).resolve().parent.parent / "gymnasium" / "fixtures"
-TASKS = {"InvertedPendulum-v4": "inverted_pendulum.json", "HalfCheetah-v4": "half_cheetah.json"}
-SEEDS = {"InvertedPendulum-v4": list(range(20)), "HalfCheetah-v4": list(range(10))}
+TASKS = {"CartPole-v1": "cartpole.json", "Acrobot-v1": "acrobot.json",
+         "InvertedPendulum-v4": "inverted_pendulum.json", "HalfCheetah-v4": "half_cheetah.json"}
+SEEDS = {"CartPole-v1": list(range(20)), "Acrobot-v1": list(range(20)),
+         "InvertedPendulum-v4": list(range(20)), "HalfCheetah-v4": list(range(10))}
 
 
 def versions():
@@ -46,7 +50,36 @@ def cheetah_policy(obs):
     return np.clip(np.sin(np.arange(6) + 10 * obs[0]), -1, 1).astype(np.float32)
 
 
-POLICIES = {"InvertedPendulum-v4": pendulum_policy, "HalfCheetah-v4": cheetah_policy}
+def cartpole_policy(obs):
+    # The fixtures' balance rule (generate_fixtures.py's cartpole_heuristic).
+    return int(obs[2] + 0.5 * obs[3] > 0)
+
+
+def acrobot_policy(obs):
+    # The fixtures' energy pump (generate_fixtures.py's acrobot_heuristic).
+    return 2 if obs[5] > 0 else 0
+
+
+POLICIES = {"CartPole-v1": cartpole_policy, "Acrobot-v1": acrobot_policy,
+            "InvertedPendulum-v4": pendulum_policy, "HalfCheetah-v4": cheetah_policy}
+
+
+def action(env_id, a):
+    """A recorded action as the environment takes it: an int for the discrete tasks."""
+    if env_id in ("CartPole-v1", "Acrobot-v1"):
+        return int(a)
+    return np.array(a, dtype=np.float32)
+
+
+def set_start(env, state):
+    """Puts the environment in a recorded start state: the classic-control tasks keep theirs
+    in `state` (CartPole's x, ẋ, θ, θ̇; Acrobot's θ1, θ2, θ̇1, θ̇2), MuJoCo's in qpos ⊕ qvel."""
+    u = env.unwrapped
+    state = np.array(state, dtype=np.float64)
+    if hasattr(u, "model"):
+        u.set_state(state[:u.model.nq], state[u.model.nq:])
+    else:
+        u.state = state
 
 
 def first_difference(got, want):
@@ -69,15 +102,12 @@ def replay(out):
             for ep in run["episodes"]:
                 env = gym.make(env_id)
                 env.reset(seed=0)
-                u = env.unwrapped
-                nq = u.model.nq
-                state = np.array(ep["reset_state"])
-                u.set_state(state[:nq], state[nq:])
+                set_start(env, ep["reset_state"])
                 first, first_big, first_rel, max_obs, max_rew = None, None, 0.0, 0.0, 0.0
                 ret_old, ret_new, steps = 0.0, 0.0, 0
                 end_old, end_new = None, None
                 for t, a in enumerate(ep["actions"]):
-                    obs, r, term, trunc, _ = env.step(np.array(a, dtype=np.float32))
+                    obs, r, term, trunc, _ = env.step(action(env_id, a))
                     steps += 1
                     differs, d_obs = first_difference(obs, ep["obs"][t])
                     d_rew = abs(float(r) - ep["rewards"][t])
