@@ -207,7 +207,8 @@ def table(runs, fresh, published, code=None):
     """Markdown: per task and seed, the authors' code run here, pbrl's cell run beside it
     (FRESH, with its CPU seconds) and the published study's cell of the same seed (PUBLISHED),
     then per task the means, the authors' published means (CODE's aggregate_plot.py, where
-    given) and the CPU ratio."""
+    given) and the CPU ratio, then per task and series the authors' runs' 95 % t-interval and
+    whether the authors' published mean and pbrl's published study's mean lie inside it."""
     theirs = authors_means(code) if code else {}
     rows = [json.loads(line) for line in open(runs)]
     print("| task | seed | authors' code: baseline | ε = 0 | CPU s | pbrl here: baseline | ε = 0 | CPU s | pbrl published: baseline | ε = 0 |")
@@ -249,6 +250,36 @@ def table(runs, fresh, published, code=None):
             f"| {env} | {n} | {mean(t['a'], 0):.1f} | {mean(t['a'], 1):.1f} | {mean(t['b'], 0):.1f} "
             f"| {mean(t['b'], 1):.1f} | {pb} | {p0} | {cost} |"
         )
+    # Does the authors' code, run here, give their published means or pbrl's? Per series its
+    # seeds' 95 % t-interval, and whether each 10-seed mean lies inside it (the authors'
+    # published one; pbrl's published study's over all its seeds). Like `published`, this
+    # allows for the noise of the runs here only, not for that of the 10-seed means.
+    import statistics
+
+    print()
+    print("| task | series | authors' code here: mean ± SD | n | 95 % t-interval | authors' published mean | inside | pbrl paper study: mean (n) | inside |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for env, t in sorted(per_task.items()):
+        n = len(t["a"])
+        for i, (series, key, agent) in enumerate(
+            [("task-reward baseline", "baseline", "baseline"), ("ε = 0", "0", "pbrl")]
+        ):
+            xs = [x[i] for x in t["a"]]
+            cells = sorted(glob.glob(os.path.join(published, "cells", env, "eps-0", "seed-*")))
+            ours = [pbrl_finals(c)[agent] for c in cells if os.path.exists(os.path.join(c, "DONE"))]
+            om = statistics.mean(ours)
+            pub = theirs.get(env, {}).get(key)
+            if n < 2:
+                print(f"| {env} | {series} | {xs[0]:.1f} | 1 | — | "
+                      f"{'—' if pub is None else f'{pub:.1f}'} | — | {om:.1f} ({len(ours)}) | — |")
+                continue
+            m, sd = statistics.mean(xs), statistics.stdev(xs)
+            half = t_quantile(0.975, n - 1) * sd / n ** 0.5
+            lo, hi = m - half, m + half
+            yes = lambda v: "yes" if lo <= v <= hi else "**no**"
+            pub_cells = "— | —" if pub is None else f"{pub:.1f} | {yes(pub)}"
+            print(f"| {env} | {series} | {m:.1f} ± {sd:.1f} | {n} | [{lo:.1f}, {hi:.1f}] "
+                  f"| {pub_cells} | {om:.1f} ({len(ours)}) | {yes(om)} |")
 
 
 # aggregate_plot.py's environment names, in its order.

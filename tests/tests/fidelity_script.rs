@@ -3,6 +3,8 @@
 //! stand-in with chosen numbers), signs and baselines recovered per row, and each set against
 //! the published paper study's 95 % t-interval: a mean inside and a mean outside it, on a
 //! positive-return row and a negative-return row; a row with no common term is refused.
+//! `authors.py table`: per seed both programs' returns and CPU seconds, an untimed run kept
+//! out of the CPU ratio, and the runs' t-interval against both programs' 10-seed means.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -113,22 +115,32 @@ fn the_side_by_side_table_puts_both_programs_and_the_published_means_together() 
             "    [300.0/387.1, 300.0/447.7, 300.0/495.1, 300.0/529.2]",
         ],
     );
-    // pbrl's cell "run here": the published paper cell of seed 0, given a CPU time.
+    // pbrl's cells "run here": the published paper cells of seeds 0 and 1, given CPU times.
     let fresh = code.join("fresh");
-    let rel = "cells/CartPole-v1/eps-0/seed-0";
-    pbrl_tests::copy_tree(
-        &root().join("docs/results/paper").join(rel),
-        &fresh.join(rel),
-    );
-    let meta = fresh.join(rel).join("meta.json");
-    let text = std::fs::read_to_string(&meta).unwrap();
-    std::fs::write(&meta, text.replacen('{', "{\"cpu_secs\": 500.0,", 1)).unwrap();
+    for (seed, cpu) in [(0, 500.0), (1, 300.0)] {
+        let rel = format!("cells/CartPole-v1/eps-0/seed-{seed}");
+        pbrl_tests::copy_tree(
+            &root().join("docs/results/paper").join(&rel),
+            &fresh.join(&rel),
+        );
+        let meta = fresh.join(&rel).join("meta.json");
+        let text = std::fs::read_to_string(&meta).unwrap();
+        std::fs::write(
+            &meta,
+            text.replacen('{', &format!("{{\"cpu_secs\": {cpu},"), 1),
+        )
+        .unwrap();
+    }
+    // Seed 1's CPU seconds were not recorded: in the returns, out of the CPU ratio.
     let runs = code.join("runs.jsonl");
     std::fs::write(
         &runs,
         "{\"env_id\": \"CartPole-v1\", \"seed\": 0, \"steps_per_outer\": 100000, \
          \"outer_iterations\": 4, \"baseline\": 421.5, \"eps0\": 480.25, \"wall_secs\": 1100.0, \
-         \"cpu_secs\": 1000.0}\n",
+         \"cpu_secs\": 1000.0}\n\
+         {\"env_id\": \"CartPole-v1\", \"seed\": 1, \"steps_per_outer\": 100000, \
+         \"outer_iterations\": 4, \"baseline\": 425.5, \"eps0\": 500.0, \"wall_secs\": 1200.0, \
+         \"cpu_secs\": null, \"note\": \"lost\"}\n",
     )
     .unwrap();
     let out = Command::new("python3")
@@ -155,12 +167,41 @@ fn the_side_by_side_table_puts_both_programs_and_the_published_means_together() 
         seed.starts_with("| CartPole-v1 | 0 | 421.5 | 480.2 | 1000 |"),
         "{seed}"
     );
+    assert!(
+        text.lines()
+            .any(|l| l.starts_with("| CartPole-v1 | 1 | 425.5 | 500.0 | — |")),
+        "an untimed run: {text}"
+    );
     let task = text
         .lines()
-        .find(|l| l.starts_with("| CartPole-v1 | 1 |"))
+        .find(|l| l.starts_with("| CartPole-v1 | 2 |"))
         .unwrap_or_else(|| panic!("{text}"));
     assert!(
+        task.starts_with("| CartPole-v1 | 2 | 423.5 | 490.1 |"),
+        "the means over both seeds: {task}"
+    );
+    assert!(
         task.ends_with("| 470.0 | 485.0 | 1000 / 500 | 2.0 |"),
-        "the published means and the CPU ratio: {task}"
+        "the published means and the CPU ratio of the timed seed only: {task}"
+    );
+    // The runs' 95 % t-interval at n = 2, 423.5 ± 12.706 × 2.83 / √2 = [398.1, 448.9], holds
+    // neither the (fake) published baseline 470.0 nor pbrl's paper-study mean, 468.8 over 10
+    // seeds.
+    let baseline = text
+        .lines()
+        .find(|l| l.starts_with("| CartPole-v1 | task-reward baseline |"))
+        .unwrap_or_else(|| panic!("{text}"));
+    assert_eq!(
+        baseline,
+        "| CartPole-v1 | task-reward baseline | 423.5 ± 2.8 | 2 | [398.1, 448.9] | 470.0 | **no** | 468.8 (10) | **no** |"
+    );
+    // ε = 0: 490.1 ± 14.0, an interval of ± 125.5 that holds both 10-seed means.
+    let eps0 = text
+        .lines()
+        .find(|l| l.starts_with("| CartPole-v1 | ε = 0 |"))
+        .unwrap_or_else(|| panic!("{text}"));
+    assert!(
+        eps0.ends_with("| 485.0 | yes | 485.5 (10) | yes |"),
+        "{eps0}"
     );
 }
