@@ -430,7 +430,7 @@ pub fn outer_rows(outer: &[OuterRow]) -> Vec<OuterCsvRow> {
                 train_pairs: o.report.train_pairs,
                 val_pairs: o.report.val_pairs,
                 final_loss: last.map_or(f64::NAN, |e| e.loss),
-                final_train_accuracy: last.map_or(f64::NAN, |e| e.train_accuracy),
+                final_train_accuracy: last.and_then(|e| e.train_accuracy).unwrap_or(f64::NAN),
                 best_val_accuracy: o.report.best_val_accuracy,
                 val_accuracy_true: o.report.val_accuracy_true,
                 paper_val_accuracy: o.report.best_val_accuracy_batch_mean,

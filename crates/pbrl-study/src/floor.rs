@@ -251,9 +251,10 @@ impl Shapes {
 /// - pair collection: the segments' steps; the actor on one row per step from the second
 ///   round on (the first acts at random);
 /// - reward training, per round and epoch: forward and backward over each minibatch of
-///   segments padded to `segment_len`, a forward over the validation pairs and one over the
-///   training pairs (the recorded training accuracy); after the epochs, a forward over the
-///   validation pairs' segments for the correlation with the true reward (counted padded);
+///   segments padded to `segment_len` and a forward over the validation pairs; after the
+///   last epoch one over the training pairs (the recorded training accuracy); after the
+///   epochs, a forward over the validation pairs' segments for the correlation with the true
+///   reward (counted padded);
 /// - rollout: the steps; actor and critic on one row per step, the critic once more per
 ///   environment for the bootstrap value, the reward model on the whole rollout at once;
 /// - PPO update: forward and backward of actor and critic per gradient step, on a minibatch;
@@ -277,7 +278,7 @@ pub fn agent_work(task: &TaskConfig, shapes: &Shapes, rec: &Recorded) -> [PhaseW
                 p.backward(&shapes.reward, pairs * rows_per_pair, count * epochs);
             }
             p.forward(&shapes.reward, r.val_pairs * rows_per_pair, epochs);
-            p.forward(&shapes.reward, r.train_pairs * rows_per_pair, epochs);
+            p.forward(&shapes.reward, r.train_pairs * rows_per_pair, 1);
             p.forward(&shapes.reward, r.val_pairs * rows_per_pair, 1);
         }
     }
@@ -359,6 +360,11 @@ mod tests {
         };
         assert_eq!(w[1].products.0[&full], 27);
         assert_eq!(w[1].products.0[&last], 9);
+        // The 25 validation pairs after each of the 9 epochs and once for the correlation;
+        // the 100 training pairs after the last epoch only.
+        let rows = |m| Product { m, k: 6, n: 256 };
+        assert_eq!(w[1].products.0[&rows(2500)], 10);
+        assert_eq!(w[1].products.0[&rows(10000)], 1);
         assert_eq!(w[2].env_steps, 2048);
         assert_eq!(w[4].env_steps, 1000);
         // 1000 evaluation steps as batches of 20.

@@ -12,7 +12,11 @@ use serde::Serialize;
 #[derive(Debug, Clone, Serialize)]
 pub struct EpochStats {
     pub loss: f64,
-    pub train_accuracy: f64,
+    /// On the training split, after the last epoch only (`None` before it): `outer.csv`'s
+    /// `final_train_accuracy`. Measuring it after every epoch would cost a forward pass over
+    /// the training split each time (about a fifth of reward training) for numbers no output
+    /// reads.
+    pub train_accuracy: Option<f64>,
     /// Against the delivered (possibly corrupted) labels.
     pub val_accuracy: f64,
     /// Against the true labels.
@@ -76,14 +80,13 @@ impl TrainReport {
     }
 }
 
-/// What one epoch of training predicted: its mean loss, and the ensemble's segment sums of the
-/// pairs its training accuracy is measured on (`acc_idx`, in that order) and of the
-/// validation pairs (the split's order).
+/// What one epoch of training predicted: its mean loss, the ensemble's segment sums of the
+/// validation pairs (the split's order) and, after the last epoch only, of the pairs its
+/// training accuracy is measured on (`(pairs, sums)`, the sums in that order).
 #[derive(Debug, Clone)]
 pub struct EpochFit {
     pub loss: f64,
-    pub acc_idx: Vec<usize>,
-    pub train_sums: Vec<f32>,
+    pub train: Option<(Vec<usize>, Vec<f32>)>,
     pub val_sums: Vec<f32>,
 }
 
@@ -113,7 +116,10 @@ pub fn report(
         .iter()
         .map(|ep| EpochStats {
             loss: ep.loss,
-            train_accuracy: pooled_accuracy(&ep.train_sums, &ep.acc_idx, &labels),
+            train_accuracy: ep
+                .train
+                .as_ref()
+                .map(|(idx, sums)| pooled_accuracy(sums, idx, &labels)),
             val_accuracy: pooled_accuracy(&ep.val_sums, val_idx, &labels),
             val_accuracy_true: pooled_accuracy(&ep.val_sums, val_idx, &true_labels),
             val_accuracy_batch_mean: batch_mean_accuracy(&ep.val_sums, val_idx, &labels, b),

@@ -287,7 +287,7 @@ impl RewardTrainer {
         let mut sets = split.member_sets(k, bootstrap, &mut self.rng);
         let mut epochs = Vec::with_capacity(self.config.epochs);
         let mut flagged = None;
-        for _ in 0..self.config.epochs {
+        for epoch in 0..self.config.epochs {
             let done = self.rule.epoch(Epoch {
                 ensemble: &mut self.ensemble,
                 data: &e,
@@ -299,19 +299,23 @@ impl RewardTrainer {
             if done.flagged.is_some() {
                 flagged = done.flagged;
             }
-            // The paper's path measures training accuracy on the split as this epoch ordered
-            // it; the others on the split.
-            let acc_idx = if plain {
-                sets[0].clone()
-            } else {
-                split.train.clone()
-            };
             let val_sums = self.ensemble.mean_sums(&e, &split.val);
-            let train_sums = self.ensemble.mean_sums(&e, &acc_idx);
+            // Training accuracy after the last epoch only (what `outer.csv` reports): the
+            // paper's path on the split as this epoch ordered it, the others on the split.
+            // A forward pass leaves the weights as they are, so skipping it before changes
+            // no later number.
+            let train = (epoch + 1 == self.config.epochs).then(|| {
+                let idx = if plain {
+                    sets[0].clone()
+                } else {
+                    split.train.clone()
+                };
+                let sums = self.ensemble.mean_sums(&e, &idx);
+                (idx, sums)
+            });
             epochs.push(EpochFit {
                 loss: done.loss_sum / done.batches as f64,
-                acc_idx,
-                train_sums,
+                train,
                 val_sums,
             });
         }
