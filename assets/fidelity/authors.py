@@ -25,7 +25,9 @@ and the process's wall seconds and CPU seconds (user + system, from `getrusage`)
 
 `table` prints the comparison (any Python 3): per seed the authors' runs, pbrl's cells run
 beside them (`assets/fidelity/side_by_side.sh`) and the published paper study's cells, then per
-task the means and the CPU seconds of both programs:
+task the means and the CPU seconds of both programs, then per series whether the authors' code
+run here gives their published mean or pbrl's (its runs' 95 % t-interval, and the exact
+rank-sum test against the published paper study's seeds):
 
     python3 assets/fidelity/authors.py table docs/fidelity/authors-runs.jsonl \
         results/fidelity-pbrl docs/results/paper --code target/authors-code
@@ -253,12 +255,13 @@ def table(runs, fresh, published, code=None):
     # Does the authors' code, run here, give their published means or pbrl's? Per series its
     # seeds' 95 % t-interval, and whether each 10-seed mean lies inside it (the authors'
     # published one; pbrl's published study's over all its seeds). Like `published`, this
-    # allows for the noise of the runs here only, not for that of the 10-seed means.
+    # allows for the noise of the runs here only, not for that of the 10-seed means; against
+    # pbrl's study, whose seeds are known, the exact rank-sum test allows for both.
     import statistics
 
     print()
-    print("| task | series | authors' code here: mean ± SD | n | 95 % t-interval | authors' published mean | inside | pbrl paper study: mean (n) | inside |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| task | series | authors' code here: mean ± SD | n | 95 % t-interval | authors' published mean | inside | pbrl paper study: mean (n) | inside | rank-sum p, here vs pbrl's study |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for env, t in sorted(per_task.items()):
         n = len(t["a"])
         for i, (series, key, agent) in enumerate(
@@ -269,9 +272,11 @@ def table(runs, fresh, published, code=None):
             ours = [pbrl_finals(c)[agent] for c in cells if os.path.exists(os.path.join(c, "DONE"))]
             om = statistics.mean(ours)
             pub = theirs.get(env, {}).get(key)
+            p = rank_sum_p(xs, ours)
             if n < 2:
                 print(f"| {env} | {series} | {xs[0]:.1f} | 1 | — | "
-                      f"{'—' if pub is None else f'{pub:.1f}'} | — | {om:.1f} ({len(ours)}) | — |")
+                      f"{'—' if pub is None else f'{pub:.1f}'} | — | {om:.1f} ({len(ours)}) | — "
+                      f"| {p:.3f} |")
                 continue
             m, sd = statistics.mean(xs), statistics.stdev(xs)
             half = t_quantile(0.975, n - 1) * sd / n ** 0.5
@@ -279,7 +284,34 @@ def table(runs, fresh, published, code=None):
             yes = lambda v: "yes" if lo <= v <= hi else "**no**"
             pub_cells = "— | —" if pub is None else f"{pub:.1f} | {yes(pub)}"
             print(f"| {env} | {series} | {m:.1f} ± {sd:.1f} | {n} | [{lo:.1f}, {hi:.1f}] "
-                  f"| {pub_cells} | {om:.1f} ({len(ours)}) | {yes(om)} |")
+                  f"| {pub_cells} | {om:.1f} ({len(ours)}) | {yes(om)} | {p:.3f} |")
+
+
+def rank_sum_p(xs, ys):
+    """The exact two-sided Wilcoxon–Mann–Whitney p-value of samples xs and ys (mid-ranks for
+    ties): the share of the C(n + m, n) ways of drawing xs's ranks from the pooled ones whose
+    rank sum lies at least as far from its mean as xs's does. Both programs' seeds are taken
+    as independent sets (they are other programs, so a seed of one is no pair of the other's)."""
+    import itertools
+
+    pooled = sorted(xs + ys)
+    rank = {}
+    i = 0
+    while i < len(pooled):
+        j = i
+        while j < len(pooled) and pooled[j] == pooled[i]:
+            j += 1
+        rank[pooled[i]] = (i + j + 1) / 2  # mid-rank of positions i..j-1, counted from 1
+        i = j
+    ranks = [rank[v] for v in pooled]
+    n = len(xs)
+    mean = n * (len(pooled) + 1) / 2
+    w = abs(sum(rank[v] for v in xs) - mean)
+    hits = total = 0
+    for c in itertools.combinations(ranks, n):
+        total += 1
+        hits += abs(sum(c) - mean) >= w - 1e-9
+    return hits / total
 
 
 # aggregate_plot.py's environment names, in its order.

@@ -4,7 +4,8 @@
 //! the published paper study's 95 % t-interval: a mean inside and a mean outside it, on a
 //! positive-return row and a negative-return row; a row with no common term is refused.
 //! `authors.py table`: per seed both programs' returns and CPU seconds, an untimed run kept
-//! out of the CPU ratio, and the runs' t-interval against both programs' 10-seed means.
+//! out of the CPU ratio, the runs' t-interval against both programs' 10-seed means, and the
+//! exact rank-sum test against pbrl's seeds, ties included.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -193,15 +194,19 @@ fn the_side_by_side_table_puts_both_programs_and_the_published_means_together() 
         .unwrap_or_else(|| panic!("{text}"));
     assert_eq!(
         baseline,
-        "| CartPole-v1 | task-reward baseline | 423.5 ± 2.8 | 2 | [398.1, 448.9] | 470.0 | **no** | 468.8 (10) | **no** |"
+        "| CartPole-v1 | task-reward baseline | 423.5 ± 2.8 | 2 | [398.1, 448.9] | 470.0 | **no** | 468.8 (10) | **no** | 0.121 |"
     );
-    // ε = 0: 490.1 ± 14.0, an interval of ± 125.5 that holds both 10-seed means.
+    // The exact rank-sum test against pbrl's 10 seeds: the two runs rank 2nd and 3rd of 12
+    // (one of pbrl's baselines, 409.9, is lower), a rank sum 8 from its mean of 13; 8 of the
+    // 66 ways of drawing two ranks lie as far: p = 0.121.
+    // ε = 0: 490.1 ± 14.0, an interval of ± 125.5 that holds both 10-seed means; 500.0 ties
+    // two of pbrl's seeds (mid-ranks).
     let eps0 = text
         .lines()
         .find(|l| l.starts_with("| CartPole-v1 | ε = 0 |"))
         .unwrap_or_else(|| panic!("{text}"));
     assert!(
-        eps0.ends_with("| 485.0 | yes | 485.5 (10) | yes |"),
+        eps0.ends_with("| 485.0 | yes | 485.5 (10) | yes | 0.742 |"),
         "{eps0}"
     );
 }
