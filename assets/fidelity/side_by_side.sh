@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Issue 37, items 1 and 4 (docs/fidelity.md, "The authors' code, run here"): the authors' own
-# PPO code and pbrl on the same cells, on this machine, each on one core: CartPole-v1 seeds
-# 0-4 and InvertedPendulum-v4 seeds 0-2, the task-reward baseline and ε = 0.
+# PPO code and pbrl on the same cells, on this machine, each on one core: CartPole-v1 and
+# InvertedPendulum-v4 seeds 0-4, the task-reward baseline and ε = 0.
 #   - the authors' runs (assets/fidelity/authors.py, one process per seed) append to
 #     docs/fidelity/authors-runs.jsonl; a seed already there is skipped;
 #   - pbrl's cells (configs/studies/fidelity-pbrl.toml) go to results/fidelity-pbrl, one job,
@@ -18,7 +18,7 @@ pbrl=$!
 for s in 0 1 2 3 4; do
     "$py" assets/fidelity/authors.py run target/authors-code --env CartPole-v1 --seed "$s" --out "$out" --skip-done
 done
-for s in 0 1 2; do
+for s in 0 1 2 3 4; do
     "$py" assets/fidelity/authors.py run target/authors-code --env InvertedPendulum-v4 --seed "$s" --out "$out" --skip-done
 done
 wait "$pbrl"
