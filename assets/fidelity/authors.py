@@ -210,7 +210,9 @@ def table(runs, fresh, published, code=None):
     (FRESH, with its CPU seconds) and the published study's cell of the same seed (PUBLISHED),
     then per task the means, the authors' published means (CODE's aggregate_plot.py, where
     given) and the CPU ratio, then per task and series the authors' runs' 95 % t-interval and
-    whether the authors' published mean and pbrl's published study's mean lie inside it."""
+    whether the authors' published mean and pbrl's published study's mean lie inside it, with
+    the exact rank-sum test of the runs against pbrl's study, raw and after Holm–Bonferroni
+    over the table's tests."""
     theirs = authors_means(code) if code else {}
     rows = [json.loads(line) for line in open(runs)]
     print("| task | seed | authors' code: baseline | ε = 0 | CPU s | pbrl here: baseline | ε = 0 | CPU s | pbrl published: baseline | ε = 0 |")
@@ -260,8 +262,9 @@ def table(runs, fresh, published, code=None):
     import statistics
 
     print()
-    print("| task | series | authors' code here: mean ± SD | n | 95 % t-interval | authors' published mean | inside | pbrl paper study: mean (n) | inside | rank-sum p, here vs pbrl's study |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("| task | series | authors' code here: mean ± SD | n | 95 % t-interval | authors' published mean | inside | pbrl paper study: mean (n) | inside | rank-sum p, here vs pbrl's study | Holm |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    lines = []
     for env, t in sorted(per_task.items()):
         n = len(t["a"])
         for i, (series, key, agent) in enumerate(
@@ -274,17 +277,32 @@ def table(runs, fresh, published, code=None):
             pub = theirs.get(env, {}).get(key)
             p = rank_sum_p(xs, ours)
             if n < 2:
-                print(f"| {env} | {series} | {xs[0]:.1f} | 1 | — | "
-                      f"{'—' if pub is None else f'{pub:.1f}'} | — | {om:.1f} ({len(ours)}) | — "
-                      f"| {p:.3f} |")
+                lines.append((f"| {env} | {series} | {xs[0]:.1f} | 1 | — | "
+                              f"{'—' if pub is None else f'{pub:.1f}'} | — | {om:.1f} ({len(ours)}) | — "
+                              f"| {p:.3f} |", p))
                 continue
             m, sd = statistics.mean(xs), statistics.stdev(xs)
             half = t_quantile(0.975, n - 1) * sd / n ** 0.5
             lo, hi = m - half, m + half
             yes = lambda v: "yes" if lo <= v <= hi else "**no**"
             pub_cells = "— | —" if pub is None else f"{pub:.1f} | {yes(pub)}"
-            print(f"| {env} | {series} | {m:.1f} ± {sd:.1f} | {n} | [{lo:.1f}, {hi:.1f}] "
-                  f"| {pub_cells} | {om:.1f} ({len(ours)}) | {yes(om)} | {p:.3f} |")
+            lines.append((f"| {env} | {series} | {m:.1f} ± {sd:.1f} | {n} | [{lo:.1f}, {hi:.1f}] "
+                          f"| {pub_cells} | {om:.1f} ({len(ours)}) | {yes(om)} | {p:.3f} |", p))
+    # The rank-sum p-values after Holm–Bonferroni over this table's tests (docs/results.md's
+    # convention: a verdict is given raw and adjusted over its family).
+    for (line, _), adj in zip(lines, holm([p for _, p in lines])):
+        print(f"{line} {adj:.3f} |")
+
+
+def holm(ps):
+    """Holm–Bonferroni adjusted p-values, in the order given: the k-th smallest of m times
+    (m − k + 1), made non-decreasing in that order and capped at 1."""
+    order = sorted(range(len(ps)), key=lambda i: ps[i])
+    out, running = [0.0] * len(ps), 0.0
+    for k, i in enumerate(order):
+        running = max(running, min(1.0, (len(ps) - k) * ps[i]))
+        out[i] = running
+    return out
 
 
 def rank_sum_p(xs, ys):

@@ -194,19 +194,21 @@ fn the_side_by_side_table_puts_both_programs_and_the_published_means_together() 
         .unwrap_or_else(|| panic!("{text}"));
     assert_eq!(
         baseline,
-        "| CartPole-v1 | task-reward baseline | 423.5 ± 2.8 | 2 | [398.1, 448.9] | 470.0 | **no** | 468.8 (10) | **no** | 0.121 |"
+        "| CartPole-v1 | task-reward baseline | 423.5 ± 2.8 | 2 | [398.1, 448.9] | 470.0 | **no** | 468.8 (10) | **no** | 0.121 | 0.242 |"
     );
     // The exact rank-sum test against pbrl's 10 seeds: the two runs rank 2nd and 3rd of 12
     // (one of pbrl's baselines, 409.9, is lower), a rank sum 8 from its mean of 13; 8 of the
-    // 66 ways of drawing two ranks lie as far: p = 0.121.
+    // 66 ways of drawing two ranks lie as far: p = 0.121; after Holm over the table's two
+    // tests, 2 × 0.121 = 0.242.
     // ε = 0: 490.1 ± 14.0, an interval of ± 125.5 that holds both 10-seed means; 500.0 ties
-    // two of pbrl's seeds (mid-ranks).
+    // two of pbrl's seeds (mid-ranks). Holm: the larger p times 1, and no less than the
+    // smaller's adjusted 0.242.
     let eps0 = text
         .lines()
         .find(|l| l.starts_with("| CartPole-v1 | ε = 0 |"))
         .unwrap_or_else(|| panic!("{text}"));
     assert!(
-        eps0.ends_with("| 485.0 | yes | 485.5 (10) | yes | 0.742 |"),
+        eps0.ends_with("| 485.0 | yes | 485.5 (10) | yes | 0.742 | 0.742 |"),
         "{eps0}"
     );
 }
