@@ -267,12 +267,14 @@ def table(runs, fresh, published, code=None):
     lines = []
     for env, t in sorted(per_task.items()):
         n = len(t["a"])
+        # The published study's complete ε = 0 cells, read once for both series.
+        cells = sorted(glob.glob(os.path.join(published, "cells", env, "eps-0", "seed-*")))
+        finals = [pbrl_finals(c) for c in cells if os.path.exists(os.path.join(c, "DONE"))]
         for i, (series, key, agent) in enumerate(
             [("task-reward baseline", "baseline", "baseline"), ("ε = 0", "0", "pbrl")]
         ):
             xs = [x[i] for x in t["a"]]
-            cells = sorted(glob.glob(os.path.join(published, "cells", env, "eps-0", "seed-*")))
-            ours = [pbrl_finals(c)[agent] for c in cells if os.path.exists(os.path.join(c, "DONE"))]
+            ours = [f[agent] for f in finals]
             om = statistics.mean(ours)
             pub = theirs.get(env, {}).get(key)
             p = rank_sum_p(xs, ours)
