@@ -424,6 +424,33 @@ impl<M: Module + Clone> GraphModule<M> {
         self.copy = None;
     }
 
+    /// Writes the module's parameters to `path.bpk` and its optimiser's state to
+    /// `path.optim.bpk` (burnpack, full precision: a resumed run continues bit for bit).
+    pub fn save(&self, path: &std::path::Path) -> Result<(), burn::store::RecordError> {
+        self.module
+            .clone()
+            .into_record()
+            .save(path.with_extension("bpk"))?;
+        self.optim
+            .to_record()
+            .save(path.with_extension("optim.bpk"))
+    }
+
+    /// The parameters and optimiser state [`save`](Self::save) wrote to `path`, loaded over
+    /// this module (same architecture). The parameters keep their recorded ids, which key the
+    /// optimiser's state.
+    pub fn load(self, path: &std::path::Path) -> Result<Self, burn::store::RecordError> {
+        let record = burn::store::ModuleRecord::load(path.with_extension("bpk"))?;
+        let module = self.module.try_load_record(record)?;
+        let optim = burn::optim::OptimizerRecord::load(path.with_extension("optim.bpk"))?;
+        Ok(GraphModule {
+            module,
+            optim: self.optim.load_record(optim),
+            small: self.small,
+            copy: None,
+        })
+    }
+
     /// The module to run inference with, off the autodiff graph, and the device its inputs go
     /// to.
     pub fn inference(&mut self, device: &Device) -> (M, Device) {

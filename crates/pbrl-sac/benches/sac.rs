@@ -1,4 +1,4 @@
-//! `cargo xtask bench sac [--task ID] [--seeds N] [--steps N] [--backend NAME]`: the SAC learning benchmark on the
+//! `cargo xtask bench sac [--task ID] [--seeds N] [--seed K,..] [--steps N] [--backend NAME]`: the SAC learning benchmark on the
 //! environment's reward at published settings (CleanRL's defaults for the paper's tasks and
 //! Reacher, RL Zoo's for Pendulum, LunarLanderContinuous and Swimmer: each task's `source`),
 //! and the cost of one SAC update.
@@ -7,11 +7,22 @@
 //! deterministic policy (tanh of the mean), each from its own reset seed. The score is the final
 //! evaluation's mean return, averaged over seeds; the last line per task states it, the
 //! threshold, and pass or fail. Seeds run in parallel threads (one core each). Evaluation curves
-//! are written to `target/bench/sac/<task>-seed<k>.csv` (`step,eval_mean`).
+//! are written to `target/bench/sac/<task>-seed<k>.csv` (`step,eval_mean`) when a seed finishes.
+//!
+//! Every `--checkpoint-every` steps (25,000 unless given) each seed saves its learner and its
+//! curve so far to `target/bench/sac/checkpoints/<task>-seed<k>-<steps>/`
+//! ([`pbrl_sac::checkpoint`]); a run started again resumes there and continues bit for bit,
+//! so a stopped benchmark loses at most that many steps a seed. A finished seed removes its
+//! checkpoint.
+//!
+//! `--seed K,..` runs only the seeds named (each below `--seeds`): a seed of the longer budgets
+//! takes hours, so a benchmark can be run a seed at a time, in separate processes or sessions.
+//! The verdict is then taken from the curves recorded in `target/bench/sac/` for every seed
+//! `0..N` at the same step count, and says how many are missing while any is.
 
 use pbrl_envs::make;
 use pbrl_learner::RewardSource;
-use pbrl_sac::{Sac, SacConfig};
+use pbrl_sac::{Sac, SacConfig, checkpoint};
 use std::io::Write;
 use std::time::Instant;
 
@@ -126,26 +137,95 @@ const TASKS: &[Task] = &[
 
 const EVAL_EVERY: usize = 5_000;
 
-fn learn(t: &Task, steps: usize, seed: u64, device: &burn::tensor::Device) -> (f64, f64, f64, f64) {
-    let mut sac = Sac::new(
-        (t.config)(),
-        make(t.id).unwrap(),
-        seed,
-        <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(seed),
-        device,
-    )
-    .unwrap();
-    let mut curve = Vec::new();
-    let mut eval_secs = 0.0;
+fn curve_path(id: &str, seed: u64) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../target/bench/sac")
+        .join(format!("{id}-seed{seed}.csv"))
+}
+
+/// The final evaluation of seed `seed`'s recorded curve, if it was recorded and ends at `steps`.
+fn recorded_final(id: &str, seed: u64, steps: usize) -> Option<f64> {
+    let text = std::fs::read_to_string(curve_path(id, seed)).ok()?;
+    let last = text.lines().skip(1).last()?;
+    let (step, mean) = last.split_once(',')?;
+    (step.parse::<usize>().ok()? == steps)
+        .then(|| mean.parse().ok())
+        .flatten()
+}
+
+/// Where seed `seed`'s run of `steps` steps keeps its checkpoint.
+fn checkpoint_dir(id: &str, seed: u64, steps: usize) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../target/bench/sac/checkpoints")
+        .join(format!("{id}-seed{seed}-{steps}"))
+}
+
+/// The bench's own progress, saved with the learner.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct Progress {
+    backend: String,
+    curve: Vec<(usize, f64)>,
+    secs: f64,
+    eval_secs: f64,
+    update_secs: f64,
+    updates: usize,
+    resumes: usize,
+}
+
+fn learn(
+    t: &Task,
+    steps: usize,
+    seed: u64,
+    every: usize,
+    backend: &str,
+    device: &burn::tensor::Device,
+) -> (f64, f64, f64, f64) {
+    let rng = <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(seed);
+    let ckpt = checkpoint_dir(t.id, seed, steps);
     let start = Instant::now();
-    let mut update_secs = 0.0;
-    let mut updates = 0usize;
-    for k in 1..=steps {
+    let (mut sac, mut p) = match checkpoint::existing(&ckpt) {
+        Some(dir) => {
+            let mut p: Progress = serde_json::from_value(checkpoint::caller(&dir).unwrap())
+                .unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+            assert_eq!(
+                p.backend,
+                backend,
+                "{}: saved on another backend; remove it or run with --backend {}",
+                dir.display(),
+                p.backend
+            );
+            let sac = Sac::resume((t.config)(), make(t.id).unwrap(), seed, rng, device, &dir)
+                .unwrap_or_else(|e| panic!("{e}"));
+            p.resumes += 1;
+            eprintln!(
+                "  {} seed {seed}: resumed at step {} from {} ({:.0} s to load and replay)",
+                t.id,
+                sac.global_step,
+                dir.display(),
+                start.elapsed().as_secs_f64()
+            );
+            (sac, p)
+        }
+        None => (
+            Sac::new((t.config)(), make(t.id).unwrap(), seed, rng, device).unwrap(),
+            Progress {
+                backend: backend.to_string(),
+                curve: Vec::new(),
+                secs: 0.0,
+                eval_secs: 0.0,
+                update_secs: 0.0,
+                updates: 0,
+                resumes: 0,
+            },
+        ),
+    };
+    let mut session = Instant::now();
+    for k in sac.global_step + 1..=steps {
         let t0 = Instant::now();
         let log = sac.step(&mut RewardSource::Env);
         if log.losses.is_some() {
-            update_secs += t0.elapsed().as_secs_f64();
-            updates += 1;
+            p.update_secs += t0.elapsed().as_secs_f64();
+            p.updates += 1;
         }
         if k.is_multiple_of(EVAL_EVERY) || k == steps {
             let t1 = Instant::now();
@@ -153,24 +233,37 @@ fn learn(t: &Task, steps: usize, seed: u64, device: &burn::tensor::Device) -> (f
             let seeds: Vec<Option<u64>> =
                 (0..10).map(|i| Some(1_000_000 + 100 * seed + i)).collect();
             let stats = sac.evaluate(envs, &seeds, true);
-            curve.push((k, stats.mean));
-            eval_secs += t1.elapsed().as_secs_f64();
+            p.curve.push((k, stats.mean));
+            p.eval_secs += t1.elapsed().as_secs_f64();
+        }
+        if k.is_multiple_of(every) && k < steps {
+            p.secs += session.elapsed().as_secs_f64();
+            session = Instant::now();
+            sac.save_checkpoint(&ckpt, &serde_json::to_value(&p).unwrap())
+                .unwrap_or_else(|e| panic!("{e}"));
         }
     }
-    let secs = start.elapsed().as_secs_f64();
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/bench/sac");
-    std::fs::create_dir_all(&dir).unwrap();
-    let mut f = std::fs::File::create(dir.join(format!("{}-seed{seed}.csv", t.id))).unwrap();
+    p.secs += session.elapsed().as_secs_f64();
+    let (curve, secs, eval_secs) = (p.curve, p.secs, p.eval_secs);
+    let (update_secs, updates) = (p.update_secs, p.updates);
+    let path = curve_path(t.id, seed);
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    let mut f = std::fs::File::create(&path).unwrap();
     writeln!(f, "step,eval_mean").unwrap();
     for (s, m) in &curve {
         writeln!(f, "{s},{m}").unwrap();
     }
+    checkpoint::remove(&ckpt).unwrap_or_else(|e| panic!("{e}"));
     let last = curve.last().unwrap().1;
     let best = curve.iter().map(|c| c.1).fold(f64::NEG_INFINITY, f64::max);
     let us_per_update = 1e6 * update_secs / updates.max(1) as f64;
     eprintln!(
-        "  {} seed {seed}: final evaluation {last:.1} (best {best:.1}), {secs:.0} s ({eval_secs:.0} s evaluating), {us_per_update:.0} µs per training step",
-        t.id
+        "  {} seed {seed}: final evaluation {last:.1} (best {best:.1}), {secs:.0} s ({eval_secs:.0} s evaluating{}), {us_per_update:.0} µs per training step",
+        t.id,
+        match p.resumes {
+            0 => String::new(),
+            n => format!("; over {} runs, loading and replaying not counted", n + 1),
+        }
     );
     (last, best, secs, us_per_update)
 }
@@ -183,6 +276,16 @@ fn main() {
     let seeds: u64 = args.parse_or("--seeds", 3);
     let task = args.value("--task");
     let steps_override: Option<usize> = args.parse("--steps");
+    let every: usize = args.parse_or("--checkpoint-every", 25_000);
+    assert!(every > 0, "--checkpoint-every 0: give a number of steps");
+    let only = args.value("--seed").map(|list| {
+        list.split(',')
+            .map(|k| match k.trim().parse::<u64>() {
+                Ok(k) if k < seeds => k,
+                _ => panic!("--seed {list}: {k:?} is not a seed below --seeds {seeds}"),
+            })
+            .collect::<std::collections::BTreeSet<u64>>()
+    });
     let tasks: Vec<&Task> = TASKS
         .iter()
         .filter(|t| task.as_deref().is_none_or(|id| id == t.id))
@@ -199,24 +302,53 @@ fn main() {
     );
     for t in tasks {
         let steps = steps_override.unwrap_or(t.steps);
-        let handles: Vec<_> = (0..seeds)
-            .map(|seed| {
+        let run: Vec<u64> = match &only {
+            Some(set) => set.iter().copied().collect(),
+            None => (0..seeds).collect(),
+        };
+        let handles: Vec<_> = run
+            .iter()
+            .map(|&seed| {
                 let t = *t;
                 let device = device.clone();
-                std::thread::spawn(move || learn(&t, steps, seed, &device))
+                let backend = info.backend.to_string();
+                std::thread::spawn(move || learn(&t, steps, seed, every, &backend, &device))
             })
             .collect();
         let results: Vec<_> = handles.into_iter().map(|h| h.join().unwrap()).collect();
-        let mean = results.iter().map(|r| r.0).sum::<f64>() / results.len() as f64;
         let per_seed: Vec<String> = results.iter().map(|r| format!("{:.1}", r.0)).collect();
         let wall: Vec<String> = results.iter().map(|r| format!("{:.0} s", r.2)).collect();
         let us: Vec<String> = results.iter().map(|r| format!("{:.0}", r.3)).collect();
         println!(
-            "{:<22} per seed [{}], wall [{}], µs per training step [{}]",
+            "{:<22} seeds {run:?}: per seed [{}], wall [{}], µs per training step [{}]",
             t.id,
             per_seed.join(", "),
             wall.join(", "),
             us.join(", ")
+        );
+        // The verdict over every seed 0..N, from the recorded curves (the ones just run among
+        // them): a seed recorded at another step count, or not at all, is missing.
+        let finals: Vec<Option<f64>> = (0..seeds).map(|k| recorded_final(t.id, k, steps)).collect();
+        let missing: Vec<u64> = (0..seeds)
+            .filter(|&k| finals[k as usize].is_none())
+            .collect();
+        if !missing.is_empty() {
+            println!(
+                "{:<22} {} of {seeds} seeds recorded at {steps} steps; no verdict until seeds {missing:?} are run (--seed)",
+                t.id,
+                seeds as usize - missing.len()
+            );
+            continue;
+        }
+        let recorded: Vec<String> = finals
+            .iter()
+            .map(|f| format!("{:.1}", f.unwrap()))
+            .collect();
+        let mean = finals.iter().map(|f| f.unwrap()).sum::<f64>() / seeds as f64;
+        println!(
+            "{:<22} recorded finals, seeds 0..{seeds}: [{}]",
+            t.id,
+            recorded.join(", ")
         );
         println!(
             "{:<22} final evaluation mean {mean:.1} (threshold {}, {steps} steps × {seeds} seeds): {}\n{:<22} settings and threshold: {}",

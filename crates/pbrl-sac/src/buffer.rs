@@ -18,6 +18,19 @@ pub struct ReplayBuffer {
     dones: Vec<f32>,
 }
 
+/// A buffer's contents, borrowed.
+#[derive(Debug)]
+pub struct BufferParts<'a> {
+    pub capacity: usize,
+    pub pos: usize,
+    pub len: usize,
+    pub obs: &'a [f32],
+    pub next_obs: &'a [f32],
+    pub actions: &'a [f32],
+    pub rewards: &'a [f32],
+    pub dones: &'a [f32],
+}
+
 /// A sampled minibatch, row-major.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Batch {
@@ -42,6 +55,53 @@ impl ReplayBuffer {
             actions: Vec::new(),
             rewards: Vec::new(),
             dones: Vec::new(),
+        }
+    }
+
+    /// Its contents and position (a checkpoint's).
+    pub fn parts(&self) -> BufferParts<'_> {
+        BufferParts {
+            capacity: self.capacity,
+            pos: self.pos,
+            len: self.len,
+            obs: &self.obs,
+            next_obs: &self.next_obs,
+            actions: &self.actions,
+            rewards: &self.rewards,
+            dones: &self.dones,
+        }
+    }
+
+    /// The buffer [`parts`](Self::parts) described: `[obs, next_obs, actions, rewards, dones]`
+    /// of `rewards.len()` transitions, the next written at `pos`.
+    pub fn from_parts(
+        capacity: usize,
+        obs_dim: usize,
+        act_dim: usize,
+        pos: usize,
+        [obs, next_obs, actions, rewards, dones]: [Vec<f32>; 5],
+    ) -> Self {
+        let len = rewards.len();
+        assert!(
+            len <= capacity
+                && pos < capacity
+                && obs.len() == len * obs_dim
+                && next_obs.len() == len * obs_dim
+                && actions.len() == len * act_dim
+                && dones.len() == len,
+            "replay buffer parts of inconsistent sizes"
+        );
+        ReplayBuffer {
+            obs_dim,
+            act_dim,
+            capacity,
+            pos,
+            len,
+            obs,
+            next_obs,
+            actions,
+            rewards,
+            dones,
         }
     }
 

@@ -1,6 +1,10 @@
 //! The SAC loop of CleanRL's `sac_continuous_action.py`, one environment step at a time.
 
 use crate::buffer::{Batch, ReplayBuffer};
+use crate::checkpoint::{
+    Bits, CheckpointError, CountingRng, EnvHistory, State, invalid, io, put_f32, record,
+    replace_dir, take_f32,
+};
 use crate::config::{SacConfig, SacConfigError};
 use crate::nets::{Actor, Critics, SoftQ};
 use burn::module::Module;
@@ -12,6 +16,7 @@ use pbrl_nn::nets::GraphModule;
 use rand::rngs::StdRng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
+use std::path::Path;
 
 /// torch's Adam on one scalar (the entropy coefficient's log α), written out because a
 /// one-element Burn module would cost more than the arithmetic.
@@ -23,6 +28,18 @@ pub struct ScalarAdam {
 }
 
 impl ScalarAdam {
+    pub(crate) fn parts(&self) -> (Bits, Bits, i32) {
+        (self.m.into(), self.v.into(), self.t)
+    }
+
+    pub(crate) fn from_parts((m, v, t): (Bits, Bits, i32)) -> Self {
+        ScalarAdam {
+            m: m.into(),
+            v: v.into(),
+            t,
+        }
+    }
+
     /// One step of `torch.optim.Adam` (β = 0.9, 0.999) on `p` with gradient `g`.
     pub fn step(&mut self, p: f64, g: f64, lr: f64, eps: f64) -> f64 {
         let (b1, b2) = (0.9, 0.999);
@@ -119,7 +136,10 @@ pub struct Sac {
     obs: Vec<f64>,
     obs_dim: usize,
     act_dim: usize,
-    rng: StdRng,
+    rng: CountingRng,
+    /// What the training environment was sent: a checkpoint replays it (see [`crate::checkpoint`]).
+    history: EnvHistory,
+    reset_seed: u64,
     device: Device,
     /// Steps taken in all.
     pub global_step: usize,
@@ -192,6 +212,10 @@ impl Sac {
         let actor = GraphModule::new(actor, pbrl_nn::optim::adam(eps).init(), &device);
         let critics = GraphModule::new(critics, pbrl_nn::optim::adam(eps).init(), &device);
         let (obs, _) = env.reset(Some(reset_seed));
+        let history = EnvHistory {
+            resets: vec![(0, Some(reset_seed))],
+            ..EnvHistory::default()
+        };
         let (log_alpha, alpha) = if config.autotune {
             (0.0, 1.0)
         } else {
@@ -212,7 +236,9 @@ impl Sac {
             obs,
             obs_dim,
             act_dim,
-            rng,
+            rng: CountingRng::new(rng),
+            history,
+            reset_seed,
             device,
             global_step: 0,
             phase_step: 0,
@@ -232,6 +258,7 @@ impl Sac {
     /// Resets the training environment with `seed` (the running episode is abandoned).
     pub fn reset_env(&mut self, seed: u64) {
         self.obs = self.env.reset(Some(seed)).0;
+        self.history.resets.push((self.history.steps, Some(seed)));
         self.ep = (0.0, 0);
     }
 
@@ -291,6 +318,8 @@ impl Sac {
                 .map(f64::from)
                 .collect()
         };
+        self.history.actions.extend_from_slice(&action);
+        self.history.steps += 1;
         let action = Action::Continuous(action);
         let step = self.env.step(&action);
         let (r, learned) = match reward {
@@ -316,6 +345,7 @@ impl Sac {
             log.episode = Some(self.ep);
             self.ep = (0.0, 0);
             self.obs = self.env.reset(None).0;
+            self.history.resets.push((self.history.steps, None));
         } else {
             self.obs = step.obs;
         }
@@ -435,5 +465,220 @@ impl Sac {
             batch.step(&actions);
         }
         EvalStats::from_returns(batch.returns().to_vec(), batch.lengths().to_vec())
+    }
+}
+
+impl Sac {
+    /// Writes this learner to the directory `dir` (replacing a checkpoint there; see
+    /// [`crate::checkpoint`]), between two steps, with the caller's own progress `caller`
+    /// (`caller.json`, read back by [`crate::checkpoint::caller`]): both are replaced together.
+    pub fn save_checkpoint(
+        &self,
+        dir: &Path,
+        caller: &serde_json::Value,
+    ) -> Result<(), CheckpointError> {
+        replace_dir(dir, |tmp| {
+            let path = tmp.join("caller.json");
+            std::fs::write(&path, caller.to_string()).map_err(io(&path))?;
+            self.actor.save(&tmp.join("actor")).map_err(record(tmp))?;
+            self.critics
+                .save(&tmp.join("critics"))
+                .map_err(record(tmp))?;
+            let targets = tmp.join("targets.bpk");
+            self.targets
+                .clone()
+                .into_record()
+                .save(&targets)
+                .map_err(record(&targets))?;
+            let b = self.buffer.parts();
+            let mut bytes = Vec::new();
+            for part in [b.obs, b.next_obs, b.actions, b.rewards, b.dones] {
+                put_f32(&mut bytes, part);
+            }
+            let path = tmp.join("buffer.bin");
+            std::fs::write(&path, bytes).map_err(io(&path))?;
+            let mut bytes = Vec::with_capacity(8 * self.history.actions.len());
+            for a in &self.history.actions {
+                bytes.extend_from_slice(&a.to_le_bytes());
+            }
+            let path = tmp.join("history.bin");
+            std::fs::write(&path, bytes).map_err(io(&path))?;
+            let state = State {
+                env_id: self.env.id().to_string(),
+                reset_seed: self.reset_seed,
+                config: serde_json::to_value(&self.config).expect("a SacConfig serialises"),
+                obs_dim: self.obs_dim,
+                act_dim: self.act_dim,
+                log_alpha: self.log_alpha.into(),
+                alpha: self.alpha.into(),
+                alpha_adam: self.alpha_optim.parts(),
+                obs: self.obs.iter().map(|&x| x.into()).collect(),
+                global_step: self.global_step,
+                phase_step: self.phase_step,
+                last_actor_loss: self.last_actor_loss.into(),
+                last_alpha_loss: self.last_alpha_loss.into(),
+                episode: (self.ep.0.into(), self.ep.1),
+                rng_words: self.rng.words(),
+                buffer: (b.capacity, b.pos, b.len),
+                resets: self.history.resets.clone(),
+                steps: self.history.steps,
+            };
+            let path = tmp.join("state.json");
+            let text = serde_json::to_string_pretty(&state).expect("the state serialises");
+            std::fs::write(&path, text).map_err(io(&path))
+        })
+    }
+
+    /// The learner [`save_checkpoint`](Self::save_checkpoint) wrote to `dir`, made with the
+    /// arguments it was first made with ([`new`](Self::new)'s: the same config, a fresh
+    /// environment of the same task, the same reset seed and a fresh generator from the same
+    /// seed). It continues exactly as the saved learner would have.
+    pub fn resume(
+        config: SacConfig,
+        env: Box<dyn Env>,
+        reset_seed: u64,
+        rng: StdRng,
+        device: &Device,
+        dir: &Path,
+    ) -> Result<Self, CheckpointError> {
+        let path = dir.join("state.json");
+        let text = std::fs::read_to_string(&path).map_err(io(&path))?;
+        let state: State = serde_json::from_str(&text)
+            .map_err(|e| invalid(&path, format!("not a SAC checkpoint's state: {e}")))?;
+        let config_json = serde_json::to_value(&config).expect("a SacConfig serialises");
+        let given = [
+            ("env_id", env.id().to_string(), state.env_id.clone()),
+            (
+                "reset_seed",
+                reset_seed.to_string(),
+                state.reset_seed.to_string(),
+            ),
+            ("config", config_json.to_string(), state.config.to_string()),
+        ];
+        for (field, now, saved) in given {
+            if now != saved {
+                return Err(invalid(
+                    &path,
+                    format!("{field} is {saved}, resumed with {now}"),
+                ));
+            }
+        }
+        let mut sac = Sac::new(config, env, reset_seed, rng, device)
+            .map_err(|e| invalid(&path, e.to_string()))?;
+        if (sac.obs_dim, sac.act_dim) != (state.obs_dim, state.act_dim) {
+            return Err(invalid(
+                &path,
+                format!(
+                    "observation and action sizes {:?}, the environment's {:?}",
+                    (state.obs_dim, state.act_dim),
+                    (sac.obs_dim, sac.act_dim)
+                ),
+            ));
+        }
+        sac.actor = sac.actor.load(&dir.join("actor")).map_err(record(dir))?;
+        sac.critics = sac
+            .critics
+            .load(&dir.join("critics"))
+            .map_err(record(dir))?;
+        let targets = dir.join("targets.bpk");
+        let rec = burn::store::ModuleRecord::load(&targets).map_err(record(&targets))?;
+        sac.targets = sac
+            .targets
+            .clone()
+            .try_load_record(rec)
+            .map_err(record(&targets))?
+            .no_grad();
+        let (capacity, pos, len) = state.buffer;
+        if capacity != sac.config.buffer_size || len > capacity || pos >= capacity.max(1) {
+            return Err(invalid(
+                &path,
+                format!("buffer (capacity, pos, len) {:?}", state.buffer),
+            ));
+        }
+        let path_b = dir.join("buffer.bin");
+        let bytes = std::fs::read(&path_b).map_err(io(&path_b))?;
+        let mut at = 0;
+        let (o, a) = (len * sac.obs_dim, len * sac.act_dim);
+        let obs = take_f32(&bytes, &mut at, o, &path_b)?;
+        let next_obs = take_f32(&bytes, &mut at, o, &path_b)?;
+        let actions = take_f32(&bytes, &mut at, a, &path_b)?;
+        let rewards = take_f32(&bytes, &mut at, len, &path_b)?;
+        let dones = take_f32(&bytes, &mut at, len, &path_b)?;
+        if at != bytes.len() {
+            return Err(invalid(
+                &path_b,
+                format!("{} bytes, longer than its state says", bytes.len()),
+            ));
+        }
+        sac.buffer = ReplayBuffer::from_parts(
+            capacity,
+            sac.obs_dim,
+            sac.act_dim,
+            pos,
+            [obs, next_obs, actions, rewards, dones],
+        );
+        // The environment, replayed from its history.
+        let path_h = dir.join("history.bin");
+        let bytes = std::fs::read(&path_h).map_err(io(&path_h))?;
+        if bytes.len() as u64 != 8 * state.steps * sac.act_dim as u64 {
+            return Err(invalid(
+                &path_h,
+                format!("{} bytes for {} steps", bytes.len(), state.steps),
+            ));
+        }
+        let actions: Vec<f64> = bytes
+            .chunks_exact(8)
+            .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
+            .collect();
+        if state.resets.first() != Some(&(0, Some(reset_seed))) {
+            return Err(invalid(
+                &path,
+                "the history does not start with the reset seed's reset",
+            ));
+        }
+        let mut next_reset = 1;
+        let mut replayed = sac.obs.clone();
+        for (k, a) in actions.chunks_exact(sac.act_dim).enumerate() {
+            replayed = sac.env.step(&Action::Continuous(a.to_vec())).obs;
+            while let Some(&(at, seed)) = state.resets.get(next_reset) {
+                if at != k as u64 + 1 {
+                    break;
+                }
+                replayed = sac.env.reset(seed).0;
+                next_reset += 1;
+            }
+        }
+        if next_reset != state.resets.len() {
+            return Err(invalid(&path, "a reset after the history's last step"));
+        }
+        sac.history = EnvHistory {
+            resets: state.resets,
+            actions,
+            steps: state.steps,
+        };
+        // The observation the replay reached, checked against the saved one: the replay's
+        // witness.
+        let saved: Vec<f64> = state.obs.iter().map(|&b| b.into()).collect();
+        if replayed
+            .iter()
+            .map(|x| x.to_bits())
+            .ne(saved.iter().map(|x| x.to_bits()))
+        {
+            return Err(invalid(
+                &path,
+                "replaying the environment's history did not reach the saved observation (is the environment deterministic?)",
+            ));
+        }
+        sac.obs = saved;
+        sac.log_alpha = state.log_alpha.into();
+        sac.alpha = state.alpha.into();
+        sac.alpha_optim = ScalarAdam::from_parts(state.alpha_adam);
+        sac.global_step = state.global_step;
+        sac.phase_step = state.phase_step;
+        sac.last_actor_loss = state.last_actor_loss.into();
+        sac.last_alpha_loss = state.last_alpha_loss.into();
+        sac.ep = (state.episode.0.into(), state.episode.1);
+        sac.rng.advance(state.rng_words);
+        Ok(sac)
     }
 }
