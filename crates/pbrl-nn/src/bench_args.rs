@@ -89,3 +89,49 @@ impl BenchArgs {
         select_device(Some(&first)).unwrap_or_else(|e| panic!("{e}"))
     }
 }
+
+/// One task's row set of a learning benchmark's `summary.csv` (`task,seed,score,reading,
+/// threshold,source`).
+#[derive(Debug, Clone)]
+pub struct SummaryRows<'a> {
+    pub task: &'a str,
+    /// Per seed, in order from 0.
+    pub scores: &'a [f64],
+    /// How the score is read (e.g. "final evaluation, 10 episodes").
+    pub reading: &'a str,
+    pub threshold: f64,
+    pub source: &'a str,
+}
+
+/// Records `rows` in the summary file `path`, replacing that task's earlier rows and keeping
+/// the other tasks', ordered as `order` lists the tasks: what `pbrl plot-learning` draws the
+/// thresholds from.
+pub fn write_summary(path: &std::path::Path, rows: &SummaryRows<'_>, order: &[&str]) {
+    let header = "task,seed,score,reading,threshold,source";
+    let mut lines: Vec<String> = std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .skip(1)
+        .filter(|l| !l.starts_with(&format!("{},", rows.task)))
+        .map(str::to_string)
+        .collect();
+    for (seed, score) in rows.scores.iter().enumerate() {
+        lines.push(format!(
+            "{},{seed},{score},\"{}\",{},\"{}\"",
+            rows.task,
+            rows.reading,
+            rows.threshold,
+            rows.source.replace('"', "'")
+        ));
+    }
+    let rank = |l: &String| {
+        let id = l.split(',').next().unwrap_or_default();
+        order.iter().position(|o| *o == id).unwrap_or(usize::MAX)
+    };
+    lines.sort_by_key(rank);
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    }
+    std::fs::write(path, format!("{header}\n{}\n", lines.join("\n")))
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+}

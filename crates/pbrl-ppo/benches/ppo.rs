@@ -209,39 +209,24 @@ fn learn(t: &Published, seed: u64, device: &Device) -> (f64, usize, f64) {
     (t.score(&trained, seed), trained.episodes.len(), secs)
 }
 
-/// Records a task's run in `target/bench/ppo/summary.csv` (`task,seed,score,reading,threshold,
-/// source`), replacing that task's earlier rows and keeping the other tasks': what
-/// `pbrl plot-learning` draws the thresholds from.
+/// Records a task's run in `target/bench/ppo/summary.csv` (see
+/// [`pbrl_nn::bench_args::write_summary`]).
 fn write_summary(t: &Published, results: &[(f64, usize, f64)]) {
     let path =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/bench/ppo/summary.csv");
-    let header = "task,seed,score,reading,threshold,source";
-    let mut rows: Vec<String> = std::fs::read_to_string(&path)
-        .unwrap_or_default()
-        .lines()
-        .skip(1)
-        .filter(|l| !l.starts_with(&format!("{},", t.id)))
-        .map(str::to_string)
-        .collect();
-    for (seed, r) in results.iter().enumerate() {
-        rows.push(format!(
-            "{},{seed},{},\"{}\",{},\"{}\"",
-            t.id,
-            r.0,
-            t.score.reading(),
-            t.threshold,
-            t.source.replace('"', "'")
-        ));
-    }
-    let order = |l: &String| {
-        let id = l.split(',').next().unwrap_or_default();
-        PUBLISHED
-            .iter()
-            .position(|p| p.id == id)
-            .unwrap_or(usize::MAX)
-    };
-    rows.sort_by_key(|l| order(l));
-    std::fs::write(&path, format!("{header}\n{}\n", rows.join("\n"))).unwrap();
+    let scores: Vec<f64> = results.iter().map(|r| r.0).collect();
+    let order: Vec<&str> = PUBLISHED.iter().map(|p| p.id).collect();
+    pbrl_nn::bench_args::write_summary(
+        &path,
+        &pbrl_nn::bench_args::SummaryRows {
+            task: t.id,
+            scores: &scores,
+            reading: t.score.reading(),
+            threshold: t.threshold,
+            source: t.source,
+        },
+        &order,
+    );
 }
 
 fn main() {

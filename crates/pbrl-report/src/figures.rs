@@ -1005,15 +1005,19 @@ fn bench_thresholds(dir: &Path) -> Result<std::collections::BTreeMap<String, f64
 /// Points of a binned training curve.
 const BINS: usize = 40;
 
-/// The learning curves of `cargo xtask bench ppo` from its recorded episode files
-/// (`TASK-seedK.csv`: `global_step,episode_return`): per task, the mean training-episode return
-/// in 40 step bins, mean ± std over seeds, with the benchmark's threshold (from its
-/// `summary.csv`). Writes
-/// `learning_curves.png` and `.svg` into `dir`.
+/// The learning curves of a learning benchmark from its recorded files: `cargo xtask bench ppo`'s
+/// training episodes (`TASK-seedK.csv`: `global_step,episode_return`; per task the mean
+/// training-episode return in 40 step bins) or `cargo xtask bench sac`'s evaluations
+/// (`step,eval_mean`; per task the evaluations as recorded), mean ± std over seeds, with the
+/// benchmark's threshold (from its `summary.csv`). Writes `learning_curves.png` and `.svg` into
+/// `dir`.
 pub fn plot_learning_curves(dir: &Path) -> Result<Vec<PathBuf>> {
+    const PPO: &str = "global_step,episode_return";
+    const SAC: &str = "step,eval_mean";
     load_font()?;
     let thresholds = bench_thresholds(dir)?;
     let mut runs: std::collections::BTreeMap<String, Vec<Vec<(f64, f64)>>> = Default::default();
+    let mut kind: Option<(String, PathBuf)> = None;
     for entry in std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))? {
         let p = entry?.path();
         let name = p.file_name().and_then(|n| n.to_str()).unwrap_or_default();
@@ -1024,17 +1028,39 @@ pub fn plot_learning_curves(dir: &Path) -> Result<Vec<PathBuf>> {
             continue;
         };
         let mut r = csv::Reader::from_path(&p).with_context(|| p.display().to_string())?;
-        let rows: Vec<(f64, f64)> =
-            r.deserialize().collect::<Result<_, _>>().with_context(|| {
-                format!("{}: expected global_step,episode_return rows", p.display())
-            })?;
+        let header = r
+            .headers()
+            .with_context(|| p.display().to_string())?
+            .iter()
+            .collect::<Vec<_>>()
+            .join(",");
+        anyhow::ensure!(
+            header == PPO || header == SAC,
+            "{}: header {header:?}, expected {PPO:?} (bench ppo) or {SAC:?} (bench sac)",
+            p.display()
+        );
+        match &kind {
+            None => kind = Some((header.clone(), p.clone())),
+            Some((k, first)) => anyhow::ensure!(
+                *k == header,
+                "{} ({header}) and {} ({k}) are of two benchmarks; plot each directory alone",
+                p.display(),
+                first.display()
+            ),
+        }
+        let rows: Vec<(f64, f64)> = r
+            .deserialize()
+            .collect::<Result<_, _>>()
+            .with_context(|| format!("{}: expected {header} rows", p.display()))?;
         runs.entry(task.to_string()).or_default().push(rows);
     }
-    anyhow::ensure!(
-        !runs.is_empty(),
-        "{} holds no TASK-seedK.csv episode files (run `cargo xtask bench ppo` first)",
-        dir.display()
-    );
+    let Some((kind, _)) = kind else {
+        anyhow::bail!(
+            "{} holds no TASK-seedK.csv files (run `cargo xtask bench ppo` or `bench sac` first)",
+            dir.display()
+        );
+    };
+    let sac = kind == SAC;
     let mut order: Vec<&String> = runs.keys().collect();
     order.sort_by_key(|t| TASK_ORDER.iter().position(|o| o == t).unwrap_or(usize::MAX));
     let panels = order
@@ -1045,39 +1071,19 @@ pub fn plot_learning_curves(dir: &Path) -> Result<Vec<PathBuf>> {
                 .iter()
                 .flat_map(|s| s.iter().map(|e| e.0))
                 .fold(0.0, f64::max);
-            let width = max_step / BINS as f64;
-            let x: Vec<f64> = (0..BINS).map(|b| (b as f64 + 1.0) * width).collect();
-            // Per seed: the mean return of the episodes that ended in each bin, carried
-            // forward over bins where none ended.
-            let binned: Vec<Vec<f64>> = seeds
-                .iter()
-                .map(|eps| {
-                    let mut last = f64::NAN;
-                    (0..BINS)
-                        .map(|b| {
-                            let (lo, hi) = (b as f64 * width, (b as f64 + 1.0) * width);
-                            let v: Vec<f64> = eps
-                                .iter()
-                                .filter(|e| e.0 > lo && e.0 <= hi)
-                                .map(|e| e.1)
-                                .collect();
-                            if !v.is_empty() {
-                                last = v.iter().sum::<f64>() / v.len() as f64;
-                            }
-                            last
-                        })
-                        .collect()
-                })
-                .collect();
-            let y = (0..BINS)
-                .map(|b| {
-                    crate::stats::mean_sd(binned.iter().map(|s| s[b]).filter(|v| v.is_finite()))
-                })
-                .collect();
+            let (x, y) = if sac {
+                evaluation_curve(seeds)
+            } else {
+                binned_episodes(seeds, max_step)
+            };
             let mut lines = vec![Line {
-                label: format!("PPO, published settings ({} seeds)", seeds.len()),
+                label: format!(
+                    "{}, published settings ({} seeds)",
+                    if sac { "SAC" } else { "PPO" },
+                    seeds.len()
+                ),
                 colour: RGBColor(31, 119, 180),
-                x: x.clone(),
+                x,
                 y,
                 band: None,
             }];
@@ -1093,17 +1099,73 @@ pub fn plot_learning_curves(dir: &Path) -> Result<Vec<PathBuf>> {
             CurvePanel {
                 title: short(task),
                 x_desc: "environment steps",
-                y_desc: "training episode return".into(),
+                y_desc: if sac {
+                    "evaluation return (10 episodes, deterministic)".into()
+                } else {
+                    "training episode return".into()
+                },
                 lines,
             }
         })
         .collect();
     let fig = Figure::Curves {
-        title: Some("PPO learning benchmark on the environment reward".into()),
+        title: Some(format!(
+            "{} learning benchmark on the environment reward",
+            if sac { "SAC" } else { "PPO" }
+        )),
         cols: 2,
         panels,
     };
     render(dir, "learning_curves", (1600, 1200), &fig)
+}
+
+/// Per seed, the mean return of the episodes that ended in each of 40 step bins, carried
+/// forward over bins where none ended; mean ± std over seeds.
+fn binned_episodes(seeds: &[Vec<(f64, f64)>], max_step: f64) -> (Vec<f64>, Vec<(f64, f64)>) {
+    let width = max_step / BINS as f64;
+    let x: Vec<f64> = (0..BINS).map(|b| (b as f64 + 1.0) * width).collect();
+    let binned: Vec<Vec<f64>> = seeds
+        .iter()
+        .map(|eps| {
+            let mut last = f64::NAN;
+            (0..BINS)
+                .map(|b| {
+                    let (lo, hi) = (b as f64 * width, (b as f64 + 1.0) * width);
+                    let v: Vec<f64> = eps
+                        .iter()
+                        .filter(|e| e.0 > lo && e.0 <= hi)
+                        .map(|e| e.1)
+                        .collect();
+                    if !v.is_empty() {
+                        last = v.iter().sum::<f64>() / v.len() as f64;
+                    }
+                    last
+                })
+                .collect()
+        })
+        .collect();
+    let y = (0..BINS)
+        .map(|b| crate::stats::mean_sd(binned.iter().map(|s| s[b]).filter(|v| v.is_finite())))
+        .collect();
+    (x, y)
+}
+
+/// The evaluations at each step some seed recorded, mean ± std over the seeds that have one.
+fn evaluation_curve(seeds: &[Vec<(f64, f64)>]) -> (Vec<f64>, Vec<(f64, f64)>) {
+    let mut steps: Vec<f64> = seeds.iter().flat_map(|s| s.iter().map(|e| e.0)).collect();
+    steps.sort_by(f64::total_cmp);
+    steps.dedup();
+    let y = steps
+        .iter()
+        .map(|&x| {
+            crate::stats::mean_sd(
+                seeds
+                    .iter()
+                    .filter_map(|s| s.iter().find(|e| e.0 == x).map(|e| e.1)),
+            )
+        })
+        .collect();
+    (steps, y)
 }
 
 /// The label-budget curve (`label-budget.png`, `.svg` in `out`): per task, the median of the

@@ -18,7 +18,10 @@
 //! `--seed K,..` runs only the seeds named (each below `--seeds`): a seed of the longer budgets
 //! takes hours, so a benchmark can be run a seed at a time, in separate processes or sessions.
 //! The verdict is then taken from the curves recorded in `target/bench/sac/` for every seed
-//! `0..N` at the same step count, and says how many are missing while any is.
+//! `0..N` at the same step count, and says how many are missing while any is; `--verdict` runs
+//! no seed and only gives it. With every seed
+//! recorded the task's rows of `target/bench/sac/summary.csv` are written (the thresholds
+//! `pbrl plot-learning target/bench/sac` draws).
 
 use pbrl_envs::make;
 use pbrl_learner::RewardSource;
@@ -277,6 +280,7 @@ fn main() {
     let task = args.value("--task");
     let steps_override: Option<usize> = args.parse("--steps");
     let every: usize = args.parse_or("--checkpoint-every", 25_000);
+    let verdict_only = args.flag("--verdict");
     assert!(every > 0, "--checkpoint-every 0: give a number of steps");
     let only = args.value("--seed").map(|list| {
         list.split(',')
@@ -303,6 +307,7 @@ fn main() {
     for t in tasks {
         let steps = steps_override.unwrap_or(t.steps);
         let run: Vec<u64> = match &only {
+            _ if verdict_only => Vec::new(),
             Some(set) => set.iter().copied().collect(),
             None => (0..seeds).collect(),
         };
@@ -319,13 +324,15 @@ fn main() {
         let per_seed: Vec<String> = results.iter().map(|r| format!("{:.1}", r.0)).collect();
         let wall: Vec<String> = results.iter().map(|r| format!("{:.0} s", r.2)).collect();
         let us: Vec<String> = results.iter().map(|r| format!("{:.0}", r.3)).collect();
-        println!(
-            "{:<22} seeds {run:?}: per seed [{}], wall [{}], µs per training step [{}]",
-            t.id,
-            per_seed.join(", "),
-            wall.join(", "),
-            us.join(", ")
-        );
+        if !run.is_empty() {
+            println!(
+                "{:<22} seeds {run:?}: per seed [{}], wall [{}], µs per training step [{}]",
+                t.id,
+                per_seed.join(", "),
+                wall.join(", "),
+                us.join(", ")
+            );
+        }
         // The verdict over every seed 0..N, from the recorded curves (the ones just run among
         // them): a seed recorded at another step count, or not at all, is missing.
         let finals: Vec<Option<f64>> = (0..seeds).map(|k| recorded_final(t.id, k, steps)).collect();
@@ -340,6 +347,19 @@ fn main() {
             );
             continue;
         }
+        let scores: Vec<f64> = finals.iter().map(|f| f.unwrap()).collect();
+        let order: Vec<&str> = TASKS.iter().map(|t| t.id).collect();
+        pbrl_nn::bench_args::write_summary(
+            &curve_path(t.id, 0).with_file_name("summary.csv"),
+            &pbrl_nn::bench_args::SummaryRows {
+                task: t.id,
+                scores: &scores,
+                reading: "final evaluation, 10 episodes, deterministic policy",
+                threshold: t.threshold,
+                source: t.source,
+            },
+            &order,
+        );
         let recorded: Vec<String> = finals
             .iter()
             .map(|f| format!("{:.1}", f.unwrap()))

@@ -82,8 +82,9 @@ enum Command {
     /// quantiles of |ΔR|, the share decided only by an episode ending inside a segment, and
     /// whether the reward is a constant per step (a Markdown table on stdout).
     ProbeTask(ProbeTaskArgs),
-    /// Draw the PPO learning benchmark's curves from its episode files
-    /// (`cargo xtask bench ppo` writes them to target/bench/ppo).
+    /// Draw a learning benchmark's curves from its files: PPO's training episodes
+    /// (`cargo xtask bench ppo` writes them to target/bench/ppo) or SAC's evaluations
+    /// (`cargo xtask bench sac`, target/bench/sac).
     PlotLearning(OutArgs),
     /// Print the paper's configuration of a task as TOML (what configs/tasks/ holds).
     PaperConfig {
