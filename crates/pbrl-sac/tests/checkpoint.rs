@@ -51,6 +51,18 @@ fn resumed(id: &str, dir: &Path) -> Result<Sac, CheckpointError> {
     )
 }
 
+/// Why resuming `dir` with these arguments is refused.
+fn refusal(config: SacConfig, id: &str, reset_seed: u64, dir: &Path) -> String {
+    let rng = StdRng::seed_from_u64(9);
+    match Sac::resume(config, make(id).unwrap(), reset_seed, rng, &device(), dir) {
+        Ok(_) => panic!(
+            "resuming {} with {id}, seed {reset_seed} was accepted",
+            dir.display()
+        ),
+        Err(e) => e.to_string(),
+    }
+}
+
 /// Every float a step logged, as bits.
 fn bits(log: &StepLog) -> Vec<u64> {
     let mut v = Vec::new();
@@ -230,39 +242,20 @@ fn bad_checkpoints_are_refused_naming_what() {
         .to_string();
     assert!(missing.contains("state.json"), "{missing}");
 
-    let other_seed = Sac::resume(
-        config(),
-        make("Pendulum-v1").unwrap(),
-        6,
-        StdRng::seed_from_u64(9),
-        &device(),
-        &ck,
-    )
-    .unwrap_err()
-    .to_string();
+    let other_seed = refusal(config(), "Pendulum-v1", 6, &ck);
     assert!(
         other_seed.contains("reset_seed is 5, resumed with 6"),
         "{other_seed}"
     );
 
-    let other_env = resumed("LunarLanderContinuous-v3", &ck)
-        .unwrap_err()
-        .to_string();
+    let other_env = refusal(config(), "LunarLanderContinuous-v3", 5, &ck);
     assert!(other_env.contains("env_id is Pendulum-v1"), "{other_env}");
 
-    let other_config = Sac::resume(
-        SacConfig {
-            gamma: 0.9,
-            ..config()
-        },
-        make("Pendulum-v1").unwrap(),
-        5,
-        StdRng::seed_from_u64(9),
-        &device(),
-        &ck,
-    )
-    .unwrap_err()
-    .to_string();
+    let other_gamma = SacConfig {
+        gamma: 0.9,
+        ..config()
+    };
+    let other_config = refusal(other_gamma, "Pendulum-v1", 5, &ck);
     assert!(other_config.contains("config is"), "{other_config}");
 
     // A truncated buffer.
