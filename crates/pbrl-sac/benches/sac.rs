@@ -173,6 +173,10 @@ struct Progress {
     update_secs: f64,
     updates: usize,
     resumes: usize,
+    /// The commits that computed the run, in order (`PBRL_COMMIT`; a checkpoint written
+    /// before this field existed starts it at its first resume).
+    #[serde(default)]
+    commits: Vec<String>,
 }
 
 fn learn(
@@ -219,9 +223,14 @@ fn learn(
                 update_secs: 0.0,
                 updates: 0,
                 resumes: 0,
+                commits: Vec::new(),
             },
         ),
     };
+    let commit = env!("PBRL_COMMIT").to_string();
+    if p.commits.last() != Some(&commit) {
+        p.commits.push(commit);
+    }
     let mut session = Instant::now();
     for k in sac.global_step + 1..=steps {
         let t0 = Instant::now();
@@ -261,12 +270,13 @@ fn learn(
     let best = curve.iter().map(|c| c.1).fold(f64::NEG_INFINITY, f64::max);
     let us_per_update = 1e6 * update_secs / updates.max(1) as f64;
     eprintln!(
-        "  {} seed {seed}: final evaluation {last:.1} (best {best:.1}), {secs:.0} s ({eval_secs:.0} s evaluating{}), {us_per_update:.0} µs per training step",
+        "  {} seed {seed}: final evaluation {last:.1} (best {best:.1}), {secs:.0} s ({eval_secs:.0} s evaluating{}), {us_per_update:.0} µs per training step; computed by {}",
         t.id,
         match p.resumes {
             0 => String::new(),
             n => format!("; over {} runs, loading and replaying not counted", n + 1),
-        }
+        },
+        p.commits.join(" then ")
     );
     (last, best, secs, us_per_update)
 }
