@@ -140,10 +140,13 @@ const TASKS: &[Task] = &[
 
 const EVAL_EVERY: usize = 5_000;
 
+/// `target/bench/sac/`: the curves, `summary.csv` and `checkpoints/`.
+fn bench_dir() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/bench/sac")
+}
+
 fn curve_path(id: &str, seed: u64) -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../target/bench/sac")
-        .join(format!("{id}-seed{seed}.csv"))
+    bench_dir().join(format!("{id}-seed{seed}.csv"))
 }
 
 /// The final evaluation of seed `seed`'s recorded curve, if it was recorded and ends at `steps`.
@@ -158,13 +161,13 @@ fn recorded_final(id: &str, seed: u64, steps: usize) -> Option<f64> {
 
 /// Where seed `seed`'s run of `steps` steps keeps its checkpoint.
 fn checkpoint_dir(id: &str, seed: u64, steps: usize) -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../target/bench/sac/checkpoints")
+    bench_dir()
+        .join("checkpoints")
         .join(format!("{id}-seed{seed}-{steps}"))
 }
 
 /// The bench's own progress, saved with the learner.
-#[derive(serde::Serialize, serde::Deserialize)]
+#[derive(Default, serde::Serialize, serde::Deserialize)]
 struct Progress {
     backend: String,
     curve: Vec<(usize, f64)>,
@@ -217,13 +220,7 @@ fn learn(
             Sac::new((t.config)(), make(t.id).unwrap(), seed, rng, device).unwrap(),
             Progress {
                 backend: backend.to_string(),
-                curve: Vec::new(),
-                secs: 0.0,
-                eval_secs: 0.0,
-                update_secs: 0.0,
-                updates: 0,
-                resumes: 0,
-                commits: Vec::new(),
+                ..Progress::default()
             },
         ),
     };
@@ -360,7 +357,7 @@ fn main() {
         let scores: Vec<f64> = finals.iter().map(|f| f.unwrap()).collect();
         let order: Vec<&str> = TASKS.iter().map(|t| t.id).collect();
         pbrl_nn::bench_args::write_summary(
-            &curve_path(t.id, 0).with_file_name("summary.csv"),
+            &bench_dir().join("summary.csv"),
             &pbrl_nn::bench_args::SummaryRows {
                 task: t.id,
                 scores: &scores,
@@ -370,11 +367,8 @@ fn main() {
             },
             &order,
         );
-        let recorded: Vec<String> = finals
-            .iter()
-            .map(|f| format!("{:.1}", f.unwrap()))
-            .collect();
-        let mean = finals.iter().map(|f| f.unwrap()).sum::<f64>() / seeds as f64;
+        let recorded: Vec<String> = scores.iter().map(|f| format!("{f:.1}")).collect();
+        let mean = scores.iter().sum::<f64>() / seeds as f64;
         println!(
             "{:<22} recorded finals, seeds 0..{seeds}: [{}]",
             t.id,

@@ -77,12 +77,11 @@ impl TryRng for CountingRng {
 }
 
 /// What the training environment was sent since it was made: its resets (the number of steps
-/// before each, and its seed) and every action, flattened.
+/// before each, and its seed) and every action, flattened (the learner's `global_step` actions).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct EnvHistory {
     pub resets: Vec<(u64, Option<u64>)>,
     pub actions: Vec<f64>,
-    pub steps: u64,
 }
 
 #[derive(Debug, Error)]
@@ -160,6 +159,8 @@ pub(crate) struct State {
     pub rng_words: u64,
     pub buffer: (usize, usize, usize),
     pub resets: Vec<(u64, Option<u64>)>,
+    /// The history's length in steps: `global_step`, kept as the length `history.bin` is
+    /// checked against.
     pub steps: u64,
 }
 

@@ -258,7 +258,9 @@ impl Sac {
     /// Resets the training environment with `seed` (the running episode is abandoned).
     pub fn reset_env(&mut self, seed: u64) {
         self.obs = self.env.reset(Some(seed)).0;
-        self.history.resets.push((self.history.steps, Some(seed)));
+        self.history
+            .resets
+            .push((self.global_step as u64, Some(seed)));
         self.ep = (0.0, 0);
     }
 
@@ -319,7 +321,6 @@ impl Sac {
                 .collect()
         };
         self.history.actions.extend_from_slice(&action);
-        self.history.steps += 1;
         let action = Action::Continuous(action);
         let step = self.env.step(&action);
         let (r, learned) = match reward {
@@ -345,7 +346,10 @@ impl Sac {
             log.episode = Some(self.ep);
             self.ep = (0.0, 0);
             self.obs = self.env.reset(None).0;
-            self.history.resets.push((self.history.steps, None));
+            // After this step, which `global_step` counts at the end of `step`.
+            self.history
+                .resets
+                .push((self.global_step as u64 + 1, None));
         } else {
             self.obs = step.obs;
         }
@@ -521,7 +525,7 @@ impl Sac {
                 rng_words: self.rng.words(),
                 buffer: (b.capacity, b.pos, b.len),
                 resets: self.history.resets.clone(),
-                steps: self.history.steps,
+                steps: self.global_step as u64,
             };
             let path = tmp.join("state.json");
             let text = serde_json::to_string_pretty(&state).expect("the state serialises");
@@ -620,6 +624,15 @@ impl Sac {
         // The environment, replayed from its history.
         let path_h = dir.join("history.bin");
         let bytes = std::fs::read(&path_h).map_err(io(&path_h))?;
+        if state.steps != state.global_step as u64 {
+            return Err(invalid(
+                &path,
+                format!(
+                    "a history of {} steps for global_step {}",
+                    state.steps, state.global_step
+                ),
+            ));
+        }
         if bytes.len() as u64 != 8 * state.steps * sac.act_dim as u64 {
             return Err(invalid(
                 &path_h,
@@ -654,7 +667,6 @@ impl Sac {
         sac.history = EnvHistory {
             resets: state.resets,
             actions,
-            steps: state.steps,
         };
         // The observation the replay reached, checked against the saved one: the replay's
         // witness.

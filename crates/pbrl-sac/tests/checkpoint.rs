@@ -281,6 +281,15 @@ fn bad_checkpoints_are_refused_naming_what() {
         "{replay}"
     );
 
+    // A state whose history length disagrees with its step count.
+    let state = ck.join("state.json");
+    let text = std::fs::read_to_string(&state).unwrap();
+    assert!(text.contains("\"steps\": 70"), "{text}");
+    std::fs::write(&state, text.replace("\"steps\": 70", "\"steps\": 69")).unwrap();
+    let length = resumed("Pendulum-v1", &ck).unwrap_err().to_string();
+    assert!(length.contains("a history of 69 steps for global_step 70"), "{length}");
+    std::fs::write(&state, text).unwrap();
+
     // A corrupted parameter file.
     std::fs::write(ck.join("actor.bpk"), b"not burnpack").unwrap();
     let actor = resumed("Pendulum-v1", &ck).unwrap_err().to_string();
