@@ -287,7 +287,10 @@ fn bad_checkpoints_are_refused_naming_what() {
     assert!(text.contains("\"steps\": 70"), "{text}");
     std::fs::write(&state, text.replace("\"steps\": 70", "\"steps\": 69")).unwrap();
     let length = resumed("Pendulum-v1", &ck).unwrap_err().to_string();
-    assert!(length.contains("a history of 69 steps for global_step 70"), "{length}");
+    assert!(
+        length.contains("a history of 69 steps for global_step 70"),
+        "{length}"
+    );
     std::fs::write(&state, text).unwrap();
 
     // A corrupted parameter file.
