@@ -25,9 +25,7 @@ fn cell(root: &Path, env: &str, reward: Option<&str>, epsilon: f64, seed: u64, r
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pbrl-gates-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+    common::scratch("gates", name)
 }
 
 /// A task's cells: per ε, 10 seeds at `at(ε) + seed`; the constant control at `constant + seed`.

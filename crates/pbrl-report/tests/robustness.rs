@@ -33,9 +33,7 @@ fn cell(root: &Path, method: Option<&str>, epsilon: f64, seed: u64, ret: f64, la
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pbrl-robustness-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+    common::scratch("robustness", name)
 }
 
 fn row<'a>(md: &'a str, task_section: &str, start: &str) -> &'a str {

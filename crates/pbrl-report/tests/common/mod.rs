@@ -2,7 +2,14 @@
 //! returned a chosen value, with one round in `outer.csv`.
 
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// An empty scratch directory for test file `test`'s case `name` (not created).
+pub fn scratch(test: &str, name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pbrl-{test}-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
 
 /// What a synthetic cell is.
 pub struct Cell<'a> {
