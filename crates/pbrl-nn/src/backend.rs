@@ -111,6 +111,29 @@ pub(crate) fn small_batch_device(device: &Device) -> Option<Device> {
     }
 }
 
+/// The floating-point kernel level of this CPU: the instruction sets that flex's kernels
+/// (`gemm`, `macerator`) and its neighbours pick their code paths by at run time, e.g.
+/// `x86_64 avx2+fma (no avx512f)`. Two machines at one level compute a cell bit for bit alike;
+/// at two levels the same seed gives other last digits (another summation order), so a cell
+/// records it (`meta.json`'s `kernels`) and the golden cells keep a set per level.
+pub fn kernel_level() -> String {
+    #[cfg(target_arch = "x86_64")]
+    let level = if std::arch::is_x86_feature_detected!("avx2")
+        && std::arch::is_x86_feature_detected!("fma")
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            "avx2+fma+avx512f"
+        } else {
+            "avx2+fma (no avx512f)"
+        }
+    } else {
+        "baseline"
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let level = "baseline";
+    format!("{} {level}", std::env::consts::ARCH)
+}
+
 /// The default backend of this build: the first of [`COMPILED`].
 pub fn default_backend() -> Result<&'static str, BackendError> {
     COMPILED.first().copied().ok_or(BackendError::None)

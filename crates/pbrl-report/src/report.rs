@@ -1427,13 +1427,15 @@ fn write_provenance(md: &mut String, records: &[CellRecord]) -> Result<()> {
             r.meta.commit.clone()
         }
     });
-    let machines = distinct(|r| {
-        if r.meta.machine.is_empty() {
-            "not recorded".into()
-        } else {
-            r.meta.machine.clone()
-        }
-    });
+    // The kernel level beside the machine where a cell recorded it (cells recorded before it
+    // was name the machine alone, as their published tables do).
+    let machines = distinct(
+        |r| match (r.meta.machine.is_empty(), r.meta.kernels.is_empty()) {
+            (true, _) => "not recorded".into(),
+            (false, true) => r.meta.machine.clone(),
+            (false, false) => format!("{} [{}]", r.meta.machine, r.meta.kernels),
+        },
+    );
     let core_hours = core_hours(records.iter());
     writeln!(
         md,

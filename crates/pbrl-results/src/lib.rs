@@ -328,6 +328,11 @@ pub struct Meta {
     /// The machine: CPU model and logical cores (absent in cells recorded before it was).
     #[serde(default)]
     pub machine: String,
+    /// The CPU's floating-point kernel level (`pbrl_nn::backend::kernel_level`, e.g. `x86_64
+    /// avx2+fma (no avx512f)`): at another level the same seed computes other last digits
+    /// (absent in cells recorded before it was).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub kernels: String,
     pub backend: String,
     pub device: String,
     pub threads: usize,

@@ -195,6 +195,7 @@ fn meta(backend: &BackendInfo, t: Instant, cpu: Option<f64>, result: &CellResult
         pbrl_version: env!("CARGO_PKG_VERSION").to_string(),
         commit: env!("PBRL_COMMIT").to_string(),
         machine: machine(),
+        kernels: pbrl_nn::backend::kernel_level(),
         backend: backend.backend.clone(),
         device: backend.device.clone(),
         threads: backend.threads,

@@ -53,21 +53,7 @@ fn golden() -> PathBuf {
 
 /// The floating-point kernel level of this machine, as the golden files record it.
 fn machine() -> String {
-    #[cfg(target_arch = "x86_64")]
-    let level = if std::arch::is_x86_feature_detected!("avx2")
-        && std::arch::is_x86_feature_detected!("fma")
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            "avx2+fma+avx512f"
-        } else {
-            "avx2+fma (no avx512f)"
-        }
-    } else {
-        "baseline"
-    };
-    #[cfg(not(target_arch = "x86_64"))]
-    let level = "baseline";
-    format!("{} {level}, backend flex", std::env::consts::ARCH)
+    format!("{}, backend flex", pbrl_nn::backend::kernel_level())
 }
 
 /// Every recorded set: the main one, then those under `kernels/`, each with its `MACHINE`

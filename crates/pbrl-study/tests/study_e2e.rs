@@ -153,6 +153,14 @@ fn a_tiny_study_runs_resumes_after_ctrl_c_and_reproduces_byte_for_byte() {
         md.contains("| CartPole-v1 |") && md.contains("PPO with task reward"),
         "{md}"
     );
+    // The floating-point kernel level the cells were computed at, recorded and reported: at
+    // another level the same seed gives other last digits.
+    let m: pbrl_results::Meta = serde_json::from_str(&meta).unwrap();
+    assert_eq!(m.kernels, pbrl_nn::backend::kernel_level());
+    assert!(
+        md.contains(&format!("{} [{}]", m.machine, m.kernels)),
+        "the provenance line lacks the kernel level: {md}"
+    );
     let csv = String::from_utf8(read(&a.join("results.csv"))).unwrap();
     assert_eq!(
         csv.lines().count(),
