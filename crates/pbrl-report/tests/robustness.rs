@@ -1,8 +1,9 @@
 //! `pbrl robustness` on synthetic cells whose final returns are chosen: a method that keeps its
 //! ε = 0 return is said to keep it, one that loses it to drop, one whose interval straddles
 //! both to be undecided, one that never beats the constant control has its verdicts withheld,
-//! a method run at one ε only is measured against `bt`'s ε = 0 cells, and a teacher
-//! directory's rows carry its measured label error.
+//! a method run at one ε only is measured against `bt`'s ε = 0 cells, a teacher
+//! directory's rows carry its measured label error, and a task a teacher directory leaves out
+//! gets dashes.
 
 use pbrl_report::robustness::write_robustness;
 use std::path::{Path, PathBuf};
@@ -129,4 +130,61 @@ fn directories_without_a_methods_axis_are_refused() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("no cells/ directory"), "{e}");
+}
+
+/// A teacher directory that leaves a task out (the skip teacher cannot run on Pendulum, whose
+/// reward is never positive) gives that task's row dashes, not a failure or a number; and a
+/// teacher that answered no query says so (no measured error, every pair unlabelled).
+#[test]
+fn a_task_a_teacher_left_out_has_dashes_and_a_silent_teacher_is_all_unlabelled() {
+    let flips = scratch("flips-two-tasks");
+    let skip = scratch("skip-one-task");
+    for seed in 0..5u64 {
+        let s = seed as f64;
+        for env in ["LunarLander-v3", "Pendulum-v1"] {
+            for (m, e, r) in [("bt", 0.0, 200.0 + s), ("bt", 0.2, 150.0 + s)] {
+                write_cell(
+                    &flips,
+                    &Cell {
+                        env,
+                        method: Some(m),
+                        epsilon: e,
+                        seed,
+                        ret: r,
+                        ..Cell::default()
+                    },
+                );
+            }
+            write_cell(
+                &flips,
+                &Cell {
+                    env,
+                    reward: Some("constant"),
+                    seed,
+                    ret: -100.0 + s,
+                    ..Cell::default()
+                },
+            );
+        }
+        write_cell(
+            &skip,
+            &Cell {
+                method: Some("bt"),
+                seed,
+                ret: 100.0 + s,
+                labelled: 0,
+                label_error: Some(f64::NAN),
+                ..Cell::default()
+            },
+        );
+    }
+    let out = scratch("out-two-tasks");
+    let path = write_robustness(&[("flips".into(), flips), ("skip".into(), skip)], &out).unwrap();
+    let md = std::fs::read_to_string(path).unwrap();
+    let r = row(&md, "## Pendulum-v1", "| skip |");
+    assert_eq!(r, "| skip | — | — |", "{md}");
+    let r = row(&md, "## LunarLander-v3", "| skip |");
+    let cells: Vec<&str> = r.split(" | ").collect();
+    assert_eq!(cells[1], "—; 100 % unlabelled", "{r}");
+    assert_eq!(cells[2], "-100.0 [-103.0, -97.0] **drops** |", "{r}");
 }
