@@ -103,6 +103,15 @@ pub struct SummaryRows<'a> {
     pub source: &'a str,
 }
 
+/// A learning benchmark's directory, `target/bench/NAME/` of the workspace: its curves,
+/// `summary.csv` (and, for SAC, `checkpoints/`). `manifest_dir` is the bench crate's
+/// `CARGO_MANIFEST_DIR` (a crate under `crates/`).
+pub fn bench_dir(manifest_dir: &str, name: &str) -> std::path::PathBuf {
+    std::path::Path::new(manifest_dir)
+        .join("../../target/bench")
+        .join(name)
+}
+
 /// Records `rows` in the summary file `path`, replacing that task's earlier rows and keeping
 /// the other tasks', ordered as `order` lists the tasks: what `pbrl plot-learning` draws the
 /// thresholds from.

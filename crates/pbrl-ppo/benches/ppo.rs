@@ -199,7 +199,7 @@ fn learn(t: &Published, seed: u64, device: &Device) -> (f64, usize, f64) {
     let start = Instant::now();
     let trained = t.train(t.steps, seed, device);
     let secs = start.elapsed().as_secs_f64();
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/bench/ppo");
+    let dir = pbrl_nn::bench_args::bench_dir(env!("CARGO_MANIFEST_DIR"), "ppo");
     std::fs::create_dir_all(&dir).unwrap();
     let mut f = std::fs::File::create(dir.join(format!("{}-seed{seed}.csv", t.id))).unwrap();
     writeln!(f, "global_step,episode_return").unwrap();
@@ -213,7 +213,7 @@ fn learn(t: &Published, seed: u64, device: &Device) -> (f64, usize, f64) {
 /// [`pbrl_nn::bench_args::write_summary`]).
 fn write_summary(t: &Published, results: &[(f64, usize, f64)]) {
     let path =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/bench/ppo/summary.csv");
+        pbrl_nn::bench_args::bench_dir(env!("CARGO_MANIFEST_DIR"), "ppo").join("summary.csv");
     let scores: Vec<f64> = results.iter().map(|r| r.0).collect();
     let order: Vec<&str> = PUBLISHED.iter().map(|p| p.id).collect();
     pbrl_nn::bench_args::write_summary(

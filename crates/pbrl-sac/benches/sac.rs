@@ -142,7 +142,7 @@ const EVAL_EVERY: usize = 5_000;
 
 /// `target/bench/sac/`: the curves, `summary.csv` and `checkpoints/`.
 fn bench_dir() -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/bench/sac")
+    pbrl_nn::bench_args::bench_dir(env!("CARGO_MANIFEST_DIR"), "sac")
 }
 
 fn curve_path(id: &str, seed: u64) -> std::path::PathBuf {
