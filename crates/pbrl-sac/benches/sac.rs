@@ -128,7 +128,8 @@ const TASKS: &[Task] = &[
         source: "RL Zoo sac.yml Swimmer-v3, 1M; benchmark.md sac Swimmer-v3 345.6 ± 3.1",
     },
     // No published SAC score for Reacher (v2, v4) in RL Zoo's benchmark.md or CleanRL's docs:
-    // CleanRL's defaults and budget, Gymnasium's reward_threshold.
+    // CleanRL's defaults and budget, Gymnasium's reward_threshold. (Tianshou's −2.6 ± 0.2 is
+    // read as the best point of a mean curve, at other settings: docs/benchmarks.md.)
     Task {
         id: "Reacher-v4",
         steps: 1_000_000,
