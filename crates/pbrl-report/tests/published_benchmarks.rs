@@ -94,11 +94,11 @@ fn printed(x: f64) -> String {
     format!("{x:.1}").replace('-', "−")
 }
 
-fn check_tables(dir: &Path, heading: &str) -> usize {
+/// The section's table against the benchmark's `summary` (of `dir`); the tasks recorded.
+fn check_tables(dir: &Path, heading: &str, summary: &BTreeMap<String, Vec<SummaryRow>>) -> usize {
     let rows = table_rows(heading);
-    let summary = summary(dir);
     assert!(!rows.is_empty(), "{heading:?}: no table rows");
-    for (task, seeds) in &summary {
+    for (task, seeds) in summary {
         let row = rows
             .get(task)
             .unwrap_or_else(|| panic!("{heading:?}: no row for {task}, which summary.csv has"));
@@ -158,11 +158,12 @@ fn check_figure(dir: &Path, tag: &str) {
 #[test]
 fn the_sac_benchmark_scores_table_and_figure_are_its_curves() {
     let dir = root().join("docs/benchmarks/sac");
-    for (task, seeds) in summary(&dir) {
+    let summary = summary(&dir);
+    for (task, seeds) in &summary {
         let budgets: Vec<f64> = seeds
             .iter()
             .map(|s| {
-                let (header, rows) = curve(&dir, &task, s.seed);
+                let (header, rows) = curve(&dir, task, s.seed);
                 assert_eq!(header, "step,eval_mean", "{task} seed {}", s.seed);
                 let &(step, last) = rows.last().unwrap();
                 assert_eq!(
@@ -179,7 +180,7 @@ fn the_sac_benchmark_scores_table_and_figure_are_its_curves() {
             "{task}: seeds recorded at different budgets {budgets:?}"
         );
     }
-    let tasks = check_tables(&dir, "### SAC learning benchmark");
+    let tasks = check_tables(&dir, "### SAC learning benchmark", &summary);
     assert!(tasks >= 4, "{tasks} SAC tasks recorded");
     check_figure(&dir, "sac");
 }
@@ -187,10 +188,11 @@ fn the_sac_benchmark_scores_table_and_figure_are_its_curves() {
 #[test]
 fn the_ppo_benchmark_scores_table_and_figure_are_its_curves() {
     let dir = root().join("docs/benchmarks/ppo");
+    let summary = summary(&dir);
     let mut recomputed = 0;
-    for (task, seeds) in summary(&dir) {
-        for s in &seeds {
-            let (header, rows) = curve(&dir, &task, s.seed);
+    for (task, seeds) in &summary {
+        for s in seeds {
+            let (header, rows) = curve(&dir, task, s.seed);
             assert_eq!(
                 header, "global_step,episode_return",
                 "{task} seed {}",
@@ -215,7 +217,7 @@ fn the_ppo_benchmark_scores_table_and_figure_are_its_curves() {
         recomputed, 12,
         "the paper's four tasks × 3 seeds read from their episodes"
     );
-    let tasks = check_tables(&dir, "### Learning benchmark (published settings");
+    let tasks = check_tables(&dir, "### Learning benchmark (published settings", &summary);
     assert_eq!(tasks, 9, "PPO tasks recorded");
     check_figure(&dir, "ppo");
 }
