@@ -3,7 +3,7 @@
 
 use rand::{Rng, RngExt};
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct ReplayBuffer {
     obs_dim: usize,
     act_dim: usize,

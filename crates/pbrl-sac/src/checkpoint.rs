@@ -3,10 +3,18 @@
 //! (The SAC benchmarks' budgets take hours a seed, longer than a working session.)
 //!
 //! A checkpoint is a directory: the actor's and the critics' parameters with their Adam states
-//! and the target critics (burnpack, full precision, `*.bpk`), the replay buffer (`buffer.bin`,
-//! raw little-endian `f32`), the environment's history (`history.bin`), every scalar
-//! (`state.json`, each `f64` as its bits, NaN included) and the caller's progress
-//! (`caller.json`: a benchmark's curve so far).
+//! and the target critics (burnpack, full precision, `*.bpk`), the environment's history
+//! (`history.bin`), every scalar (`state.json`, each `f64` as its bits, NaN included), the
+//! caller's progress (`caller.json`: a benchmark's curve so far) and, where the history cannot
+//! rebuild it, the replay buffer (`buffer.bin`, raw little-endian `f32`).
+//!
+//! The buffer is most of a checkpoint's bytes (80 bytes a step on Swimmer, against 16 for the
+//! history), and while every transition in it was stored with the environment's reward and it
+//! was never emptied, it is exactly what replaying the history stores: `resume` rebuilds it
+//! there, checked against the saved (capacity, position, length). A learned reward or an
+//! emptied buffer (appendix E) makes the learner write it. A checkpoint written with its
+//! buffer (as all were before) is compared on resume with the rebuilt one, and a resumed
+//! learner whose buffer is the history's leaves it out of its next checkpoints.
 //!
 //! Two states are not serialisable and are rebuilt instead, which `resume` checks:
 //! - The random stream: `StdRng` hides its ChaCha state, so the learner counts the 32-bit words
@@ -158,10 +166,21 @@ pub(crate) struct State {
     pub episode: (Bits, usize),
     pub rng_words: u64,
     pub buffer: (usize, usize, usize),
+    /// Whether the history rebuilds the buffer (`Sac`'s flag); absent, as in checkpoints
+    /// written before buffers were rebuilt, it is decided on resume by comparing the two.
+    #[serde(default)]
+    pub buffer_in_history: Option<bool>,
+    /// Whether `buffer.bin` was written (absent: it was).
+    #[serde(default = "written")]
+    pub buffer_file: bool,
     pub resets: Vec<(u64, Option<u64>)>,
     /// The history's length in steps: `global_step`, kept as the length `history.bin` is
     /// checked against.
     pub steps: u64,
+}
+
+fn written() -> bool {
+    true
 }
 
 /// Little-endian bytes of `f32`s.

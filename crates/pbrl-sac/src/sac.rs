@@ -131,6 +131,11 @@ pub struct Sac {
     alpha_optim: ScalarAdam,
     pub target_entropy: f64,
     buffer: ReplayBuffer,
+    /// Whether the replay buffer is what the environment's history rebuilds: every transition
+    /// in it stored with the environment's reward since the learner was made, and the buffer
+    /// never emptied. A checkpoint then leaves the buffer out (its largest part by far) and
+    /// `resume` rebuilds it while replaying the history.
+    buffer_in_history: bool,
     env: Box<dyn Env>,
     space: Space,
     obs: Vec<f64>,
@@ -223,6 +228,7 @@ impl Sac {
         };
         Ok(Sac {
             buffer: ReplayBuffer::new(config.buffer_size, obs_dim, act_dim),
+            buffer_in_history: true,
             config,
             actor,
             critics,
@@ -252,6 +258,7 @@ impl Sac {
     /// (appendix E: every outer iteration).
     pub fn reset_buffer(&mut self) {
         self.buffer = ReplayBuffer::new(self.config.buffer_size, self.obs_dim, self.act_dim);
+        self.buffer_in_history = false;
         self.phase_step = 0;
     }
 
@@ -326,6 +333,7 @@ impl Sac {
         let (r, learned) = match reward {
             RewardSource::Env => (step.reward as f32, None),
             RewardSource::Learned(f) => {
+                self.buffer_in_history = false;
                 let r = f(&obs32, std::slice::from_ref(&action))[0];
                 (r, Some((r, step.reward as f32)))
             }
@@ -476,10 +484,32 @@ impl Sac {
     /// Writes this learner to the directory `dir` (replacing a checkpoint there; see
     /// [`crate::checkpoint`]), between two steps, with the caller's own progress `caller`
     /// (`caller.json`, read back by [`crate::checkpoint::caller`]): both are replaced together.
+    /// The replay buffer is written only where the environment's history cannot rebuild it
+    /// (a learned reward, or a buffer emptied since the learner was made).
     pub fn save_checkpoint(
         &self,
         dir: &Path,
         caller: &serde_json::Value,
+    ) -> Result<(), CheckpointError> {
+        self.save(dir, caller, !self.buffer_in_history)
+    }
+
+    /// [`save_checkpoint`](Self::save_checkpoint), writing the replay buffer (`buffer.bin`)
+    /// even where the history rebuilds it: a checkpoint that loads without rebuilding, in the
+    /// format of checkpoints written before buffers were rebuilt.
+    pub fn save_checkpoint_with_buffer(
+        &self,
+        dir: &Path,
+        caller: &serde_json::Value,
+    ) -> Result<(), CheckpointError> {
+        self.save(dir, caller, true)
+    }
+
+    fn save(
+        &self,
+        dir: &Path,
+        caller: &serde_json::Value,
+        with_buffer: bool,
     ) -> Result<(), CheckpointError> {
         replace_dir(dir, |tmp| {
             let path = tmp.join("caller.json");
@@ -495,12 +525,14 @@ impl Sac {
                 .save(&targets)
                 .map_err(record(&targets))?;
             let b = self.buffer.parts();
-            let mut bytes = Vec::new();
-            for part in [b.obs, b.next_obs, b.actions, b.rewards, b.dones] {
-                put_f32(&mut bytes, part);
+            if with_buffer {
+                let mut bytes = Vec::new();
+                for part in [b.obs, b.next_obs, b.actions, b.rewards, b.dones] {
+                    put_f32(&mut bytes, part);
+                }
+                let path = tmp.join("buffer.bin");
+                std::fs::write(&path, bytes).map_err(io(&path))?;
             }
-            let path = tmp.join("buffer.bin");
-            std::fs::write(&path, bytes).map_err(io(&path))?;
             let mut bytes = Vec::with_capacity(8 * self.history.actions.len());
             for a in &self.history.actions {
                 bytes.extend_from_slice(&a.to_le_bytes());
@@ -524,6 +556,8 @@ impl Sac {
                 episode: (self.ep.0.into(), self.ep.1),
                 rng_words: self.rng.words(),
                 buffer: (b.capacity, b.pos, b.len),
+                buffer_in_history: Some(self.buffer_in_history),
+                buffer_file: with_buffer,
                 resets: self.history.resets.clone(),
                 steps: self.global_step as u64,
             };
@@ -599,29 +633,40 @@ impl Sac {
                 format!("buffer (capacity, pos, len) {:?}", state.buffer),
             ));
         }
+        // The buffer as saved, where it was.
         let path_b = dir.join("buffer.bin");
-        let bytes = std::fs::read(&path_b).map_err(io(&path_b))?;
-        let mut at = 0;
-        let (o, a) = (len * sac.obs_dim, len * sac.act_dim);
-        let obs = take_f32(&bytes, &mut at, o, &path_b)?;
-        let next_obs = take_f32(&bytes, &mut at, o, &path_b)?;
-        let actions = take_f32(&bytes, &mut at, a, &path_b)?;
-        let rewards = take_f32(&bytes, &mut at, len, &path_b)?;
-        let dones = take_f32(&bytes, &mut at, len, &path_b)?;
-        if at != bytes.len() {
+        let saved_buffer = if state.buffer_file {
+            let bytes = std::fs::read(&path_b).map_err(io(&path_b))?;
+            let mut at = 0;
+            let (o, a) = (len * sac.obs_dim, len * sac.act_dim);
+            let obs = take_f32(&bytes, &mut at, o, &path_b)?;
+            let next_obs = take_f32(&bytes, &mut at, o, &path_b)?;
+            let actions = take_f32(&bytes, &mut at, a, &path_b)?;
+            let rewards = take_f32(&bytes, &mut at, len, &path_b)?;
+            let dones = take_f32(&bytes, &mut at, len, &path_b)?;
+            if at != bytes.len() {
+                return Err(invalid(
+                    &path_b,
+                    format!("{} bytes, longer than its state says", bytes.len()),
+                ));
+            }
+            Some(ReplayBuffer::from_parts(
+                capacity,
+                sac.obs_dim,
+                sac.act_dim,
+                pos,
+                [obs, next_obs, actions, rewards, dones],
+            ))
+        } else if state.buffer_in_history == Some(true) {
+            None
+        } else {
             return Err(invalid(
-                &path_b,
-                format!("{} bytes, longer than its state says", bytes.len()),
+                &path,
+                "no buffer.bin, and the state does not say the history rebuilds the buffer",
             ));
-        }
-        sac.buffer = ReplayBuffer::from_parts(
-            capacity,
-            sac.obs_dim,
-            sac.act_dim,
-            pos,
-            [obs, next_obs, actions, rewards, dones],
-        );
-        // The environment, replayed from its history.
+        };
+        // The environment, replayed from its history, and the buffer its transitions make
+        // (what `step` stores with the environment's reward).
         let path_h = dir.join("history.bin");
         let bytes = std::fs::read(&path_h).map_err(io(&path_h))?;
         if state.steps != state.global_step as u64 {
@@ -649,10 +694,20 @@ impl Sac {
                 "the history does not start with the reset seed's reset",
             ));
         }
+        let mut rebuilt = ReplayBuffer::new(capacity, sac.obs_dim, sac.act_dim);
         let mut next_reset = 1;
         let mut replayed = sac.obs.clone();
         for (k, a) in actions.chunks_exact(sac.act_dim).enumerate() {
-            replayed = sac.env.step(&Action::Continuous(a.to_vec())).obs;
+            let step = sac.env.step(&Action::Continuous(a.to_vec()));
+            let to32 = |xs: &[f64]| xs.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+            rebuilt.add(
+                &to32(&replayed),
+                &to32(&step.obs),
+                &to32(a),
+                step.reward as f32,
+                step.terminated,
+            );
+            replayed = step.obs;
             while let Some(&(at, seed)) = state.resets.get(next_reset) {
                 if at != k as u64 + 1 {
                     break;
@@ -682,6 +737,32 @@ impl Sac {
             ));
         }
         sac.obs = saved;
+        let shape = {
+            let r = rebuilt.parts();
+            (r.capacity, r.pos, r.len)
+        };
+        match saved_buffer {
+            Some(buffer) => {
+                // A buffer the history rebuilds is one again (a checkpoint from before the
+                // flag was saved learns it here).
+                sac.buffer_in_history =
+                    state.buffer_in_history.unwrap_or(true) && buffer == rebuilt;
+                sac.buffer = buffer;
+            }
+            None => {
+                if shape != state.buffer {
+                    return Err(invalid(
+                        &path,
+                        format!(
+                            "buffer (capacity, pos, len) {:?}, the history rebuilds {:?}",
+                            state.buffer, shape
+                        ),
+                    ));
+                }
+                sac.buffer_in_history = true;
+                sac.buffer = rebuilt;
+            }
+        }
         sac.log_alpha = state.log_alpha.into();
         sac.alpha = state.alpha.into();
         sac.alpha_optim = ScalarAdam::from_parts(state.alpha_adam);

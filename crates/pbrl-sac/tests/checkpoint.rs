@@ -126,33 +126,73 @@ fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
     v
 }
 
+/// How a run's steps are rewarded and its first checkpoint written.
+#[derive(Clone, Copy, PartialEq)]
+enum Kind {
+    /// The environment's reward; the checkpoint without the buffer, which the history rebuilds.
+    Env,
+    /// The environment's reward; the checkpoint with the buffer written all the same (the
+    /// format before buffers were rebuilt): the resumed learner finds it is the history's.
+    EnvWithBuffer,
+    /// A learned reward (a function of the observation and action): the buffer is written.
+    Learned,
+}
+
+fn step(sac: &mut Sac, kind: Kind) -> StepLog {
+    match kind {
+        Kind::Env | Kind::EnvWithBuffer => sac.step(&mut RewardSource::Env),
+        Kind::Learned => {
+            let mut r = |obs: &[f32], acts: &[pbrl_envs::Action]| {
+                let pbrl_envs::Action::Continuous(a) = &acts[0] else {
+                    unreachable!()
+                };
+                vec![0.5 * obs[0] - 0.25 * a[0] as f32]
+            };
+            sac.step(&mut RewardSource::Learned(&mut r))
+        }
+    }
+}
+
 /// `total` steps straight, against `cut` steps, a checkpoint, a fresh learner resumed from it
 /// (after an evaluation, which draws from the learner's stream too), and the rest.
 fn resumes_bit_for_bit(id: &str, cut: usize, total: usize) {
-    let dir = tmp(&format!("{id}-{cut}"));
+    resumes_bit_for_bit_as(id, cut, total, Kind::Env)
+}
+
+fn resumes_bit_for_bit_as(id: &str, cut: usize, total: usize, kind: Kind) {
+    let dir = tmp(&format!("{id}-{cut}-{}", kind as u8));
     let mut straight = fresh(id);
     let mut logs = Vec::new();
     for k in 0..total {
         if k == cut {
             logs.push(eval(&mut straight, id));
         }
-        logs.push(bits(&straight.step(&mut RewardSource::Env)));
+        logs.push(bits(&step(&mut straight, kind)));
     }
     logs.push(eval(&mut straight, id));
 
     let mut first = fresh(id);
     let mut resumed_logs = Vec::new();
     for _ in 0..cut {
-        resumed_logs.push(bits(&first.step(&mut RewardSource::Env)));
+        resumed_logs.push(bits(&step(&mut first, kind)));
     }
-    first
-        .save_checkpoint(&dir.join("a"), &serde_json::json!({"k": 1}))
-        .unwrap();
+    let caller = serde_json::json!({"k": 1});
+    if kind == Kind::EnvWithBuffer {
+        first.save_checkpoint_with_buffer(&dir.join("a"), &caller)
+    } else {
+        first.save_checkpoint(&dir.join("a"), &caller)
+    }
+    .unwrap();
+    assert_eq!(
+        dir.join("a/buffer.bin").exists(),
+        kind != Kind::Env,
+        "{id}: buffer.bin written"
+    );
     drop(first);
     let mut second = resumed(id, &dir.join("a")).unwrap();
     resumed_logs.push(eval(&mut second, id));
     for _ in cut..total {
-        resumed_logs.push(bits(&second.step(&mut RewardSource::Env)));
+        resumed_logs.push(bits(&step(&mut second, kind)));
     }
     resumed_logs.push(eval(&mut second, id));
     let episodes = logs.iter().filter(|l| l.len() == 2 || l.len() == 9).count();
@@ -172,12 +212,15 @@ fn resumes_bit_for_bit(id: &str, cut: usize, total: usize) {
         .save_checkpoint(&dir.join("resumed"), &serde_json::Value::Null)
         .unwrap();
     let (x, y) = (files(&dir.join("straight")), files(&dir.join("resumed")));
+    // Nine files with the buffer, eight where the history rebuilds it (a checkpoint written
+    // with the buffer of an environment-rewarded run resumes into a learner that knows it).
     assert_eq!(
         x.len(),
-        9,
+        if kind == Kind::Learned { 9 } else { 8 },
         "{:?}",
         x.iter().map(|f| &f.0).collect::<Vec<_>>()
     );
+    assert_eq!(x.len(), y.len());
     for ((nx, bx), (ny, by)) in x.iter().zip(&y) {
         assert_eq!(nx, ny);
         // A parameter's id is drawn when its network is made, and a resumed learner keeps the
@@ -218,6 +261,20 @@ fn lunar_lander_continuous_resumes_bit_for_bit() {
     resumes_bit_for_bit("LunarLanderContinuous-v3", 181, 300);
 }
 
+/// A checkpoint written with its buffer (as before buffers were rebuilt) resumes, and the
+/// resumed learner's checkpoints leave the buffer out again.
+#[test]
+fn a_checkpoint_with_its_buffer_resumes_bit_for_bit() {
+    resumes_bit_for_bit_as("Pendulum-v1", 237, 420, Kind::EnvWithBuffer);
+}
+
+/// Under a learned reward the history cannot rebuild the buffer: it is written and read back.
+#[test]
+fn a_learned_reward_run_resumes_bit_for_bit_from_its_buffer() {
+    resumes_bit_for_bit_as("Pendulum-v1", 237, 420, Kind::Learned);
+    resumes_bit_for_bit_as("LunarLanderContinuous-v3", 181, 300, Kind::Learned);
+}
+
 /// A checkpoint saved at step 0 resumes too (nothing to replay).
 #[test]
 fn a_checkpoint_before_any_step_resumes() {
@@ -232,7 +289,7 @@ fn bad_checkpoints_are_refused_naming_what() {
         sac.step(&mut RewardSource::Env);
     }
     let ck = dir.join("c");
-    sac.save_checkpoint(&ck, &serde_json::json!({"curve": [1.5]}))
+    sac.save_checkpoint_with_buffer(&ck, &serde_json::json!({"curve": [1.5]}))
         .unwrap();
     assert_eq!(caller(&ck).unwrap(), serde_json::json!({"curve": [1.5]}));
     assert_eq!(existing(&ck), Some(ck.clone()));
@@ -269,6 +326,43 @@ fn bad_checkpoints_are_refused_naming_what() {
     );
     std::fs::write(&buffer, &bytes).unwrap();
 
+    // Without its buffer, a checkpoint whose state does not say the history rebuilds it.
+    std::fs::remove_file(&buffer).unwrap();
+    let state = ck.join("state.json");
+    let text = std::fs::read_to_string(&state).unwrap();
+    let no_file = text.replace("\"buffer_file\": true", "\"buffer_file\": false");
+    assert_ne!(no_file, text);
+    let not_rebuilt = no_file.replace(
+        "\"buffer_in_history\": true",
+        "\"buffer_in_history\": false",
+    );
+    assert_ne!(not_rebuilt, no_file);
+    std::fs::write(&state, &not_rebuilt).unwrap();
+    let lost = resumed("Pendulum-v1", &ck).unwrap_err().to_string();
+    assert!(
+        lost.contains("state.json") && lost.contains("no buffer.bin"),
+        "{lost}"
+    );
+    // Its state saying one buffer position, the history rebuilding another.
+    std::fs::write(
+        &state,
+        no_file.replace(
+            "\"buffer\": [\n    150,\n    70,\n    70\n  ]",
+            "\"buffer\": [\n    150,\n    69,\n    69\n  ]",
+        ),
+    )
+    .unwrap();
+    let moved = resumed("Pendulum-v1", &ck).unwrap_err().to_string();
+    assert!(
+        moved.contains("(150, 69, 69), the history rebuilds (150, 70, 70)"),
+        "{moved}"
+    );
+    // Rebuilt from the history, the same learner.
+    std::fs::write(&state, &no_file).unwrap();
+    resumed("Pendulum-v1", &ck).unwrap();
+    std::fs::write(&state, &text).unwrap();
+    std::fs::write(&buffer, &bytes).unwrap();
+
     // A history whose actions were altered: the replay reaches another observation.
     let history = ck.join("history.bin");
     let mut h = std::fs::read(&history).unwrap();
@@ -300,5 +394,29 @@ fn bad_checkpoints_are_refused_naming_what() {
 
     remove(&ck).unwrap();
     assert_eq!(existing(&ck), None);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A buffer emptied mid-run (appendix E's outer iterations) is no longer the history's: its
+/// checkpoint writes it, and the resumed learner holds the emptied buffer's contents.
+#[test]
+fn an_emptied_buffer_is_written() {
+    let dir = tmp("emptied");
+    let mut sac = fresh("Pendulum-v1");
+    for _ in 0..40 {
+        sac.step(&mut RewardSource::Env);
+    }
+    sac.reset_buffer();
+    for _ in 0..25 {
+        sac.step(&mut RewardSource::Env);
+    }
+    let ck = dir.join("c");
+    sac.save_checkpoint(&ck, &serde_json::Value::Null).unwrap();
+    assert!(ck.join("buffer.bin").exists());
+    let back = resumed("Pendulum-v1", &ck).unwrap();
+    assert_eq!((back.buffer_len(), back.phase_step), (25, 25));
+    back.save_checkpoint(&dir.join("d"), &serde_json::Value::Null)
+        .unwrap();
+    assert_eq!(files(&ck), files(&dir.join("d")));
     std::fs::remove_dir_all(&dir).unwrap();
 }
