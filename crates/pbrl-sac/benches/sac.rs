@@ -178,7 +178,10 @@ struct Progress {
     updates: usize,
     resumes: usize,
     /// The commits that computed the run, in order (`PBRL_COMMIT`; a checkpoint written
-    /// before this field existed starts it at its first resume).
+    /// before this field existed starts it at its first resume), each with the CPU's
+    /// floating-point kernel level it ran on (`pbrl_nn::backend::kernel_level`: a CPU with
+    /// AVX-512 sums in another order than one without, so a seed's curve depends on it). An
+    /// entry written before the level was recorded is the commit alone.
     #[serde(default)]
     commits: Vec<String>,
 }
@@ -225,7 +228,11 @@ fn learn(
             },
         ),
     };
-    let commit = env!("PBRL_COMMIT").to_string();
+    let commit = format!(
+        "{} on {}",
+        env!("PBRL_COMMIT"),
+        pbrl_nn::backend::kernel_level()
+    );
     if p.commits.last() != Some(&commit) {
         p.commits.push(commit);
     }
