@@ -179,9 +179,11 @@ struct Progress {
     resumes: usize,
     /// The commits that computed the run, in order (`PBRL_COMMIT`; a checkpoint written
     /// before this field existed starts it at its first resume), each with the CPU's
-    /// floating-point kernel level it ran on (`pbrl_nn::backend::kernel_level`: a CPU with
-    /// AVX-512 sums in another order than one without, so a seed's curve depends on it). An
-    /// entry written before the level was recorded is the commit alone.
+    /// floating-point kernel level it ran on (`pbrl_nn::backend::kernel_level`: the flex
+    /// backend's reductions are laid out by the vector width, which changes the golden cells'
+    /// reward training; Swimmer's SAC seed 0 ended at the same 338.0 with and without AVX-512,
+    /// so the level is recorded to show where runs mixed levels, not because it is known to
+    /// change SAC). An entry written before the level was recorded is the commit alone.
     #[serde(default)]
     commits: Vec<String>,
 }
