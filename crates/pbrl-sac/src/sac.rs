@@ -315,7 +315,7 @@ impl Sac {
 
     /// One environment step, and (after `learning_starts`) one SAC update.
     pub fn step(&mut self, reward: &mut RewardSource<'_>) -> StepLog {
-        let obs32: Vec<f32> = self.obs.iter().map(|&x| x as f32).collect();
+        let obs32 = to_f32(&self.obs);
         let action: Vec<f64> = if self.phase_step < self.config.learning_starts {
             match self.space.sample(&mut self.rng) {
                 Action::Continuous(a) => a,
@@ -338,12 +338,12 @@ impl Sac {
                 (r, Some((r, step.reward as f32)))
             }
         };
-        let next32: Vec<f32> = step.obs.iter().map(|&x| x as f32).collect();
+        let next32 = to_f32(&step.obs);
         let Action::Continuous(a) = &action else {
             unreachable!()
         };
-        let a32: Vec<f32> = a.iter().map(|&x| x as f32).collect();
-        self.buffer.add(&obs32, &next32, &a32, r, step.terminated);
+        self.buffer
+            .add(&obs32, &next32, &to_f32(a), r, step.terminated);
         self.ep.0 += step.reward;
         self.ep.1 += 1;
         let mut log = StepLog {
@@ -699,11 +699,10 @@ impl Sac {
         let mut replayed = sac.obs.clone();
         for (k, a) in actions.chunks_exact(sac.act_dim).enumerate() {
             let step = sac.env.step(&Action::Continuous(a.to_vec()));
-            let to32 = |xs: &[f64]| xs.iter().map(|&x| x as f32).collect::<Vec<f32>>();
             rebuilt.add(
-                &to32(&replayed),
-                &to32(&step.obs),
-                &to32(a),
+                &to_f32(&replayed),
+                &to_f32(&step.obs),
+                &to_f32(a),
                 step.reward as f32,
                 step.terminated,
             );
@@ -737,10 +736,6 @@ impl Sac {
             ));
         }
         sac.obs = saved;
-        let shape = {
-            let r = rebuilt.parts();
-            (r.capacity, r.pos, r.len)
-        };
         match saved_buffer {
             Some(buffer) => {
                 // A buffer the history rebuilds is one again (a checkpoint from before the
@@ -750,6 +745,8 @@ impl Sac {
                 sac.buffer = buffer;
             }
             None => {
+                let r = rebuilt.parts();
+                let shape = (r.capacity, r.pos, r.len);
                 if shape != state.buffer {
                     return Err(invalid(
                         &path,
@@ -774,4 +771,10 @@ impl Sac {
         sac.rng.advance(state.rng_words);
         Ok(sac)
     }
+}
+
+/// The `f32`s the networks and the replay buffer hold, from the environment's `f64`s: what
+/// `step` stores and what `resume` rebuilds the buffer with.
+fn to_f32(xs: &[f64]) -> Vec<f32> {
+    xs.iter().map(|&x| x as f32).collect()
 }
